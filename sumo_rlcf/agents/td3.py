@@ -1,0 +1,319 @@
+"""TD3 and DDPG (DDPG = TD3 with one critic, no target smoothing, policy delay 1).
+
+Readable top to bottom: networks, replay buffer, exploration noise, update,
+training loop with gate evaluation and best-checkpoint keeping.
+
+Action scaling: the actor's tanh output ``u`` maps to ``min(9 u, 2)`` m/s^2.
+The critic sees the mapped acceleration divided by 9. The kink at
+``u = 2/9`` has zero slope above it, which would stall the actor's gradient
+wherever it asks for more than a_max; the training forward pass therefore
+uses a straight-through gradient (value of the min, slope of ``9 u``) plus a
+small penalty on ``u`` above the kink, so the shipped mapping is exactly the
+paper's while learning never stalls.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from sumo_rlcf import __version__
+from sumo_rlcf.config import TrainConfig
+from sumo_rlcf.env import ENVS
+from sumo_rlcf.policy import Policy
+
+
+def mlp(sizes: list[int], out_act: nn.Module | None = None) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    if out_act is not None:
+        layers.append(out_act)
+    return nn.Sequential(*layers)
+
+
+class Actor(nn.Module):
+    def __init__(self, obs_dim: int, hidden: list[int], a_min: float, a_max: float) -> None:
+        super().__init__()
+        self.net = mlp([obs_dim, *hidden, 1])
+        # the kink of min(|a_min| u, a_max) in actor units, stored with the weights
+        self.register_buffer("kink", torch.tensor(a_max / -a_min, dtype=torch.float32))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Raw tanh output ``u`` in [-1, 1], shape (n, 1)."""
+        return torch.tanh(self.net(obs))
+
+    def scaled(self, u: torch.Tensor) -> torch.Tensor:
+        """Mapped acceleration / |a_min| with a straight-through gradient at the kink."""
+        return u - (u - self.kink).clamp(min=0.0).detach()
+
+    def to_policy(self, kind: str, meta: dict) -> Policy:
+        linears = [m for m in self.net if isinstance(m, nn.Linear)]
+        weights = [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy()) for m in linears]
+        return Policy(kind, weights, meta)
+
+
+class Critics(nn.Module):
+    def __init__(self, obs_dim: int, hidden: list[int], n: int) -> None:
+        super().__init__()
+        self.qs = nn.ModuleList(mlp([obs_dim + 1, *hidden, 1]) for _ in range(n))
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> list[torch.Tensor]:
+        x = torch.cat([obs, act], dim=1)
+        return [q(x) for q in self.qs]
+
+
+def polyak_update(params, target_params, tau: float) -> None:
+    """``target <- tau * online + (1 - tau) * target``, in place."""
+    with torch.no_grad():
+        torch._foreach_lerp_(list(target_params), list(params), tau)
+
+
+class ReplayBuffer:
+    """Circular buffer of (obs, scaled action, reward, next obs, terminal) rows in one float32 tensor."""
+
+    def __init__(self, size: int, obs_dim: int, generator: torch.Generator) -> None:
+        self.size, self.ptr, self.full, self.d = size, 0, False, obs_dim
+        self.data = torch.zeros(size, 2 * obs_dim + 3)
+        self.gen = generator
+
+    def __len__(self) -> int:
+        return self.size if self.full else self.ptr
+
+    def add(self, obs, act, rew, nobs, term) -> None:
+        n = obs.shape[0]
+        idx = torch.from_numpy((self.ptr + np.arange(n)) % self.size)
+        rows = np.concatenate([obs, act[:, None], rew[:, None], nobs, term[:, None].astype(float)], axis=1)
+        self.data[idx] = torch.from_numpy(rows.astype(np.float32))
+        self.full = self.full or self.ptr + n >= self.size
+        self.ptr = (self.ptr + n) % self.size
+
+    def sample(self, batch: int):
+        rows = self.data[torch.randint(0, len(self), (batch,), generator=self.gen)]
+        d = self.d
+        return rows[:, :d], rows[:, d : d + 1], rows[:, d + 1 : d + 2], rows[:, d + 2 : 2 * d + 2], rows[:, 2 * d + 2 :]
+
+
+class OUNoise:
+    """Zero-reverting OU noise per environment: ``dx = -theta x dt + sigma dW`` (paper section 3.4)."""
+
+    def __init__(self, n: int, theta: float, sigma: float, dt: float, rng: np.random.Generator) -> None:
+        self.x = np.zeros(n)
+        self.theta, self.sigma, self.dt, self.rng = theta, sigma, dt, rng
+
+    def __call__(self) -> np.ndarray:
+        self.x = self.x - self.theta * self.x * self.dt + self.sigma * self.rng.normal(0.0, np.sqrt(self.dt), self.x.shape)
+        return self.x
+
+    def reset(self, mask: np.ndarray) -> None:
+        self.x[mask] = 0.0
+
+
+class GaussianNoise:
+    def __init__(self, n: int, sigma: float, rng: np.random.Generator) -> None:
+        self.n, self.sigma, self.rng = n, sigma, rng
+
+    def __call__(self) -> np.ndarray:
+        return self.rng.normal(0.0, self.sigma, self.n)
+
+    def reset(self, mask: np.ndarray) -> None:
+        pass
+
+
+@dataclass
+class TrainResult:
+    best: Policy | None
+    best_gate: dict | None
+    first_pass_step: int | None
+    first_pass_wall_s: float | None
+    episode_returns: list[float] = field(default_factory=list)
+    evals: list[dict] = field(default_factory=list)
+    steps: int = 0
+    wall_s: float = 0.0
+    env_steps_per_s: float = 0.0
+
+
+class TD3:
+    def __init__(self, cfg: TrainConfig) -> None:
+        self.cfg = cfg
+        a = cfg.algo
+        torch.manual_seed(cfg.seed)
+        env_cls = ENVS[cfg.kind]
+        self.obs_dim = env_cls.obs_dim
+        self.actor = Actor(self.obs_dim, a.actor_hidden, cfg.reward.a_min, cfg.reward.a_max)
+        self.critic = Critics(self.obs_dim, a.critic_hidden, a.n_critics)
+        self.actor_t = copy.deepcopy(self.actor)
+        self.critic_t = copy.deepcopy(self.critic)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=a.actor_lr, foreach=True)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=a.critic_lr, foreach=True)
+        for net in (self.actor_t, self.critic_t):
+            net.requires_grad_(False)
+        self.gen = torch.Generator().manual_seed(cfg.seed)
+        self.n_updates = 0
+
+    def update(self, buf: ReplayBuffer) -> None:
+        a = self.cfg.algo
+        obs, act, rew, nobs, term = buf.sample(a.batch_size)
+        with torch.no_grad():
+            nact = torch.minimum(self.actor_t(nobs), self.actor_t.kink)
+            if a.target_noise > 0:
+                eps = torch.randn(nact.shape, generator=self.gen) * a.target_noise
+                nact = (nact + eps.clamp(-a.target_noise_clip, a.target_noise_clip)).clamp(-1.0, self.actor_t.kink)
+            q_next = torch.min(torch.cat(self.critic_t(nobs, nact), dim=1), dim=1, keepdim=True).values
+            y = rew + a.gamma * (1.0 - term) * q_next
+        qs = self.critic(obs, act)
+        loss = sum(((q - y) ** 2).mean() for q in qs)
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.critic_opt.step()
+        self.n_updates += 1
+        if self.n_updates % a.policy_delay == 0:
+            u = self.actor(obs)
+            q = self.critic.qs[0](torch.cat([obs, self.actor.scaled(u)], dim=1))
+            sat = (u - self.actor.kink).clamp(min=0.0)
+            actor_loss = -q.mean() + a.saturation_penalty * (sat**2).mean()
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor_opt.step()
+            polyak_update(self.actor.parameters(), self.actor_t.parameters(), a.tau)
+            polyak_update(self.critic.parameters(), self.critic_t.parameters(), a.tau)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return self.actor(torch.from_numpy(obs.astype(np.float32)))[:, 0].double().numpy()
+
+    def policy_meta(self, steps: int) -> dict:
+        cfg = self.cfg
+        return {
+            "reward_params": cfg.reward.to_dict(),
+            "algorithm": cfg.algo.algorithm,
+            "train_config": cfg.to_dict(),
+            "seed": cfg.seed,
+            "steps": steps,
+            "package_version": __version__,
+            "activation": "relu",
+            "output": "tanh -> min(-a_min * u, a_max)",
+        }
+
+
+def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainResult:
+    """Train one policy; ``gate_fn(policy) -> GateResult`` is evaluated every ``eval_every`` steps.
+
+    The best checkpoint is the passing one with the highest gate return
+    (or, if none passed, the one passing most checks), as the paper kept its
+    best episode.
+    """
+    torch.set_num_threads(1)
+    agent = TD3(cfg)
+    rng = np.random.default_rng(cfg.seed)
+    env = ENVS[cfg.kind](cfg.n_envs, cfg.reward, cfg.leader, cfg.env, seed=int(rng.integers(2**31)))
+    a = cfg.algo
+    noise_rng = np.random.default_rng(int(rng.integers(2**31)))
+    noise = (
+        OUNoise(cfg.n_envs, a.ou_theta, a.ou_sigma, cfg.reward.dt, noise_rng)
+        if a.exploration == "ou"
+        else GaussianNoise(cfg.n_envs, a.gauss_sigma, noise_rng)
+    )
+    buf = ReplayBuffer(a.buffer_size, agent.obs_dim, agent.gen)
+    kink = cfg.reward.a_max / -cfg.reward.a_min
+    obs = env.reset()
+    ep_ret = np.zeros(cfg.n_envs)
+    result = TrainResult(None, None, None, None)
+    best_key = None
+    passes_since = None
+    t0 = time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.total_steps, unit="step", unit_scale=True, desc=f"train {cfg.kind}", mininterval=1.0)
+    step, next_eval, update_credit = 0, cfg.eval_every, 0.0
+    while step < cfg.total_steps:
+        if step < cfg.learning_starts:
+            u = env.rng.uniform(-1.0, 1.0, cfg.n_envs)
+        else:
+            # noise on the *effective* action: above the kink it would be swallowed by the min
+            u = np.clip(np.minimum(agent.act(obs), kink) + noise(), -1.0, kink)
+        nobs, rew, term, trunc = env.step(u)
+        buf.add(obs, np.minimum(u, kink), rew, nobs, term)
+        ep_ret += rew
+        done = term | trunc
+        if done.any():
+            result.episode_returns.extend(ep_ret[done].tolist())
+            ep_ret[done] = 0.0
+            noise.reset(done)
+            nobs = env.reset(done)
+        obs = nobs
+        step += cfg.n_envs
+        if bar is not None:
+            bar.update(cfg.n_envs)
+        if step >= cfg.learning_starts:
+            update_credit += cfg.updates_per_step
+            while update_credit >= 1.0:
+                agent.update(buf)
+                update_credit -= 1.0
+        if step >= next_eval:
+            next_eval += cfg.eval_every
+            policy = agent.actor.to_policy(cfg.kind, agent.policy_meta(step))
+            g = gate_fn(policy)
+            wall = time.perf_counter() - t0
+            rec = {"step": step, "wall_s": wall, "passed": g.passed, **{f"check_{k}": v for k, v in g.checks.items()}, **g.figures}
+            result.evals.append(rec)
+            key = (g.passed, sum(g.checks.values()), g.figures.get("score", 0.0))
+            if best_key is None or key > best_key:
+                best_key = key
+                result.best, result.best_gate = policy, g.to_dict()
+            if g.passed and result.first_pass_step is None:
+                result.first_pass_step, result.first_pass_wall_s = step, wall
+                passes_since = 0
+            elif passes_since is not None:
+                passes_since += 1
+            if bar is not None:
+                bar.set_postfix_str(("PASS " if g.passed else "") + f"score={g.figures.get('score', 0):.1f}")
+            if log is not None and bar is None:
+                log(f"step {step}: {g.summary()}")
+            if cfg.stop_after_pass and passes_since is not None and passes_since >= cfg.stop_after_pass:
+                break
+    if bar is not None:
+        bar.close()
+    result.steps = step
+    result.wall_s = time.perf_counter() - t0
+    result.env_steps_per_s = step / result.wall_s
+    return result
+
+
+def save_run(result: TrainResult, out: Path) -> None:
+    """Write the best policy, the evaluation log and the learning curve into ``out``."""
+    import json
+
+    from sumo_rlcf.plots import learning_curve
+
+    out.mkdir(parents=True, exist_ok=True)
+    if result.best is not None:
+        result.best.meta["gate"] = result.best_gate
+        result.best.save(out / "policy.safetensors")
+    (out / "train_log.json").write_text(
+        json.dumps(
+            {
+                "first_pass_step": result.first_pass_step,
+                "first_pass_wall_s": result.first_pass_wall_s,
+                "steps": result.steps,
+                "wall_s": result.wall_s,
+                "env_steps_per_s": result.env_steps_per_s,
+                "best_gate": result.best_gate,
+                "evals": result.evals,
+                "episode_returns": result.episode_returns,
+            },
+            indent=1,
+        )
+    )
+    learning_curve(result.episode_returns, out / "learning_curve.png")
+

@@ -1,0 +1,142 @@
+"""Typed training configuration, loaded from the TOML files in ``training/``.
+
+A shipped policy carries this whole configuration in its metadata, so the
+file alone says how it was made.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sumo_rlcf.env import EnvConfig
+from sumo_rlcf.leader import OUParams
+from sumo_rlcf.reward import RewardParams
+
+
+@dataclass
+class AlgoConfig:
+    """TD3 hyper-parameters; DDPG is the preset ``n_critics=1, target_noise=0, policy_delay=1``."""
+
+    algorithm: str = "td3"
+    """'td3' or 'ddpg' (a preset of the fields below; explicit fields still override)."""
+    n_critics: int = 2
+    """Critics whose minimum forms the target (1 = DDPG)."""
+    target_noise: float = 0.2
+    """Std of the target-policy smoothing noise, in actor units [-1, 1] (0 = DDPG)."""
+    target_noise_clip: float = 0.5
+    """Clip of that noise, actor units."""
+    policy_delay: int = 2
+    """Critic updates per actor/target update (1 = DDPG)."""
+    gamma: float = 0.95
+    """Reward discount per 0.1 s step (paper Table 2)."""
+    tau: float = 0.005
+    """Soft target update rate (paper Table 2: 0.001)."""
+    actor_lr: float = 1e-3
+    """Actor learning rate (paper: 0.001)."""
+    critic_lr: float = 1e-3
+    """Critic learning rate (paper: 0.001)."""
+    batch_size: int = 256
+    """Minibatch size (paper: 32)."""
+    buffer_size: int = 100_000
+    """Replay buffer length, transitions (paper: 100000)."""
+    actor_hidden: list[int] = field(default_factory=lambda: [32, 32])
+    """Actor hidden layer sizes (paper: [16] free, [32, 32] follow)."""
+    critic_hidden: list[int] = field(default_factory=lambda: [64, 64])
+    """Critic hidden layer sizes (paper: as the actor)."""
+    exploration: str = "ou"
+    """'ou' (paper) or 'gaussian' action noise, in actor units."""
+    ou_theta: float = 0.15
+    """Exploration OU mean reversion, 1/s (paper: 0.15)."""
+    ou_sigma: float = 0.2
+    """Exploration OU diffusion, 1/s^0.5 (paper: 0.2)."""
+    gauss_sigma: float = 0.1
+    """Std of Gaussian exploration noise, actor units."""
+    saturation_penalty: float = 1.0
+    """Weight of the penalty on actor outputs above the a_max kink (see agents.td3)."""
+
+
+@dataclass
+class TrainConfig:
+    kind: str = "follow"
+    """'free' or 'follow'."""
+    seed: int = 0
+    """Seed of everything random (env, networks, noise, sampling)."""
+    total_steps: int = 400_000
+    """Environment steps (summed over vectorised envs)."""
+    n_envs: int = 8
+    """Vectorised environments stepped together."""
+    learning_starts: int = 5_000
+    """Random-action steps before learning."""
+    updates_per_step: float = 1.0
+    """Gradient updates per vectorised step (one step = n_envs transitions)."""
+    eval_every: int = 10_000
+    """Environment steps between gate evaluations."""
+    eval_episodes: int = 1000
+    """OU episodes per gate evaluation."""
+    stop_after_pass: int = 0
+    """Stop this many evaluations after the gate first passed (0: run total_steps)."""
+    free_policy: str = ""
+    """Free-driving policy (policy or model file) arbitrated with the follow policy in the gate."""
+    algo: AlgoConfig = field(default_factory=AlgoConfig)
+    reward: RewardParams = field(default_factory=RewardParams)
+    leader: OUParams = field(default_factory=OUParams)
+    env: EnvConfig = field(default_factory=EnvConfig)
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("free", "follow"):
+            raise ValueError(f"kind must be 'free' or 'follow', got {self.kind!r}")
+        if self.algo.algorithm not in ("td3", "ddpg"):
+            raise ValueError(f"algo.algorithm must be 'td3' or 'ddpg', got {self.algo.algorithm!r}")
+        if self.algo.exploration not in ("ou", "gaussian"):
+            raise ValueError(f"algo.exploration must be 'ou' or 'gaussian', got {self.algo.exploration!r}")
+        for name in ("total_steps", "n_envs", "eval_every", "eval_episodes"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+DDPG_PRESET = {"n_critics": 1, "target_noise": 0.0, "policy_delay": 1}
+
+
+def _build(cls, data: dict, where: str):
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = set(data) - set(known)
+    if unknown:
+        raise ValueError(f"{where}: unknown keys {sorted(unknown)}; known: {sorted(known)}")
+    return data
+
+
+def config_from_dict(data: dict, where: str = "config") -> TrainConfig:
+    data = dict(data)
+    algo = dict(_build(AlgoConfig, data.pop("algo", {}), f"{where} [algo]"))
+    if algo.get("algorithm", "td3") == "ddpg":
+        algo = {**DDPG_PRESET, **algo}
+    parts = {
+        "algo": AlgoConfig(**algo),
+        "reward": RewardParams(**_build(RewardParams, data.pop("reward", {}), f"{where} [reward]")),
+        "leader": OUParams(**_build(OUParams, data.pop("leader", {}), f"{where} [leader]")),
+        "env": EnvConfig(**_build(EnvConfig, data.pop("env", {}), f"{where} [env]")),
+    }
+    _build(TrainConfig, data, where)
+    try:
+        return TrainConfig(**data, **parts)
+    except TypeError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+
+
+def load_config(path: str | Path, **overrides) -> TrainConfig:
+    """Read a training TOML; ``overrides`` (e.g. ``seed``, ``total_steps``) replace top-level keys."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"config file {path} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML ({exc})") from None
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    return config_from_dict(data, str(path))

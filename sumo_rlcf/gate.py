@@ -1,0 +1,215 @@
+"""The quality gate: what 'trained' means for a shipped model (issue: core model).
+
+* 0 collisions in ``n_episodes`` fresh OU-leader episodes of 500 steps;
+* the section 5.1 external-leader scenario: peak deceleration while approaching
+  the standing leader <= 2.5 m/s^2, standstill gap g_min +- 1 m, no collision
+  through the emergency stop with peak deceleration <= 6 m/s^2, speed back to
+  v_des +- 0.3 m/s when the leader is faster;
+* the mean time gap ``(g - g_min) / v`` in the following regime (v > 5 m/s,
+  leader slower than 0.9 v_des) within 20 % of T.
+
+The gate is a pure function of an acceleration function, so it runs on the
+numpy model, on a policy during training, or on anything else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from sumo_rlcf.dynamics import DT_S
+from sumo_rlcf.env import EnvConfig, leader_positions
+from sumo_rlcf.leader import OUParams, ou_speed_profile
+from sumo_rlcf.reward import RewardParams, follow_reward
+from sumo_rlcf.simulate import AccelFn, Trajectory, follow, follow_speed_profile
+
+
+def piecewise_linear(times_s: list[float], speeds_mps: list[float], dt_s: float = DT_S) -> np.ndarray:
+    """Speed profile through the given (time, speed) knots, sampled every ``dt_s``."""
+    t = np.arange(0.0, times_s[-1] + 0.5 * dt_s, dt_s)
+    return np.interp(t, times_s, speeds_mps)
+
+
+def external_leader_profile(dt_s: float = DT_S) -> np.ndarray:
+    """The section 5.1 leader: standing 200 m ahead until 30 s, drives off to 12 m/s,
+    brakes at -9 m/s^2 to a stop at 46 s, moves in waves, runs at 20 m/s (faster than v_des) from 88 s."""
+    knots = [
+        (0.0, 0.0), (30.0, 0.0), (36.0, 12.0), (46.0, 12.0), (46.0 + 12.0 / 9.0, 0.0), (52.0, 0.0),
+        (56.0, 6.0), (60.0, 10.0), (64.0, 6.0), (68.0, 3.0), (72.0, 8.0), (76.0, 12.0), (80.0, 7.0),
+        (84.0, 4.0), (88.0, 8.0), (96.0, 20.0), (130.0, 20.0),
+    ]  # fmt: skip
+    t, v = zip(*knots)
+    return piecewise_linear(list(t), list(v), dt_s)
+
+
+EXTERNAL_PHASES_S = {"approach": (0.0, 30.0), "emergency": (46.0, 52.0), "fast_leader": (115.0, 130.0)}
+
+
+@dataclass
+class GateLimits:
+    n_episodes: int = 1000
+    approach_decel_max: float = 2.5
+    standstill_gap_tol_m: float = 1.0
+    emergency_decel_max: float = 6.0
+    v_des_tol_mps: float = 0.3
+    time_gap_rel_tol: float = 0.2
+
+
+@dataclass
+class GateResult:
+    passed: bool
+    checks: dict[str, bool]
+    figures: dict[str, float]
+    limits: dict = field(default_factory=dict)
+
+    def summary(self) -> str:
+        marks = ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in self.checks.items())
+        figs = ", ".join(f"{k}={v:.3g}" for k, v in self.figures.items())
+        return f"gate {'PASSED' if self.passed else 'failed'}: {marks} | {figs}"
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def ou_episodes(
+    n: int, params: RewardParams, seed: int, ou: OUParams = OUParams(), config: EnvConfig = EnvConfig()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fresh OU episodes as in training: ``(leader_speed (n, T+1), follower speed0, gap0)``."""
+    rng = np.random.default_rng(seed)
+    v0 = rng.uniform(0.0, params.v_des, n)
+    vl0 = rng.uniform(0.0, params.v_des, n)
+    prof = ou_speed_profile(rng, vl0, config.episode_steps, ou, params.dt)
+    return prof, v0, np.full(n, config.init_gap_m)
+
+
+def episode_return(tr: Trajectory, leader_speed: np.ndarray, params: RewardParams) -> np.ndarray:
+    """Accumulated follow reward per episode (eq. rt2 summed over steps), up to any collision."""
+    r = follow_reward(tr.gap[:, 1:], tr.speed[:, 1:], leader_speed[:, 1:], tr.accel[:, 1:], tr.accel[:, :-1], params)
+    alive = np.cumprod(tr.gap[:, 1:] > 0, axis=1).astype(bool)
+    return np.where(alive, r, 0.0).sum(axis=1)
+
+
+def following_time_gap(tr: Trajectory, leader_speed: np.ndarray, params: RewardParams) -> tuple[float, int]:
+    """Mean ``(g - g_min) / v`` over the following-regime steps, and how many steps there were."""
+    sel = (tr.speed > 5.0) & (leader_speed < 0.9 * params.v_des)
+    if not sel.any():
+        return float("nan"), 0
+    return float(np.mean((tr.gap[sel] - params.g_min) / tr.speed[sel])), int(sel.sum())
+
+
+def external_leader_run(accel_fn: AccelFn, dt_s: float = DT_S) -> tuple[np.ndarray, np.ndarray, Trajectory]:
+    """The section 5.1 scenario: ``(time, leader_speed, follower trajectory)``, follower from rest 200 m back."""
+    lv = external_leader_profile(dt_s)[None, :]
+    tr = follow_speed_profile(accel_fn, lv, np.zeros(1), np.full(1, 200.0), 0.0, dt_s)
+    return np.arange(lv.shape[1]) * dt_s, lv[0], tr
+
+
+def evaluate_gate(
+    accel_fn: AccelFn,
+    params: RewardParams,
+    limits: GateLimits = GateLimits(),
+    seed: int = 12345,
+    check_free: bool = True,
+) -> GateResult:
+    """Run the synthetic part of the gate (OU collisions, section 5.1 scenario, time gap behind OU leaders).
+
+    ``check_free`` includes the v_des check of the fast-leader phase, which only
+    an arbitrated model (with a free-driving policy) can pass.
+    """
+    figures: dict[str, float] = {}
+    checks: dict[str, bool] = {}
+    prof, v0, g0 = ou_episodes(limits.n_episodes, params, seed)
+    tr = follow_speed_profile(accel_fn, prof, v0, g0, 0.0, params.dt)
+    figures["ou_collisions"] = float(tr.collided.sum())
+    figures["ou_min_gap_m"] = float(tr.gap.min())
+    figures["ou_mean_return"] = float(episode_return(tr, prof, params).mean())
+    figures["score"] = figures["ou_mean_return"]
+    checks["ou_no_collision"] = figures["ou_collisions"] == 0
+
+    t, lv, ext = external_leader_run(accel_fn, params.dt)
+    phase = {k: (t >= a) & (t < b) for k, (a, b) in EXTERNAL_PHASES_S.items()}
+    acc, gap, v = ext.accel[0], ext.gap[0], ext.speed[0]
+    figures["approach_peak_decel"] = float(-acc[phase["approach"]].min())
+    figures["standstill_gap_m"] = float(gap[np.searchsorted(t, 29.95)])
+    figures["emergency_peak_decel"] = float(-acc[phase["emergency"]].min())
+    figures["external_min_gap_m"] = float(gap.min())
+    figures["fast_leader_speed_err"] = float(np.abs(v[phase["fast_leader"]] - params.v_des).max())
+    checks["approach_comfortable"] = figures["approach_peak_decel"] <= limits.approach_decel_max
+    checks["standstill_gap"] = abs(figures["standstill_gap_m"] - params.g_min) <= limits.standstill_gap_tol_m
+    checks["emergency_stop"] = figures["external_min_gap_m"] > 0 and figures["emergency_peak_decel"] <= limits.emergency_decel_max
+    if check_free:
+        checks["v_des_when_leader_fast"] = figures["fast_leader_speed_err"] <= limits.v_des_tol_mps
+
+    # time gap behind OU leaders from the equilibrium gap (the measured-leader check is in the validation)
+    rng = np.random.default_rng(seed + 1)
+    n_tg = 200
+    vl0 = rng.uniform(0.0, params.v_des * 0.9, n_tg)
+    ou_prof = ou_speed_profile(rng, vl0, 1000, OUParams(), params.dt)
+    eq_gap = params.g_min + params.T * vl0
+    tg_tr = follow_speed_profile(accel_fn, ou_prof, vl0, eq_gap, 0.0, params.dt)
+    tg, _ = following_time_gap(tg_tr, ou_prof, params)
+    figures["ou_time_gap_s"] = tg
+    checks["time_gap"] = bool(np.isfinite(tg) and abs(tg - params.T) <= limits.time_gap_rel_tol * params.T)
+    checks["time_gap_no_collision"] = not tg_tr.collided.any()
+    return GateResult(all(checks.values()), checks, figures, asdict(limits))
+
+
+def measured_time_gap(accel_fn: AccelFn, leaders: list, params: RewardParams) -> tuple[float, int, int]:
+    """Mean following-regime time gap pooled over measured leaders.
+
+    ``leaders``: objects with ``time``, ``leader_speed``, ``follower_speed0`` and
+    ``gap0`` (see ``sumo_rlcf.data``). Returns ``(mean time gap s, steps, collisions)``.
+    """
+    num, count, crashes = 0.0, 0, 0
+    for lead in leaders:
+        tr = follow(accel_fn, lead.leader_pos[None], lead.leader_speed[None], lead.follower_speed0, lead.gap0, 0.0, params.dt)
+        sel = (tr.speed > 5.0) & (lead.leader_speed[None] < 0.9 * params.v_des)
+        num += float(((tr.gap[sel] - params.g_min) / tr.speed[sel]).sum())
+        count += int(sel.sum())
+        crashes += int(tr.collided.sum())
+    return (num / count if count else float("nan")), count, crashes
+
+
+@dataclass
+class FreeGateLimits:
+    settle_s: float = 25.0
+    v_des_tol_mps: float = 0.3
+    n_episodes: int = 200
+
+
+def evaluate_free_gate(
+    accel_fn, params: RewardParams, limits: FreeGateLimits = FreeGateLimits(), seed: int = 12345
+) -> GateResult:
+    """Free driving from speeds in [0, 1.2 v_des]: within ``v_des_tol`` of v_des after ``settle_s``.
+
+    ``accel_fn(speed, accel) -> accel``. The score is the mean accumulated free reward
+    of episodes started as in training.
+    """
+    from sumo_rlcf.dynamics import ballistic_step
+    from sumo_rlcf.reward import free_reward
+
+    rng = np.random.default_rng(seed)
+    n = limits.n_episodes
+    v = np.concatenate([np.linspace(0.0, 1.2 * params.v_des, 13), rng.uniform(0.0, params.v_des, n)])
+    a = np.zeros_like(v)
+    x = np.zeros_like(v)
+    steps = EnvConfig().episode_steps
+    ret = np.zeros_like(v)
+    err = np.zeros_like(v)
+    peak_jerk = np.zeros_like(v)
+    for k in range(steps):
+        cmd = accel_fn(v, a)
+        prev = a
+        x, v, a = ballistic_step(x, v, cmd, params.dt)
+        ret += free_reward(v, a, prev, params)
+        peak_jerk = np.maximum(peak_jerk, np.abs(a - prev) / params.dt)
+        if (k + 1) * params.dt >= limits.settle_s:
+            err = np.maximum(err, np.abs(v - params.v_des))
+    figures = {
+        "score": float(ret[13:].mean()),
+        "settled_speed_err": float(err.max()),
+        "peak_jerk": float(peak_jerk.max()),
+    }
+    checks = {"settles_at_v_des": figures["settled_speed_err"] <= limits.v_des_tol_mps}
+    return GateResult(all(checks.values()), checks, figures, asdict(limits))

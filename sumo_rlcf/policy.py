@@ -1,0 +1,246 @@
+"""Trained actors as pure numpy: loading, batched inference and arbitration.
+
+A *policy* file holds one actor (free driving or car following); a *model*
+file holds a free + follow pair. Both are safetensors files whose metadata
+(key ``sumo_rlcf``, JSON) records the reward parameters, architecture,
+algorithm, seed, steps and package version, so a file alone reproduces its
+actions. No torch needed.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from sumo_rlcf.observation import FOLLOW_OBS_DIM, FREE_OBS_DIM, action_to_accel, follow_observation, free_observation
+from sumo_rlcf.reward import RewardParams
+
+META_KEY = "sumo_rlcf"
+POLICY_FORMAT = "sumo_rlcf.policy/1"
+MODEL_FORMAT = "sumo_rlcf.model/1"
+KINDS = ("free", "follow")
+OBS_DIM = {"free": FREE_OBS_DIM, "follow": FOLLOW_OBS_DIM}
+
+
+@dataclass
+class Policy:
+    """One actor: ReLU hidden layers, tanh output, mapped to an acceleration."""
+
+    kind: str
+    weights: list[tuple[np.ndarray, np.ndarray]]
+    """``(W, b)`` per layer, ``W`` of shape ``(out, in)`` as in torch."""
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"policy kind {self.kind!r} is not one of {KINDS}")
+        dim = OBS_DIM[self.kind]
+        for i, (w, b) in enumerate(self.weights):
+            if w.ndim != 2 or b.shape != (w.shape[0],) or w.shape[1] != dim:
+                raise ValueError(
+                    f"{self.kind} policy layer {i}: weight {w.shape} / bias {b.shape} do not chain from input size {dim}"
+                )
+            dim = w.shape[0]
+        if dim != 1:
+            raise ValueError(f"{self.kind} policy must end in 1 output, got {dim}")
+        self.params = RewardParams.from_dict(self.meta.get("reward_params", {}))
+
+    @property
+    def hidden(self) -> list[int]:
+        return [w.shape[0] for w, _ in self.weights[:-1]]
+
+    def action(self, obs: np.ndarray) -> np.ndarray:
+        """Actor output in ``[-1, 1]`` for observations ``(n, obs_dim)``."""
+        h = np.asarray(obs, dtype=np.float64)
+        for w, b in self.weights[:-1]:
+            h = np.maximum(h @ w.T + b, 0.0)
+        w, b = self.weights[-1]
+        return np.tanh(h @ w.T + b)[:, 0]
+
+    def accel(self, obs: np.ndarray) -> np.ndarray:
+        """Acceleration in m/s^2 for observations ``(n, obs_dim)``."""
+        return action_to_accel(self.action(obs), self.params)
+
+    # -- files -------------------------------------------------------------------------------------------------
+    def tensors(self, prefix: str = "") -> dict[str, np.ndarray]:
+        out = {}
+        for i, (w, b) in enumerate(self.weights):
+            out[f"{prefix}layers.{i}.weight"] = np.ascontiguousarray(w, dtype=np.float32)
+            out[f"{prefix}layers.{i}.bias"] = np.ascontiguousarray(b, dtype=np.float32)
+        return out
+
+    def save(self, path: str | Path) -> None:
+        from safetensors.numpy import save_file
+
+        meta = dict(self.meta, format=POLICY_FORMAT, kind=self.kind, hidden=self.hidden)
+        _atomic_save(save_file, self.tensors(), Path(path), {META_KEY: json.dumps(meta, sort_keys=True)})
+
+    @classmethod
+    def from_tensors(cls, kind: str, tensors: dict[str, np.ndarray], meta: dict, prefix: str = "") -> "Policy":
+        weights = []
+        i = 0
+        while f"{prefix}layers.{i}.weight" in tensors:
+            w = tensors[f"{prefix}layers.{i}.weight"].astype(np.float64)
+            bkey = f"{prefix}layers.{i}.bias"
+            if bkey not in tensors:
+                raise ValueError(f"tensor {bkey!r} missing")
+            weights.append((w, tensors[bkey].astype(np.float64)))
+            i += 1
+        if not weights:
+            raise ValueError(f"no tensors '{prefix}layers.0.weight' found for the {kind} policy")
+        for w, b in weights:
+            if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
+                raise ValueError(f"{kind} policy weights contain NaN or inf")
+        return cls(kind, weights, meta)
+
+
+def _atomic_save(save_file, tensors: dict, path: Path, metadata: dict) -> None:
+    """Write next to ``path`` and rename, so a failure never leaves a half-written file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    save_file(tensors, str(tmp), metadata=metadata)
+    tmp.replace(path)
+
+
+def _read(path: Path) -> tuple[dict[str, np.ndarray], dict]:
+    from safetensors import safe_open
+
+    if not path.is_file():
+        raise ValueError(f"policy file {path} does not exist")
+    try:
+        with safe_open(str(path), framework="numpy") as f:
+            meta_raw = (f.metadata() or {}).get(META_KEY)
+            tensors = {k: f.get_tensor(k) for k in f.keys()}
+    except Exception as exc:  # safetensors raises its own error types for corrupt headers
+        raise ValueError(f"{path} is not a readable safetensors file: {exc}") from None
+    if meta_raw is None:
+        raise ValueError(f"{path} has no '{META_KEY}' metadata: not a sumo_rlcf policy or model")
+    try:
+        meta = json.loads(meta_raw)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: metadata is not valid JSON ({exc})") from None
+    return tensors, meta
+
+
+def load_policy(path: str | Path) -> Policy:
+    """Load one actor written by the trainer."""
+    tensors, meta = _read(Path(path))
+    if meta.get("format") != POLICY_FORMAT:
+        raise ValueError(f"{path}: format {meta.get('format')!r} is not {POLICY_FORMAT!r}")
+    return Policy.from_tensors(meta.get("kind", "?"), tensors, meta)
+
+
+class Model:
+    """The arbitrated car-following model: ``a = min(a_free, a_follow)``."""
+
+    def __init__(self, free: Policy, follow: Policy, name: str = "", meta: dict | None = None) -> None:
+        if free.kind != "free" or follow.kind != "follow":
+            raise ValueError(f"Model needs a free and a follow policy, got {free.kind!r} and {follow.kind!r}")
+        for key in ("v_des", "a_min", "a_max", "dt"):
+            if getattr(free.params, key) != getattr(follow.params, key):
+                raise ValueError(
+                    f"free and follow policies disagree on {key}: "
+                    f"{getattr(free.params, key)} vs {getattr(follow.params, key)}"
+                )
+        self.free = free
+        self.follow = follow
+        self.name = name
+        self.meta = meta or {}
+
+    @property
+    def params(self) -> RewardParams:
+        """The driver parameters the car-following policy was trained with."""
+        return self.follow.params
+
+    def acceleration(
+        self, speed: np.ndarray, accel: np.ndarray, leader_speed: np.ndarray, gap: np.ndarray
+    ) -> np.ndarray:
+        """Arbitrated acceleration, m/s^2, shape ``(n,)``.
+
+        ``speed`` m/s, ``accel`` the previous applied acceleration m/s^2,
+        ``leader_speed`` m/s, ``gap`` bumper-to-bumper m (``np.inf``: no
+        leader; its leader speed is then ignored and may be NaN).
+        """
+        v, a, vl, g = _check_inputs(speed, accel, leader_speed, gap)
+        a_free = self.free.accel(free_observation(v, a, self.free.params))
+        a_follow = self.follow.accel(follow_observation(v, a, vl, g, self.follow.params))
+        return np.minimum(a_free, a_follow)
+
+    def save(self, path: str | Path) -> None:
+        from safetensors.numpy import save_file
+
+        tensors = {**self.free.tensors("free."), **self.follow.tensors("follow.")}
+        meta = dict(
+            self.meta,
+            format=MODEL_FORMAT,
+            name=self.name,
+            free=dict(self.free.meta, kind="free", hidden=self.free.hidden),
+            follow=dict(self.follow.meta, kind="follow", hidden=self.follow.hidden),
+        )
+        _atomic_save(save_file, tensors, Path(path), {META_KEY: json.dumps(meta, sort_keys=True)})
+
+    def __repr__(self) -> str:
+        return f"Model({self.name!r}, free={self.free.hidden}, follow={self.follow.hidden}, params={self.params})"
+
+
+def _check_inputs(speed, accel, leader_speed, gap) -> tuple[np.ndarray, ...]:
+    arrays = []
+    for name, x in (("speed", speed), ("accel", accel), ("leader_speed", leader_speed), ("gap", gap)):
+        arr = np.asarray(x, dtype=float)
+        if arr.ndim != 1:
+            raise ValueError(f"{name} must be a 1-d array of shape (n,), got shape {arr.shape}")
+        arrays.append(arr)
+    v, a, vl, g = arrays
+    if not (v.shape == a.shape == vl.shape == g.shape):
+        raise ValueError(
+            f"speed, accel, leader_speed and gap must have the same shape, got {v.shape}, {a.shape}, {vl.shape}, {g.shape}"
+        )
+    has_leader = np.isfinite(g)
+    for name, arr, ok in (
+        ("speed", v, np.isfinite(v)),
+        ("accel", a, np.isfinite(a)),
+        ("leader_speed", vl, np.isfinite(vl) | ~has_leader),
+        ("gap", g, ~np.isnan(g)),
+    ):
+        if not ok.all():
+            idx = np.flatnonzero(~ok)[:5].tolist()
+            raise ValueError(f"{name} contains NaN or inf at index {idx}")
+    if (v < 0).any():
+        raise ValueError(f"speed must be non-negative, got {v[v < 0][:5].tolist()}")
+    if (g == -np.inf).any():
+        raise ValueError("gap must not be -inf; use np.inf for 'no leader'")
+    return v, a, vl, g
+
+
+def shipped_models() -> list[str]:
+    """Names of the models shipped inside the package."""
+    root = resources.files("sumo_rlcf") / "models"
+    return sorted(p.name[: -len(".safetensors")] for p in root.iterdir() if p.name.endswith(".safetensors"))
+
+
+def load_model(name_or_path: str | Path = "default") -> Model:
+    """Load a shipped model by name (``default``, ``T1.0``, ``T2.0``) or a model file by path."""
+    text = str(name_or_path)
+    path = Path(text)
+    if not (text.endswith(".safetensors") or path.is_file()):
+        names = shipped_models()
+        if text not in names:
+            raise ValueError(f"unknown policy {text!r}: shipped models are {names}, or give a path to a .safetensors file")
+        path = Path(str(resources.files("sumo_rlcf") / "models" / f"{text}.safetensors"))
+    tensors, meta = _read(path)
+    fmt = meta.get("format")
+    if fmt == POLICY_FORMAT:
+        raise ValueError(f"{path} holds a single {meta.get('kind')} policy; pack a free and a follow policy into a model with 'python -m sumo_rlcf.pack'")
+    if fmt != MODEL_FORMAT:
+        raise ValueError(f"{path}: format {fmt!r} is not {MODEL_FORMAT!r}")
+    for kind in KINDS:
+        if kind not in meta:
+            raise ValueError(f"{path}: metadata has no '{kind}' policy")
+    free = Policy.from_tensors("free", tensors, meta["free"], prefix="free.")
+    follow = Policy.from_tensors("follow", tensors, meta["follow"], prefix="follow.")
+    extra = {k: v for k, v in meta.items() if k not in ("free", "follow", "format", "name")}
+    return Model(free, follow, name=meta.get("name", path.stem), meta=extra)

@@ -1,0 +1,44 @@
+"""``python -m sumo_rlcf.train {free,follow} --config training/NAME.toml --out DIR``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from sumo_rlcf.config import load_config
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.train", description=__doc__)
+    ap.add_argument("kind", choices=["free", "follow"], help="which policy to train")
+    ap.add_argument("--config", required=True, type=Path, help="training TOML (see training/)")
+    ap.add_argument("--out", required=True, type=Path, help="output directory")
+    ap.add_argument("--seed", type=int, help="override the config's seed")
+    ap.add_argument("--steps", type=int, help="override total_steps (environment steps)")
+    ap.add_argument("--free-policy", help="free policy/model used in the follow gate (overrides the config)")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = ap.parse_args(argv)
+    try:
+        cfg = load_config(args.config, seed=args.seed, total_steps=args.steps, free_policy=args.free_policy)
+        if cfg.kind != args.kind:
+            raise ValueError(f"{args.config} configures a {cfg.kind!r} policy, but {args.kind!r} was asked for")
+        from sumo_rlcf.training import run_training
+
+        res = run_training(cfg, args.out, progress=not args.no_progress)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    g = res.best_gate
+    print(f"{res.steps} env steps in {res.wall_s:.1f} s ({res.env_steps_per_s:.0f} steps/s)")
+    if res.first_pass_step is not None:
+        print(f"gate first passed after {res.first_pass_step} steps, {res.first_pass_wall_s:.1f} s")
+    if g is not None:
+        print(f"best checkpoint: passed={g['passed']} checks={g['checks']}")
+        print("figures: " + ", ".join(f"{k}={v:.3g}" for k, v in g["figures"].items()))
+    print(f"wrote {args.out}/policy.safetensors, train_log.json, learning_curve.png")
+    return 0 if (g is not None and g["passed"]) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

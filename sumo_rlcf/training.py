@@ -1,0 +1,74 @@
+"""Library side of the ``train`` and ``pack`` commands: gates wired to policies, runs written to disk."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from sumo_rlcf.config import TrainConfig
+from sumo_rlcf.gate import GateLimits, GateResult, evaluate_free_gate, evaluate_gate
+from sumo_rlcf.observation import follow_observation, free_observation
+from sumo_rlcf.policy import Model, Policy, load_model, load_policy
+
+
+def load_free_policy(path: str | Path) -> Policy:
+    """A free-driving policy from a policy file or from the free half of a model (file or shipped name)."""
+    p = Path(path)
+    if p.is_file():
+        try:
+            pol = load_policy(p)
+        except ValueError:
+            return load_model(p).free
+        if pol.kind != "free":
+            raise ValueError(f"{p} holds a {pol.kind} policy, not a free-driving one")
+        return pol
+    return load_model(str(path)).free
+
+
+def arbitrated(free: Policy | None, follow: Policy):
+    """``accel_fn(speed, accel, leader_speed, gap)`` of min(free, follow), or follow alone."""
+
+    def fn(v, a, vl, g):
+        acc = follow.accel(follow_observation(v, a, vl, g, follow.params))
+        if free is not None:
+            acc = np.minimum(acc, free.accel(free_observation(v, a, free.params)))
+        return acc
+
+    return fn
+
+
+def make_gate(cfg: TrainConfig, free: Policy | None = None):
+    """The gate evaluated during training: free policies settle at v_des; follow policies pass ``evaluate_gate``."""
+    if cfg.kind == "free":
+        return lambda pol: evaluate_free_gate(lambda v, a: pol.accel(free_observation(v, a, pol.params)), cfg.reward)
+    limits = GateLimits(n_episodes=cfg.eval_episodes)
+    return lambda pol: evaluate_gate(arbitrated(free, pol), cfg.reward, limits, check_free=free is not None)
+
+
+def run_training(cfg: TrainConfig, out: Path, progress: bool = True):
+    """Train, keep the best checkpoint, write ``policy.safetensors``, ``train_log.json``, ``learning_curve.png``."""
+    from sumo_rlcf.agents.td3 import save_run, train
+
+    free = load_free_policy(cfg.free_policy) if (cfg.kind == "follow" and cfg.free_policy) else None
+    result = train(cfg, make_gate(cfg, free), progress=progress)
+    save_run(result, Path(out))
+    return result
+
+
+def model_gate(model: Model, limits: GateLimits = GateLimits()) -> GateResult:
+    """The synthetic gate on a full arbitrated model."""
+    return evaluate_gate(model.acceleration, model.params, limits, check_free=True)
+
+
+def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | Path) -> tuple[Model, GateResult]:
+    """Combine a free and a follow policy into a model file, with the gate's verdict in its metadata."""
+    free = load_free_policy(free_path)
+    follow = load_policy(follow_path)
+    if follow.kind != "follow":
+        raise ValueError(f"{follow_path} holds a {follow.kind} policy, not a car-following one")
+    model = Model(free, follow, name=name)
+    g = model_gate(model)
+    model.meta["gate"] = g.to_dict()
+    model.save(out)
+    return model, g
