@@ -30,6 +30,8 @@ class AlgoConfig:
     """Clip of that noise, actor units."""
     policy_delay: int = 2
     """Critic updates per actor/target update (1 = DDPG)."""
+    n_step: int = 1
+    """Steps summed into each critic target before bootstrapping (1 = the paper's one-step target)."""
     gamma: float = 0.95
     """Reward discount per 0.1 s step (paper Table 2)."""
     tau: float = 0.005
@@ -46,6 +48,8 @@ class AlgoConfig:
     """Actor hidden layer sizes (paper: [16] free, [32, 32] follow)."""
     critic_hidden: list[int] = field(default_factory=lambda: [64, 64])
     """Critic hidden layer sizes (paper: as the actor)."""
+    next_speed_feature: bool = False
+    """Give the critics the speed after the step as an extra input (see agents.td3.Critics)."""
     exploration: str = "ou"
     """'ou' (paper) or 'gaussian' action noise, in actor units."""
     ou_theta: float = 0.15

@@ -57,7 +57,9 @@ class EnvConfig:
     episode_steps: int = 500
     """Steps per episode (0.1 s each)."""
     init_gap_m: float = 120.0
-    """Initial bumper-to-bumper gap of car-following episodes, m."""
+    """Initial bumper-to-bumper gap of car-following episodes, m (the paper's 120 m)."""
+    init_gap_max_m: float = 0.0
+    """If above ``init_gap_m``: initial gaps are drawn ``U[init_gap_m, init_gap_max_m]`` instead."""
     collision_penalty: float = -50.0
     """Reward of the step on which a collision (gap <= 0) ends the episode.
 
@@ -100,13 +102,17 @@ class FollowEnv:
     def seed(self, seed: int | None) -> None:
         self.rng = np.random.default_rng(seed)
 
+    def _k(self) -> np.ndarray:
+        # an environment stepped past its end (not yet reset) keeps seeing the last leader state
+        return np.minimum(self.t, self.config.episode_steps)
+
     @property
     def gap(self) -> np.ndarray:
-        return self.leader_x[np.arange(self.n), self.t] - self.x
+        return self.leader_x[np.arange(self.n), self._k()] - self.x
 
     @property
     def leader_speed(self) -> np.ndarray:
-        return self.leader_v[np.arange(self.n), self.t]
+        return self.leader_v[np.arange(self.n), self._k()]
 
     def observe(self) -> np.ndarray:
         return follow_observation(self.v, self.a, self.leader_speed, self.gap, self.params)
@@ -121,7 +127,13 @@ class FollowEnv:
             vl0 = self.rng.uniform(0.0, p.v_des, k)
             prof = ou_speed_profile(self.rng, vl0, self.config.episode_steps, self.ou, p.dt)
             self.leader_v[idx] = prof
-            self.leader_x[idx] = leader_positions(prof, np.full(k, self.config.init_gap_m), p.dt)
+            c = self.config
+            gap0 = (
+                self.rng.uniform(c.init_gap_m, c.init_gap_max_m, k)
+                if c.init_gap_max_m > c.init_gap_m
+                else np.full(k, c.init_gap_m)
+            )
+            self.leader_x[idx] = leader_positions(prof, gap0, p.dt)
             self.x[idx] = 0.0
             self.a[idx] = 0.0
             self.t[idx] = 0

@@ -72,6 +72,15 @@ class GateResult:
         return asdict(self)
 
 
+def smooth_leaders(dt_s: float = DT_S, seed: int = 0, n: int = 40, duration_s: float = 120.0) -> np.ndarray:
+    """Smooth leaders like measured ones: two sinusoids about 9 m/s, speeds in [4.5, 13.5] m/s, |a| <= 2.1 m/s^2."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, duration_s + 0.5 * dt_s, dt_s)
+    p1, p2 = rng.uniform(20.0, 60.0, (n, 1)), rng.uniform(8.0, 15.0, (n, 1))
+    f1, f2 = rng.uniform(0, 2 * np.pi, (n, 1)), rng.uniform(0, 2 * np.pi, (n, 1))
+    return 9.0 + 3.0 * np.sin(2 * np.pi * t / p1 + f1) + 1.5 * np.sin(2 * np.pi * t / p2 + f2)
+
+
 def ou_episodes(
     n: int, params: RewardParams, seed: int, ou: OUParams = OUParams(), config: EnvConfig = EnvConfig()
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -141,30 +150,31 @@ def evaluate_gate(
     if check_free:
         checks["v_des_when_leader_fast"] = figures["fast_leader_speed_err"] <= limits.v_des_tol_mps
 
-    # time gap behind OU leaders from the equilibrium gap (the measured-leader check is in the validation)
-    rng = np.random.default_rng(seed + 1)
-    n_tg = 200
-    vl0 = rng.uniform(0.0, params.v_des * 0.9, n_tg)
-    ou_prof = ou_speed_profile(rng, vl0, 1000, OUParams(), params.dt)
-    eq_gap = params.g_min + params.T * vl0
-    tg_tr = follow_speed_profile(accel_fn, ou_prof, vl0, eq_gap, 0.0, params.dt)
-    tg, _ = following_time_gap(tg_tr, ou_prof, params)
-    figures["ou_time_gap_s"] = tg
+    # time gap behind smooth synthetic leaders (the measured-leader check is in the tests and the validation)
+    lv_s = smooth_leaders(params.dt, seed + 1)
+    tg_tr = follow_speed_profile(accel_fn, lv_s, lv_s[:, 0], params.g_min + params.T * lv_s[:, 0], 0.0, params.dt)
+    tg, _ = following_time_gap(tg_tr, lv_s, params)
+    figures["smooth_time_gap_s"] = tg
     checks["time_gap"] = bool(np.isfinite(tg) and abs(tg - params.T) <= limits.time_gap_rel_tol * params.T)
     checks["time_gap_no_collision"] = not tg_tr.collided.any()
     return GateResult(all(checks.values()), checks, figures, asdict(limits))
 
 
-def measured_time_gap(accel_fn: AccelFn, leaders: list, params: RewardParams) -> tuple[float, int, int]:
-    """Mean following-regime time gap pooled over measured leaders.
+def measured_time_gap(accel_fn: AccelFn, platoons: list, params: RewardParams) -> tuple[float, int, int]:
+    """Mean following-regime time gap ``(g - g_min) / v`` pooled over measured leaders.
 
-    ``leaders``: objects with ``time``, ``leader_speed``, ``follower_speed0`` and
-    ``gap0`` (see ``sumo_rlcf.data``). Returns ``(mean time gap s, steps, collisions)``.
+    Each follower starts at its own equilibrium behind the measured leader
+    (speed ``v_l(0)``, gap ``g_min + T v_l(0)``), as the differently
+    parameterised agents of the paper's Fig. differentT follow one leader.
+    ``platoons``: ``sumo_rlcf.data.Platoon`` objects. Returns ``(mean time gap s,
+    steps pooled, collisions)``.
     """
     num, count, crashes = 0.0, 0, 0
-    for lead in leaders:
-        tr = follow(accel_fn, lead.leader_pos[None], lead.leader_speed[None], lead.follower_speed0, lead.gap0, 0.0, params.dt)
-        sel = (tr.speed > 5.0) & (lead.leader_speed[None] < 0.9 * params.v_des)
+    for pl in platoons:
+        lv = pl.leader_speed[None]
+        v0 = lv[:, 0]
+        tr = follow(accel_fn, pl.leader_pos[None], lv, v0, params.g_min + params.T * v0, 0.0, params.dt)
+        sel = (tr.speed > 5.0) & (lv < 0.9 * params.v_des)
         num += float(((tr.gap[sel] - params.g_min) / tr.speed[sel]).sum())
         count += int(sel.sum())
         crashes += int(tr.collided.sum())

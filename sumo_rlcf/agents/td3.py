@@ -4,12 +4,16 @@ Readable top to bottom: networks, replay buffer, exploration noise, update,
 training loop with gate evaluation and best-checkpoint keeping.
 
 Action scaling: the actor's tanh output ``u`` maps to ``min(9 u, 2)`` m/s^2.
-The critic sees the mapped acceleration divided by 9. The kink at
-``u = 2/9`` has zero slope above it, which would stall the actor's gradient
-wherever it asks for more than a_max; the training forward pass therefore
-uses a straight-through gradient (value of the min, slope of ``9 u``) plus a
-small penalty on ``u`` above the kink, so the shipped mapping is exactly the
-paper's while learning never stalls.
+The critic sees the *realized* acceleration divided by 9: the command, cut at
+a_max above and, for a vehicle that stops within the step, at ``-v / dt``
+below (it cannot brake below standstill). Both cuts are flat regions where
+every command has the same effect, so the true dQ/du there is zero and a
+plain actor gradient stalls: asking for more than a_max, or standing still
+with a negative command behind a leader that is far away (the follower
+would never start). The training forward pass therefore clamps ``u`` to the
+realized range with a straight-through gradient (value of the clamp, slope 1)
+plus a penalty on the part of ``u`` outside it, so the shipped mapping is
+exactly the paper's while learning never stalls.
 """
 
 from __future__ import annotations
@@ -51,9 +55,14 @@ class Actor(nn.Module):
         """Raw tanh output ``u`` in [-1, 1], shape (n, 1)."""
         return torch.tanh(self.net(obs))
 
-    def scaled(self, u: torch.Tensor) -> torch.Tensor:
-        """Mapped acceleration / |a_min| with a straight-through gradient at the kink."""
-        return u - (u - self.kink).clamp(min=0.0).detach()
+    def floor(self, obs: torch.Tensor, v_des: float, dt: float, a_min: float) -> torch.Tensor:
+        """Lowest realized scaled action: ``-v / (dt |a_min|)`` (the vehicle stops within the step)."""
+        return -obs[:, :1] * v_des / (dt * -a_min)
+
+    def realized(self, u: torch.Tensor, floor: torch.Tensor) -> torch.Tensor:
+        """Realized acceleration / |a_min| with straight-through gradients at both cuts."""
+        cut = torch.maximum(torch.minimum(u, self.kink), floor)
+        return u + (cut - u).detach()
 
     def to_policy(self, kind: str, meta: dict) -> Policy:
         linears = [m for m in self.net if isinstance(m, nn.Linear)]
@@ -62,12 +71,28 @@ class Actor(nn.Module):
 
 
 class Critics(nn.Module):
-    def __init__(self, obs_dim: int, hidden: list[int], n: int) -> None:
+    """``n`` Q networks on (observation, scaled action[, next-speed feature]).
+
+    With ``next_speed_feature`` the critics also see ``v/v_des + a dt / v_des``
+    (observation 0 plus the action's speed change): both rewards depend on the
+    speed *after* the step, and r_speed drops to 0 right above v_des, so this
+    one input lets a critic place that cliff sharply instead of blurring it.
+    """
+
+    def __init__(self, obs_dim: int, hidden: list[int], n: int, speed_gain: float = 0.0) -> None:
         super().__init__()
-        self.qs = nn.ModuleList(mlp([obs_dim + 1, *hidden, 1]) for _ in range(n))
+        self.extra = 1 if speed_gain else 0
+        self.register_buffer("speed_gain", torch.tensor(float(speed_gain)))
+        self.qs = nn.ModuleList(mlp([obs_dim + 1 + self.extra, *hidden, 1]) for _ in range(n))
+
+    def inputs(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        parts = [obs, act]
+        if self.extra:
+            parts.append(obs[:, :1] + self.speed_gain * act)
+        return torch.cat(parts, dim=1)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> list[torch.Tensor]:
-        x = torch.cat([obs, act], dim=1)
+        x = self.inputs(obs, act)
         return [q(x) for q in self.qs]
 
 
@@ -78,7 +103,9 @@ def polyak_update(params, target_params, tau: float) -> None:
 
 
 class ReplayBuffer:
-    """Circular buffer of (obs, scaled action, reward, next obs, terminal) rows in one float32 tensor."""
+    """Circular buffer of (obs, scaled action, return, next obs, bootstrap discount) rows in one float32 tensor.
+
+    The discount column is ``gamma^k`` for a k-step return that bootstraps, 0 after a terminal state."""
 
     def __init__(self, size: int, obs_dim: int, generator: torch.Generator) -> None:
         self.size, self.ptr, self.full, self.d = size, 0, False, obs_dim
@@ -88,10 +115,12 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return self.size if self.full else self.ptr
 
-    def add(self, obs, act, rew, nobs, term) -> None:
+    def add(self, obs, act, rew, nobs, disc) -> None:
         n = obs.shape[0]
+        if n == 0:
+            return
         idx = torch.from_numpy((self.ptr + np.arange(n)) % self.size)
-        rows = np.concatenate([obs, act[:, None], rew[:, None], nobs, term[:, None].astype(float)], axis=1)
+        rows = np.concatenate([obs, act[:, None], rew[:, None], nobs, disc[:, None]], axis=1)
         self.data[idx] = torch.from_numpy(rows.astype(np.float32))
         self.full = self.full or self.ptr + n >= self.size
         self.ptr = (self.ptr + n) % self.size
@@ -100,6 +129,47 @@ class ReplayBuffer:
         rows = self.data[torch.randint(0, len(self), (batch,), generator=self.gen)]
         d = self.d
         return rows[:, :d], rows[:, d : d + 1], rows[:, d + 1 : d + 2], rows[:, d + 2 : 2 * d + 2], rows[:, 2 * d + 2 :]
+
+
+class NStepCollector:
+    """Turns per-step transitions of ``n_envs`` environments into n-step returns for the buffer.
+
+    ``R = sum_k gamma^k r_{t+k}`` over up to ``n`` steps, bootstrapped from the
+    state ``n`` steps later with ``gamma^n``; an episode end flushes what is
+    pending (no bootstrap after a termination, ``gamma^m`` after a truncation).
+    ``n = 1`` is the ordinary one-step target.
+    """
+
+    def __init__(self, n_envs: int, n: int, obs_dim: int, gamma: float, buf: ReplayBuffer) -> None:
+        self.n, self.gamma, self.buf = n, gamma, buf
+        self.obs = np.zeros((n_envs, n, obs_dim))
+        self.act = np.zeros((n_envs, n))
+        self.rew = np.zeros((n_envs, n))
+        self.len = np.zeros(n_envs, dtype=int)
+        self.powers = gamma ** np.arange(n)
+
+    def add(self, obs, act, rew, nobs, term, trunc) -> None:
+        k = self.len
+        rows = np.arange(len(k))
+        self.obs[rows, k], self.act[rows, k], self.rew[rows, k] = obs, act, rew
+        self.len = k + 1
+        done = term | trunc
+        full = (self.len == self.n) & ~done
+        if full.any():
+            ret = self.rew[full] @ self.powers
+            self.buf.add(self.obs[full, 0], self.act[full, 0], ret, nobs[full], np.full(full.sum(), self.gamma**self.n))
+            self.obs[full, :-1] = self.obs[full, 1:]
+            self.act[full, :-1] = self.act[full, 1:]
+            self.rew[full, :-1] = self.rew[full, 1:]
+            self.len[full] -= 1
+        for e in np.flatnonzero(done):
+            m = self.len[e]
+            for j in range(m):
+                steps = m - j
+                ret = self.rew[e, j:m] @ self.powers[:steps]
+                disc = 0.0 if term[e] else self.gamma**steps
+                self.buf.add(self.obs[e, j : j + 1], self.act[e, j : j + 1], np.array([ret]), nobs[e : e + 1], np.array([disc]))
+            self.len[e] = 0
 
 
 class OUNoise:
@@ -149,7 +219,9 @@ class TD3:
         env_cls = ENVS[cfg.kind]
         self.obs_dim = env_cls.obs_dim
         self.actor = Actor(self.obs_dim, a.actor_hidden, cfg.reward.a_min, cfg.reward.a_max)
-        self.critic = Critics(self.obs_dim, a.critic_hidden, a.n_critics)
+        # scaled action u is accel / |a_min|, so the speed change over dt in units of v_des is u |a_min| dt / v_des
+        gain = -cfg.reward.a_min * cfg.reward.dt / cfg.reward.v_des if a.next_speed_feature else 0.0
+        self.critic = Critics(self.obs_dim, a.critic_hidden, a.n_critics, gain)
         self.actor_t = copy.deepcopy(self.actor)
         self.critic_t = copy.deepcopy(self.critic)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=a.actor_lr, foreach=True)
@@ -158,17 +230,20 @@ class TD3:
             net.requires_grad_(False)
         self.gen = torch.Generator().manual_seed(cfg.seed)
         self.n_updates = 0
+        self.floor_args = (cfg.reward.v_des, cfg.reward.dt, cfg.reward.a_min)
 
     def update(self, buf: ReplayBuffer) -> None:
         a = self.cfg.algo
         obs, act, rew, nobs, term = buf.sample(a.batch_size)
         with torch.no_grad():
-            nact = torch.minimum(self.actor_t(nobs), self.actor_t.kink)
+            nfloor = self.actor_t.floor(nobs, *self.floor_args)
+            nact = self.actor_t(nobs)
             if a.target_noise > 0:
                 eps = torch.randn(nact.shape, generator=self.gen) * a.target_noise
-                nact = (nact + eps.clamp(-a.target_noise_clip, a.target_noise_clip)).clamp(-1.0, self.actor_t.kink)
+                nact = nact + eps.clamp(-a.target_noise_clip, a.target_noise_clip)
+            nact = torch.maximum(torch.minimum(nact, self.actor_t.kink), nfloor)
             q_next = torch.min(torch.cat(self.critic_t(nobs, nact), dim=1), dim=1, keepdim=True).values
-            y = rew + a.gamma * (1.0 - term) * q_next
+            y = rew + term * q_next  # 'term' holds the bootstrap discount gamma^k (0 after a collision)
         qs = self.critic(obs, act)
         loss = sum(((q - y) ** 2).mean() for q in qs)
         self.critic_opt.zero_grad(set_to_none=True)
@@ -177,8 +252,9 @@ class TD3:
         self.n_updates += 1
         if self.n_updates % a.policy_delay == 0:
             u = self.actor(obs)
-            q = self.critic.qs[0](torch.cat([obs, self.actor.scaled(u)], dim=1))
-            sat = (u - self.actor.kink).clamp(min=0.0)
+            floor = self.actor.floor(obs, *self.floor_args)
+            q = self.critic.qs[0](self.critic.inputs(obs, self.actor.realized(u, floor)))
+            sat = (u - self.actor.kink).clamp(min=0.0) + (floor - u).clamp(min=0.0)
             actor_loss = -q.mean() + a.saturation_penalty * (sat**2).mean()
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
@@ -223,6 +299,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainR
         else GaussianNoise(cfg.n_envs, a.gauss_sigma, noise_rng)
     )
     buf = ReplayBuffer(a.buffer_size, agent.obs_dim, agent.gen)
+    collector = NStepCollector(cfg.n_envs, a.n_step, agent.obs_dim, a.gamma, buf)
     kink = cfg.reward.a_max / -cfg.reward.a_min
     obs = env.reset()
     ep_ret = np.zeros(cfg.n_envs)
@@ -240,10 +317,11 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainR
         if step < cfg.learning_starts:
             u = env.rng.uniform(-1.0, 1.0, cfg.n_envs)
         else:
-            # noise on the *effective* action: above the kink it would be swallowed by the min
-            u = np.clip(np.minimum(agent.act(obs), kink) + noise(), -1.0, kink)
+            # noise on the *realized* action: outside [floor, kink] it would have no effect
+            floor = np.maximum(-env.v / (cfg.reward.dt * -cfg.reward.a_min), -1.0)
+            u = np.clip(np.clip(agent.act(obs), floor, kink) + noise(), -1.0, kink)
         nobs, rew, term, trunc = env.step(u)
-        buf.add(obs, np.minimum(u, kink), rew, nobs, term)
+        collector.add(obs, env.a / -cfg.reward.a_min, rew, nobs, term, trunc)
         ep_ret += rew
         done = term | trunc
         if done.any():

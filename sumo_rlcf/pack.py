@@ -1,0 +1,34 @@
+"""``python -m sumo_rlcf.pack --free FREE --follow FOLLOW --name NAME --out MODEL.safetensors``.
+
+Pairs a free-driving and a car-following policy into one model file, runs the
+quality gate on the arbitrated model and records its verdict in the metadata.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.pack", description=__doc__)
+    ap.add_argument("--free", required=True, help="free policy file (or a model file / shipped name to take its free half)")
+    ap.add_argument("--follow", required=True, type=Path, help="car-following policy file")
+    ap.add_argument("--name", required=True, help="model name recorded in the metadata")
+    ap.add_argument("--out", required=True, type=Path, help="model file to write")
+    args = ap.parse_args(argv)
+    from sumo_rlcf.training import pack
+
+    try:
+        _, gate = pack(args.free, args.follow, args.name, args.out)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(gate.summary())
+    print(f"wrote {args.out}")
+    return 0 if gate.passed else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,262 @@
+"""Writers of the SUMO scenario files in ``scenarios/`` (one folder per scenario).
+
+``python -m sumo_rlcf.scenarios`` rewrites the shipped scenarios 1, 2, 4 and 5
+(route files, configs, the section 5.1 leader profile); the files are plain
+SUMO XML, committed, and may be edited by hand afterwards.
+``python -m sumo_rlcf.scenarios real-leader [--data DIR] [--source FILE]``
+converts a measured leader-follower recording from ``../shared/data`` into
+scenario 3's canonical CSV and departure states (never committed: the
+repository ships no measured data).
+
+The controlled vTypes carry ``rlcf.policy`` and, for SUMO's own use
+(insertion checks, lane changes, ``--compare-idm``'s defaults), an IDM with
+the model's Table 3 parameters; their maxSpeed is a physical cap above
+v_des, since the model brings its own desired speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from sumo_rlcf.reward import RewardParams
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIOS = REPO / "scenarios"
+DATA = REPO.parent / "shared" / "data"
+DEFAULT_SOURCE = "ngsim_i80/197_202_210_213_222_234.csv"
+"""A congested I-80 chain: leader 2.8-10.5 m/s for 25 s, five measured followers."""
+LENGTH_M = 5.0
+"""Vehicle length in every scenario (and assumed for measured vehicles), m."""
+P = RewardParams()
+
+
+def _rl_vtype(vid: str = "rl", policy: str = "default", color: str = "0.2,0.4,0.9", max_speed: float = 30.0) -> str:
+    return (
+        f'    <vType id="{vid}" length="{LENGTH_M:g}" minGap="{P.g_min:g}" maxSpeed="{max_speed:g}" carFollowModel="IDM" '
+        f'accel="{P.a_max:g}" decel="{P.b_comf:g}" tau="{P.T:g}" delta="4" speedDev="0" color="{color}">\n'
+        f'        <param key="rlcf.policy" value="{policy}"/>\n'
+        "    </vType>\n"
+    )
+
+
+def _idm_vtype(vid: str = "human", color: str = "0.6,0.6,0.6") -> str:
+    return (
+        f'    <vType id="{vid}" length="{LENGTH_M:g}" minGap="{P.g_min:g}" maxSpeed="{P.v_des:g}" carFollowModel="IDM" '
+        f'accel="{P.a_max:g}" decel="{P.b_comf:g}" tau="{P.T:g}" delta="4" speedDev="0" color="{color}"/>\n'
+    )
+
+
+def _leader_vtype(profile: str, vid: str = "leader") -> str:
+    return (
+        f'    <vType id="{vid}" length="{LENGTH_M:g}" minGap="{P.g_min:g}" maxSpeed="40" color="0.85,0.2,0.2">\n'
+        f'        <param key="rlcf.speed_profile" value="{profile}"/>\n'
+        "    </vType>\n"
+    )
+
+
+def sumocfg(net: str, routes: list[str], end_s: float, additional: list[str] = (), teleport: bool = False) -> str:
+    adds = f'        <additional-files value="{",".join(additional)}"/>\n' if additional else ""
+    tele = "" if teleport else '        <time-to-teleport value="-1"/>\n'
+    return (
+        "<configuration>\n"
+        "    <input>\n"
+        f'        <net-file value="../../networks/{net}/{net}.net.xml"/>\n'
+        f'        <route-files value="{",".join(routes)}"/>\n'
+        f"{adds}"
+        "    </input>\n"
+        "    <time>\n"
+        '        <begin value="0"/>\n'
+        f'        <end value="{end_s:g}"/>\n'
+        '        <step-length value="0.1"/>\n'
+        "    </time>\n"
+        "    <processing>\n"
+        '        <step-method.ballistic value="true"/>\n'
+        f"{tele}"
+        "    </processing>\n"
+        "</configuration>\n"
+    )
+
+
+def platoon_routes(leader_profile: str, leader_speed: float, follower_speeds: list[float], gaps: list[float],
+                   lead_pos_m: float, policy: str = "default") -> str:  # fmt: skip
+    """A leader at ``lead_pos_m`` followed by RL vehicles at bumper gaps ``gaps`` (m)."""
+    out = ["<routes>\n", _leader_vtype(leader_profile), _rl_vtype(policy=policy), '    <route id="road" edges="road"/>\n']
+    out.append(f'    <vehicle id="leader" type="leader" route="road" depart="0" departPos="{lead_pos_m:.3f}" departSpeed="{leader_speed:.4f}"/>\n')  # fmt: skip
+    pos = lead_pos_m
+    for k, (v, g) in enumerate(zip(follower_speeds, gaps), start=1):
+        pos -= LENGTH_M + g
+        if pos < 0:
+            raise ValueError(f"platoon does not fit: follower {k} would start at {pos:.1f} m")
+        out.append(f'    <vehicle id="rl_{k}" type="rl" route="road" depart="0" departPos="{pos:.3f}" departSpeed="{v:.4f}"/>\n')  # fmt: skip
+    out.append("</routes>\n")
+    return "".join(out)
+
+
+def equilibrium_gap(v: float, params: RewardParams = P) -> float:
+    """The model's desired gap ``g_min + v T``, m."""
+    return params.g_min + v * params.T
+
+
+def external_leader() -> dict[str, str]:
+    """Scenario 1 (section 5.1): the gate's external leader profile, one RL follower 200 m behind, both at rest."""
+    from sumo_rlcf.gate import external_leader_profile
+
+    v = external_leader_profile()
+    rows = "".join(f"{k * P.dt:.1f},{x:.6f}\n" for k, x in enumerate(v))
+    end = round((v.size - 1) * P.dt, 1)
+    return {
+        "leader.csv": "time,speed\n" + rows,
+        "routes.rou.xml": platoon_routes("leader.csv", 0.0, [0.0], [200.0], 305.0),
+        "external_leader.sumocfg": sumocfg("straight", ["routes.rou.xml"], end),
+    }
+
+
+def string_stability(n_followers: int = 5, v0: float = 7.5, seed: int = 3, end_s: float = 300.0) -> dict[str, str]:
+    """Scenario 2 (section 5.2): an OU leader (fixed seed) and five RL followers at the desired gap."""
+    g = equilibrium_gap(v0)
+    return {
+        "routes.rou.xml": platoon_routes(f"ou:seed={seed}", v0, [v0] * n_followers, [g] * n_followers, 400.0),
+        "string_stability.sumocfg": sumocfg("straight", ["routes.rou.xml"], end_s),
+    }
+
+
+def ring(n: int = 22, circumference_m: float = 230.0, n_arcs: int = 4, shift_m: float = 2.0, end_s: float = 600.0,
+         policy: str = "default", net: str = "ring", repeat: int = 1000) -> dict[str, str]:  # fmt: skip
+    """Scenario 4 (Sugiyama): ``n`` RL vehicles evenly spaced at rest on a ring; vehicle 0 is
+    ``shift_m`` closer to the one ahead (the perturbation). ``--compare-idm`` gives the IDM run."""
+    arc = circumference_m / n_arcs
+    spacing = circumference_m / n
+    out = ["<routes>\n", _rl_vtype(policy=policy)]
+    for i in range(n_arcs):
+        edges = " ".join(f"ring{(i + j) % n_arcs}" for j in range(n_arcs))
+        out.append(f'    <route id="from{i}" edges="{edges}" repeat="{repeat}"/>\n')
+    vehicles = []
+    for k in range(n):
+        s = k * spacing + (shift_m if k == 0 else 0.0) + LENGTH_M  # front bumper along the ring
+        vehicles.append((int(s // arc), s % arc, k))
+    for edge, pos, k in sorted(vehicles, key=lambda x: -(x[0] * arc + x[1])):  # front-most first
+        out.append(f'    <vehicle id="v{k:02d}" type="rl" route="from{edge}" depart="0" departPos="{pos:.3f}" departSpeed="0"/>\n')  # fmt: skip
+    out.append("</routes>\n")
+    return {"routes.rou.xml": "".join(out), "ring.sumocfg": sumocfg(net, ["routes.rou.xml"], end_s)}
+
+
+BOTTLENECK_DEMAND = [(0, 300, 1000), (300, 600, 1500), (600, 900, 2000), (900, 1800, 2800)]
+"""(begin s, end s, veh/h): demand ramping past the one-lane capacity (~1800 veh/h) and held there."""
+
+
+def bottleneck(shares=(25, 50, 100), end_s: float = 1800.0) -> dict[str, str]:
+    """Scenario 5: two lanes dropping to one, demand ramping past capacity, loops up- and downstream.
+
+    One config per RL share; the rest of the traffic is SUMO's IDM with the
+    same parameters (so ``--compare-idm`` of any of them is the all-IDM run).
+    """
+    files = {
+        "detectors.add.xml": (
+            "<additional>\n"
+            '    <inductionLoop id="up_0" lane="up_0" pos="1000" period="60" file="NUL"/>\n'
+            '    <inductionLoop id="up_1" lane="up_1" pos="1000" period="60" file="NUL"/>\n'
+            '    <inductionLoop id="down" lane="down_0" pos="500" period="60" file="NUL"/>\n'
+            "</additional>\n"
+        )
+    }
+    for share in shares:
+        out = ["<routes>\n", _rl_vtype(color="0.2,0.4,0.9", max_speed=P.v_des), _idm_vtype()]
+        out.append(f'    <vTypeDistribution id="mix" vTypes="rl human" probabilities="{share / 100:g} {1 - share / 100:g}"/>\n')  # fmt: skip
+        out.append('    <route id="through" edges="up down"/>\n')
+        for i, (b, e, q) in enumerate(BOTTLENECK_DEMAND):
+            out.append(f'    <flow id="demand{i}" type="mix" route="through" begin="{b}" end="{e}" vehsPerHour="{q}" '
+                       'departLane="random" departSpeed="desired"/>\n')  # fmt: skip
+        out.append("</routes>\n")
+        files[f"rl{share}.rou.xml"] = "".join(out)
+        files[f"bottleneck_rl{share}.sumocfg"] = sumocfg("bottleneck", [f"rl{share}.rou.xml"], end_s, ["detectors.add.xml"])
+    return files
+
+
+SHIPPED = {
+    "1_external_leader": external_leader,
+    "2_string_stability": string_stability,
+    "4_ring": ring,
+    "5_bottleneck": bottleneck,
+}
+
+
+def write(files: dict[str, str], folder: Path) -> list[Path]:
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for name, text in files.items():
+        (folder / name).parent.mkdir(parents=True, exist_ok=True)
+        (folder / name).write_text(text)
+        out.append(folder / name)
+    return out
+
+
+# -- scenario 3: a measured leader ---------------------------------------------------------------------------------
+def real_leader(source: Path, n_followers: int = 5) -> tuple[dict[str, str], float]:
+    """Scenario 3 files from a recording (any format ``sumo_rlcf.data`` reads), and its duration (s).
+
+    ``measured/leader.csv`` is the canonical CSV; ``measured/platoon.rou.xml``
+    starts the leader and every RL follower at the recorded speeds and gaps of
+    the measured vehicles in their places; followers the recording lacks start
+    behind at the last recorded follower's speed and the model's desired gap.
+    """
+    from sumo_rlcf.data import load_any, write_canonical
+
+    platoon = load_any(source)
+    n_meas = platoon.speed.shape[0] - 1
+    speeds, gaps = [], []
+    for k in range(1, n_followers + 1):
+        if k <= n_meas and np.isfinite(platoon.gap[k - 1, 0]):
+            speeds.append(float(platoon.speed[k, 0]))
+            gaps.append(float(platoon.gap[k - 1, 0]))
+        else:
+            speeds.append(speeds[-1] if speeds else float(platoon.speed[0, 0]))
+            gaps.append(equilibrium_gap(speeds[-1]))
+    distance = float(np.sum(platoon.speed[0]) * platoon.dt)
+    if distance > 39000:
+        raise ValueError(f"{source}: the leader drives {distance:.0f} m, more than the 40 km road")
+    with tempfile.TemporaryDirectory() as tmp:
+        write_canonical(platoon, Path(tmp) / "leader.csv")
+        canonical = (Path(tmp) / "leader.csv").read_text()
+    duration = float(platoon.time[-1] - platoon.time[0])
+    files = {
+        "measured/leader.csv": canonical,
+        "measured/platoon.rou.xml": platoon_routes("measured/leader.csv", float(platoon.speed[0, 0]), speeds, gaps, 400.0),
+        "measured/SOURCE.txt": f"Converted by 'python -m sumo_rlcf.scenarios real-leader' from {source}\n"
+        f"({duration:.1f} s, {n_meas} measured followers). Measured data: never commit it.\n",
+    }
+    return files, duration
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.scenarios", description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="cmd")
+    sub.add_parser("build", help="rewrite the shipped scenarios 1, 2, 4, 5 (default)")
+    rl = sub.add_parser("real-leader", help="convert a measured recording into scenario 3's input")
+    rl.add_argument("--data", type=Path, default=DATA, help=f"measured data folder (default {DATA})")
+    rl.add_argument("--source", default=DEFAULT_SOURCE, help=f"file inside --data (default {DEFAULT_SOURCE}); "
+                    "OpenACC (Time,Speed1,Speed2,IVS1) or an NGSIM chain (ngsim_i80/*.csv)")  # fmt: skip
+    args = ap.parse_args(argv)
+    if args.cmd == "real-leader":
+        src = args.data / args.source
+        if not src.is_file():
+            raise SystemExit(f"error: {src} does not exist: measured data is not shipped; see scenarios/3_real_leader/README.md")
+        try:
+            files, duration = real_leader(src)
+        except ValueError as exc:
+            raise SystemExit(f"error: {exc}") from None
+        for p in write(files, SCENARIOS / "3_real_leader"):
+            print(p)
+        end = "" if args.source == DEFAULT_SOURCE else f" --end {duration:.1f}"
+        print(f"recording of {duration:.1f} s; run: python -m sumo_rlcf.run scenarios/3_real_leader/real_leader.sumocfg{end}")
+        return
+    for name, make in SHIPPED.items():
+        for p in write(make(), SCENARIOS / name):
+            print(p)
+
+
+if __name__ == "__main__":
+    main()

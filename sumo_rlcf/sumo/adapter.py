@@ -1,0 +1,291 @@
+"""The one module that talks to SUMO: libsumo (or traci for ``--gui``) behind plain Python.
+
+SUMO's camelCase API stays in here. Every wrapped call says what it returns
+and in which unit; batched helpers take a sequence of vehicle ids and return
+numpy arrays in SI units (m, m/s, m/s^2, s). SUMO is found through the pip
+packages (``eclipse-sumo``: ``sumo.SUMO_HOME``; ``libsumo``), never through a
+``SUMO_HOME`` environment variable.
+
+Semantics worth knowing (SUMO 1.28):
+
+* ``vehicle.getLeader(id, dist)`` returns ``(leader_id, gap)`` where ``gap`` is
+  measured from the ego's front *plus its minGap* to the leader's back, i.e.
+  bumper-to-bumper gap minus the ego's minGap; ``None`` (legacy) or
+  ``('', -1)`` (after ``setLegacyGetLeader(False)``) when there is no leader.
+  ``dist`` is the minimum look-ahead: a leader further away may still be
+  returned. :meth:`Simulation.leaders` turns this into bumper-to-bumper gaps.
+* ``vehicle.getAcceleration`` is ``(v_t - v_{t-dt}) / dt`` under the ballistic
+  update: the realized acceleration the model observes.
+* ``vehicle.setSpeed(id, v)`` with speed mode 32 (safe-speed, acceleration,
+  deceleration, right-of-way and red-light checks off) makes the vehicle drive
+  at exactly ``v`` over the next step; ``v = -1`` hands control back to SUMO.
+* ``simulation.getCollisions()`` lists every colliding pair in every step the
+  overlap lasts (with ``--collision.action warn``), so new events are the pairs
+  that were not colliding the step before.
+* Teleporting vehicles leave ``vehicle.getIDList()`` between
+  ``getStartingTeleportIDList()`` and ``getEndingTeleportIDList()``.
+"""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+SPEED_MODE_ALL_CHECKS_OFF = 32
+"""Speed mode bit 5 only: no safe-speed, acceleration, deceleration, right-of-way or red-light checks."""
+SPEED_MODE_DEFAULT = 31
+"""SUMO's default speed mode (all checks on)."""
+
+
+class SumoError(RuntimeError):
+    """SUMO refused to start or failed while running; the message is SUMO's own."""
+
+
+def sumo_binary(name: str = "sumo") -> str:
+    """Path of a SUMO executable (``sumo``, ``sumo-gui``, ``netconvert``) from the pip packages.
+
+    Looks in ``sumo.SUMO_HOME/bin`` (package ``eclipse-sumo``) first, then on PATH.
+    """
+    try:
+        import sumo  # the eclipse-sumo package, not this subpackage
+
+        candidate = Path(sumo.SUMO_HOME) / "bin" / name
+        if candidate.is_file():
+            return str(candidate)
+    except ImportError:
+        pass
+    found = shutil.which(name)
+    if found is None:
+        raise SumoError(f"SUMO executable {name!r} not found: install the pip package eclipse-sumo (see README)")
+    return found
+
+
+def _api(gui: bool):
+    if gui:
+        import traci
+
+        return traci
+    import libsumo
+
+    return libsumo
+
+
+@dataclass(frozen=True)
+class Collision:
+    """One colliding pair in one step."""
+
+    collider: str
+    """The vehicle that drove into the other (SUMO's ``collider``)."""
+    victim: str
+    type: str
+    """SUMO's collision type, e.g. ``'collision'`` (rear-end on a lane) or ``'swap'``."""
+    lane: str
+    pos_m: float
+    """Lane position of the collision, m."""
+
+
+class Simulation:
+    """One running SUMO simulation (libsumo is a singleton: one per process).
+
+    ``args`` are SUMO command-line arguments without the binary name.
+    """
+
+    def __init__(self, args: Sequence[str], gui: bool = False) -> None:
+        self._gui = gui
+        self._t = _api(gui)
+        binary = sumo_binary("sumo-gui" if gui else "sumo")
+        try:
+            self._t.start([binary, *args])
+        except Exception as exc:  # libsumo raises its own TraCIException / FatalTraCIError types
+            raise SumoError(str(exc) or type(exc).__name__) from None
+        self._closed = False
+        v = self._t.vehicle
+        # Called for every vehicle every step: bind them once, and with libsumo take SWIG's raw
+        # functions, skipping a Python wrapper frame each (the raw getLeader returns ('', -1) for none).
+        raw = getattr(self._t, "_libsumo", None)
+
+        def fast(name: str, wrapper):
+            return getattr(raw, f"vehicle_{name}", wrapper) if raw is not None else wrapper
+
+        self._get_speed = fast("getSpeed", v.getSpeed)
+        self._get_accel = fast("getAcceleration", v.getAcceleration)
+        self._get_leader = fast("getLeader", v.getLeader)
+        self._get_lane = fast("getLaneID", v.getLaneID)
+        self._get_lane_pos = fast("getLanePosition", v.getLanePosition)
+        self._set_speed = fast("setSpeed", v.setSpeed)
+        self._step = self._t.simulationStep
+
+    # -- time ------------------------------------------------------------------------------------------------
+    def step(self) -> None:
+        """Advance one simulation step (``simulationStep``)."""
+        try:
+            self._step()
+        except Exception as exc:
+            raise SumoError(str(exc) or type(exc).__name__) from None
+
+    def time_s(self) -> float:
+        """Current simulation time (``simulation.getTime``), s."""
+        return self._t.simulation.getTime()
+
+    def step_length_s(self) -> float:
+        """Step length (``simulation.getDeltaT``), s."""
+        return self._t.simulation.getDeltaT()
+
+    def expected_vehicles(self) -> int:
+        """Vehicles running or still to be inserted (``simulation.getMinExpectedNumber``)."""
+        return self._t.simulation.getMinExpectedNumber()
+
+    # -- vehicle life cycle ------------------------------------------------------------------------------------
+    def departed(self) -> tuple[str, ...]:
+        """Vehicles inserted in the last step (``simulation.getDepartedIDList``)."""
+        return self._t.simulation.getDepartedIDList()
+
+    def arrived(self) -> tuple[str, ...]:
+        """Vehicles that left the network in the last step (``simulation.getArrivedIDList``)."""
+        return self._t.simulation.getArrivedIDList()
+
+    def teleport_started(self) -> tuple[str, ...]:
+        """Vehicles that started a teleport in the last step (``simulation.getStartingTeleportIDList``)."""
+        return self._t.simulation.getStartingTeleportIDList()
+
+    def teleport_ended(self) -> tuple[str, ...]:
+        """Vehicles back on the road after a teleport (``simulation.getEndingTeleportIDList``)."""
+        return self._t.simulation.getEndingTeleportIDList()
+
+    def running(self) -> tuple[str, ...]:
+        """Vehicles on the road now (``vehicle.getIDList``)."""
+        return self._t.vehicle.getIDList()
+
+    def collisions(self) -> list[Collision]:
+        """Colliding pairs of the last step (``simulation.getCollisions``)."""
+        return [Collision(c.collider, c.victim, c.type, c.lane, float(c.pos)) for c in self._t.simulation.getCollisions()]
+
+    # -- per-vehicle attributes (read once, at departure) ------------------------------------------------------
+    def vehicle_type(self, veh: str) -> str:
+        """The vehicle's vType id (``vehicle.getTypeID``)."""
+        return self._t.vehicle.getTypeID(veh)
+
+    def min_gap_m(self, veh: str) -> float:
+        """The vehicle's minGap (``vehicle.getMinGap``), m."""
+        return self._t.vehicle.getMinGap(veh)
+
+    def length_m(self, veh: str) -> float:
+        """The vehicle's length (``vehicle.getLength``), m."""
+        return self._t.vehicle.getLength(veh)
+
+    def max_speed_mps(self, veh: str) -> float:
+        """The vehicle's maximum speed (``vehicle.getMaxSpeed``), m/s; setSpeed never exceeds it."""
+        return self._t.vehicle.getMaxSpeed(veh)
+
+    def vehicle_param(self, veh: str, key: str) -> str:
+        """A ``<param>`` of the vehicle (``vehicle.getParameter``); ``''`` when unset."""
+        return self._t.vehicle.getParameter(veh, key)
+
+    def type_param(self, vtype: str, key: str) -> str:
+        """A ``<param>`` of a vType (``vehicletype.getParameter``); ``''`` when unset."""
+        return self._t.vehicletype.getParameter(vtype, key)
+
+    def set_type(self, veh: str, vtype: str) -> None:
+        """Switch the vehicle to another loaded vType (``vehicle.setType``)."""
+        self._t.vehicle.setType(veh, vtype)
+
+    def set_speed_mode(self, veh: str, mode: int) -> None:
+        """``vehicle.setSpeedMode``; :data:`SPEED_MODE_ALL_CHECKS_OFF` for full external control."""
+        self._t.vehicle.setSpeedMode(veh, mode)
+
+    # -- batched state, every step ------------------------------------------------------------------------------
+    def speeds_mps(self, vehs: Sequence[str]) -> np.ndarray:
+        """``vehicle.getSpeed`` of each vehicle, m/s."""
+        return np.fromiter(map(self._get_speed, vehs), dtype=float, count=len(vehs))
+
+    def accelerations_mps2(self, vehs: Sequence[str]) -> np.ndarray:
+        """``vehicle.getAcceleration`` of each vehicle: realized over the last step, m/s^2."""
+        return np.fromiter(map(self._get_accel, vehs), dtype=float, count=len(vehs))
+
+    def leaders(
+        self, vehs: Sequence[str], min_gaps_m: np.ndarray, lookahead_m: float
+    ) -> tuple[list[str], np.ndarray]:
+        """Leader id and bumper-to-bumper gap (m) of each vehicle (``vehicle.getLeader``).
+
+        SUMO's gap excludes the ego's minGap, so ``min_gaps_m`` (the egos')
+        is added back. No leader: id ``''`` and gap ``inf``. A gap below 0
+        means the two overlap (a collision).
+        """
+        res = [r if r is not None else ("", -1.0) for r in map(self._get_leader, vehs, [lookahead_m] * len(vehs))]
+        ids = [r[0] for r in res]
+        gaps = np.fromiter((r[1] for r in res), dtype=float, count=len(res)) + min_gaps_m
+        gaps[np.array([not i for i in ids], dtype=bool)] = np.inf
+        return ids, gaps
+
+    def lanes(self, vehs: Sequence[str]) -> list[str]:
+        """``vehicle.getLaneID`` of each vehicle."""
+        return list(map(self._get_lane, vehs))
+
+    def lane_positions_m(self, vehs: Sequence[str]) -> np.ndarray:
+        """``vehicle.getLanePosition``: the front bumper's distance from the lane start, m."""
+        return np.fromiter(map(self._get_lane_pos, vehs), dtype=float, count=len(vehs))
+
+    def set_speeds(self, vehs: Sequence[str], speeds_mps: np.ndarray) -> None:
+        """``vehicle.setSpeed``: each vehicle drives at this speed (m/s) over the next step."""
+        for _ in map(self._set_speed, vehs, speeds_mps.tolist()):
+            pass
+
+    def release(self, veh: str) -> None:
+        """Hand the vehicle back to its SUMO car-following model (``setSpeed(-1)``, default speed mode)."""
+        self._set_speed(veh, -1.0)
+        self._t.vehicle.setSpeedMode(veh, SPEED_MODE_DEFAULT)
+
+    # -- network ------------------------------------------------------------------------------------------------
+    def dead_end_lanes(self) -> dict[str, float]:
+        """Lanes that end while another lane of their edge goes on (a lane drop): id -> length, m.
+
+        ``lane.getLinks`` is empty for such a lane; a vehicle on it must change
+        lanes before the end. Internal (junction) lanes are skipped.
+        """
+        lane = self._t.lane
+        by_edge: dict[str, list[tuple[str, bool]]] = {}
+        for lid in lane.getIDList():
+            if lid.startswith(":"):
+                continue
+            by_edge.setdefault(lane.getEdgeID(lid), []).append((lid, bool(lane.getLinks(lid))))
+        out = {}
+        for lanes in by_edge.values():
+            if any(has for _, has in lanes):
+                out.update({lid: lane.getLength(lid) for lid, has in lanes if not has})
+        return out
+
+    # -- induction loops ------------------------------------------------------------------------------------------
+    def loops(self) -> tuple[str, ...]:
+        """Induction loop ids (``inductionloop.getIDList``)."""
+        return self._t.inductionloop.getIDList()
+
+    def loop_vehicles(self, loop: str) -> tuple[str, ...]:
+        """Vehicles on the loop during the last step (``inductionloop.getLastStepVehicleIDs``)."""
+        return self._t.inductionloop.getLastStepVehicleIDs(loop)
+
+    def loop_lane(self, loop: str) -> str:
+        """The loop's lane (``inductionloop.getLaneID``)."""
+        return self._t.inductionloop.getLaneID(loop)
+
+    def loop_position_m(self, loop: str) -> float:
+        """The loop's lane position (``inductionloop.getPosition``), m."""
+        return self._t.inductionloop.getPosition(loop)
+
+    def close(self) -> None:
+        """End the simulation (``close``); safe to call twice."""
+        if not self._closed:
+            self._closed = True
+            try:
+                self._t.close()
+            except Exception:  # already closed by SUMO after a fatal error
+                pass
+
+    def __enter__(self) -> "Simulation":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,102 @@
+"""``python -m sumo_rlcf.sumo.benchmark``: wall time of 1000 RL-driven vehicles against SUMO's IDM alone.
+
+One scenario, 1000 vehicles on a 24 km one-lane ring (``networks/ring_1000``),
+run three times, each in a fresh process:
+
+* ``idm``: SUMO's IDM (the model's parameters) drives everyone; the loop only
+  calls ``simulationStep`` - libsumo alone;
+* ``idm_observed``: the same, with the plugin observing every vehicle as in an
+  ``--compare-idm`` run (speed, acceleration, leader each step, metrics);
+* ``rl``: the plugin drives everyone with the policy (``--trajectory-period 0``).
+
+The target is ``rl`` at most 2x ``idm``. Prints a JSON line with the wall
+times, vehicle-steps per second and the ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from sumo_rlcf.scenarios import ring, sumocfg
+from sumo_rlcf.sumo.batch import single_threaded_blas
+
+N_VEHICLES = 1000
+CIRCUMFERENCE_M = 24000.0
+
+
+def write_scenario(folder: Path, n: int = N_VEHICLES, policy: str = "default", end_s: float = 60.0) -> Path:
+    """The benchmark scenario: ``n`` vehicles evenly spaced at 10 m/s on the 24 km ring."""
+    files = ring(n=n, circumference_m=CIRCUMFERENCE_M, shift_m=0.0, end_s=end_s, policy=policy, net="ring_1000", repeat=20)
+    files["routes.rou.xml"] = files["routes.rou.xml"].replace('departSpeed="0"', 'departSpeed="10"')
+    repo_net = Path(__file__).resolve().parents[2] / "networks"
+    files["ring.sumocfg"] = sumocfg("ring_1000", ["routes.rou.xml"], end_s).replace("../../networks", str(repo_net))
+    for name, text in files.items():
+        (folder / name).write_text(text)
+    return folder / "ring.sumocfg"
+
+
+def _plain_sumo(cfg: str, end_s: float) -> dict:
+    """SUMO alone: step until the end, touching nothing."""
+    from sumo_rlcf.sumo.adapter import Simulation
+    from sumo_rlcf.sumo.runner import RunOptions, sumo_args
+    from sumo_rlcf.sumo.scenario import load_scenario
+
+    sc = load_scenario(cfg)
+    t0 = time.perf_counter()
+    with Simulation(sumo_args(sc, RunOptions(end_s=end_s))) as sim:
+        steps = int(round(end_s / 0.1))
+        for _ in range(steps):
+            sim.step()
+        n = len(sim.running())
+    return {"wall_s": time.perf_counter() - t0, "vehicles": n, "steps": steps}
+
+
+def _plugin(cfg: str, end_s: float, mode: str, policy: str | None) -> dict:
+    from sumo_rlcf.sumo.runner import RunOptions, prepare, simulate
+
+    opts = RunOptions(policy=policy, end_s=end_s, trajectory_period_s=0.0, progress=False)
+    prep = prepare(cfg, opts)
+    with tempfile.TemporaryDirectory() as out:
+        res = simulate(prep, mode, Path(out), opts, capture_log=True)
+    m = res["metrics"]
+    return {"wall_s": m["wall_s"], "vehicles": len(m["vehicles"]), "steps": m["steps"], "collisions": m["collisions"]}
+
+
+def benchmark(n: int = N_VEHICLES, end_s: float = 60.0, policy: str | None = None) -> dict:
+    """Run the three variants, one fresh process each, one after the other."""
+    ctx = multiprocessing.get_context("spawn")
+    out: dict = {"vehicles": n, "sim_s": end_s, "policy": policy or "default"}
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = str(write_scenario(Path(tmp), n, policy or "default", end_s))
+        runs = {"idm": (_plain_sumo, (cfg, end_s)), "idm_observed": (_plugin, (cfg, end_s, "idm", policy)),
+                "rl": (_plugin, (cfg, end_s, "rl", policy))}  # fmt: skip
+        for name, (fn, args) in runs.items():
+            with single_threaded_blas(), ProcessPoolExecutor(1, mp_context=ctx) as pool:
+                r = pool.submit(fn, *args).result()
+            r["vehicle_steps_per_s"] = r["vehicles"] * r["steps"] / r["wall_s"]
+            out[name] = r
+    out["ratio_rl_to_idm"] = out["rl"]["wall_s"] / out["idm"]["wall_s"]
+    out["ratio_rl_to_idm_observed"] = out["rl"]["wall_s"] / out["idm_observed"]["wall_s"]
+    out["target_met"] = out["ratio_rl_to_idm"] <= 2.0
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.sumo.benchmark", description=__doc__.split("\n")[0])
+    ap.add_argument("--vehicles", type=int, default=N_VEHICLES)
+    ap.add_argument("--end", type=float, default=60.0, help="simulated seconds (default 60)")
+    ap.add_argument("--policy", help="model (default: the shipped default)")
+    args = ap.parse_args(argv)
+    res = benchmark(args.vehicles, args.end, args.policy)
+    print(json.dumps(res, indent=1))
+    print(f"RL / IDM wall time: {res['ratio_rl_to_idm']:.2f} (target <= 2), RL / IDM observed: {res['ratio_rl_to_idm_observed']:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,172 @@
+"""Which vehicles the RL policies drive, with which model, and the per-step command.
+
+Selection, the SUMO-native way: a vType carrying ``<param key="rlcf.policy"
+value="NAME_OR_PATH"/>`` (a shipped model name such as ``default``, ``T1.0``,
+``T2.0``, or a ``.safetensors`` path relative to the ``.sumocfg``'s folder),
+plus every vType, vTypeDistribution, vehicle or flow named with
+``--control``. ``--policy`` overrides the model of every selected vehicle;
+without it, ``--control`` selections get ``default``.
+
+No SUMO calls here: the command is a pure function of arrays.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sumo_rlcf.policy import Model, load_model
+from sumo_rlcf.reward import RewardParams
+from sumo_rlcf.sumo.scenario import DEFAULT_VTYPE, POLICY_KEY, Scenario, ScenarioError, VType
+
+DEFAULT_POLICY = "default"
+IDM_SUFFIX = "@rlcf_idm"
+"""vType id suffix of the IDM stand-ins of controlled vTypes (``--compare-idm``)."""
+IDM_DELTA = 4.0
+MIN_MODEL_GAP_M = 1e-6
+"""Gap handed to the model when vehicles overlap (as the internal environment does)."""
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Controlled vehicles and their policy (a shipped name or an absolute path)."""
+
+    by_type: dict[str, str]
+    """vType id -> policy."""
+    by_vehicle: dict[str, str]
+    """Vehicle or flow id -> policy (vehicles named with ``--control``)."""
+
+    def policy_for(self, vehicle: str, vtype: str) -> str | None:
+        """The policy that drives this vehicle, or ``None`` (SUMO drives it)."""
+        if vehicle in self.by_vehicle:
+            return self.by_vehicle[vehicle]
+        flow = vehicle.rpartition(".")[0]
+        if flow and flow in self.by_vehicle:
+            return self.by_vehicle[flow]
+        return self.by_type.get(vtype)
+
+    def policies(self) -> list[str]:
+        return sorted(set(self.by_type.values()) | set(self.by_vehicle.values()))
+
+    def types(self, scenario: Scenario) -> dict[str, str]:
+        """Every vType a controlled vehicle can have -> its policy (for the IDM stand-ins)."""
+        out = dict(self.by_type)
+        for name, pol in self.by_vehicle.items():
+            t = scenario.vehicles.get(name) or scenario.flows.get(name)
+            for member in scenario.member_types(t):
+                out.setdefault(member, pol)
+        return out
+
+
+def resolve_policy(value: str, base_dir: Path) -> str:
+    """A shipped model name stays a name; anything that looks like a file becomes an absolute path."""
+    text = value.strip()
+    path = Path(text)
+    if text.endswith(".safetensors") or "/" in text or "\\" in text:
+        return str((base_dir / path).resolve() if not path.is_absolute() else path)
+    return text
+
+
+def select(scenario: Scenario, control: tuple[str, ...] = (), policy: str | None = None) -> Selection:
+    """Resolve the selection; raises :class:`ScenarioError` when nothing or something unknown is named."""
+    by_type: dict[str, str] = {}
+    by_vehicle: dict[str, str] = {}
+    for vt in scenario.vtypes.values():
+        if POLICY_KEY in vt.params:
+            if not vt.params[POLICY_KEY].strip():
+                raise ScenarioError(f"{vt.file}: vType {vt.id!r} has an empty {POLICY_KEY} param")
+            by_type[vt.id] = policy or resolve_policy(vt.params[POLICY_KEY], scenario.folder)
+    for name in control:
+        pol = policy or DEFAULT_POLICY
+        if name in scenario.vtypes or name in scenario.distributions or name == DEFAULT_VTYPE:
+            for member in scenario.member_types(name):
+                by_type.setdefault(member, pol)
+        elif name in scenario.vehicles or name in scenario.flows:
+            by_vehicle[name] = pol
+        else:
+            raise ScenarioError(
+                f"--control {name!r}: no vType, vTypeDistribution, vehicle or flow of that id in {scenario.path.name}'s files"
+            )
+    if not by_type and not by_vehicle:
+        raise ScenarioError(
+            f"{scenario.path.name}: no vehicle selected for RL control: give a vType "
+            f'<param key="{POLICY_KEY}" value="default"/> or name vTypes / vehicles with --control'
+        )
+    if not by_vehicle and not (set(by_type) & scenario.used_types()):
+        raise ScenarioError(
+            f"{scenario.path.name}: vType(s) {sorted(by_type)} are selected for RL control but no vehicle or flow uses them"
+        )
+    return Selection(by_type, by_vehicle)
+
+
+def load_policies(selection: Selection) -> dict[str, Model]:
+    """Load every model the selection names once; raises :class:`ScenarioError` naming the one that fails."""
+    models = {}
+    for name in selection.policies():
+        try:
+            models[name] = load_model(name)
+        except ValueError as exc:
+            raise ScenarioError(f"policy {name!r}: {exc}") from None
+        if abs(models[name].params.dt - 0.1) > 1e-9:
+            raise ScenarioError(f"policy {name!r} was trained with dt={models[name].params.dt} s; SUMO runs at 0.1 s")
+    return models
+
+
+def next_speeds(
+    model: Model,
+    speed_mps: np.ndarray,
+    accel_mps2: np.ndarray,
+    leader_speed_mps: np.ndarray,
+    gap_m: np.ndarray,
+    dt_s: float,
+) -> np.ndarray:
+    """Speeds (m/s) to set for the next step: ``max(0, v + a dt)`` with the model's arbitrated ``a``.
+
+    ``gap_m`` bumper-to-bumper, ``inf`` for no leader; overlapping vehicles
+    (gap <= 0, a collision already counted) are shown a tiny positive gap.
+    """
+    gap = np.where(gap_m > 0, gap_m, MIN_MODEL_GAP_M)
+    acc = model.acceleration(speed_mps, accel_mps2, leader_speed_mps, gap)
+    return np.maximum(speed_mps + acc * dt_s, 0.0)
+
+
+def idm_params(params: RewardParams) -> dict[str, str]:
+    """SUMO IDM vType attributes equal to the model's driver parameters."""
+    return {
+        "carFollowModel": "IDM",
+        "accel": repr(params.a_max),
+        "decel": repr(params.b_comf),
+        "tau": repr(params.T),
+        "minGap": repr(params.g_min),
+        "maxSpeed": repr(params.v_des),
+        "delta": repr(IDM_DELTA),
+        "speedFactor": "1",
+        "speedDev": "0",
+    }
+
+
+# attributes of the original vType that describe another car-following model and must not be copied
+_CF_ATTRS = {"carFollowModel", "sigma", "tau", "accel", "decel", "minGap", "maxSpeed", "desiredMaxSpeed", "delta",
+             "stepping", "speedFactor", "speedDev", "id"}  # fmt: skip
+
+
+def idm_vtypes_xml(types: dict[str, str], scenario: Scenario, models: dict[str, Model]) -> str:
+    """An additional file defining ``<vType id="ORIG@rlcf_idm" carFollowModel="IDM" .../>`` per controlled vType.
+
+    Length, vClass, colour and the rest are copied from the original vType;
+    the car-following attributes come from the model (:func:`idm_params`).
+    """
+    root = ET.Element("additional")
+    for vtype, pol in sorted(types.items()):
+        orig: VType | None = scenario.vtypes.get(vtype)
+        attrib = {k: v for k, v in (orig.attrib if orig else {}).items() if k not in _CF_ATTRS}
+        attrib = {"id": vtype + IDM_SUFFIX, **attrib, **idm_params(models[pol].params)}
+        el = ET.SubElement(root, "vType", attrib)
+        for key, val in (orig.params if orig else {}).items():
+            if not key.startswith("rlcf."):
+                ET.SubElement(el, "param", {"key": key, "value": val})
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"

@@ -1,0 +1,124 @@
+"""Streaming run statistics: per-vehicle comfort and safety figures, induction-loop flows.
+
+Pure numpy, updated once per step with arrays, so a run of thousands of
+vehicles keeps no per-step history beyond what the plots need.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+FLOW_BIN_S = 60.0
+"""Width of the flow time series bins, s."""
+FLOW_AVG_S = 300.0
+"""Window of the moving average behind ``max_flow_5min_vph`` and ``sustained_flow_vph``, s."""
+
+
+class VehicleStats:
+    """Per-vehicle running sums, indexed by a slot number given at departure."""
+
+    def __init__(self, dt_s: float, capacity: int = 64) -> None:
+        self.dt_s = dt_s
+        self._n = 0
+        self._alloc(capacity)
+
+    def _alloc(self, cap: int) -> None:
+        def grow(name: str, fill: float) -> None:
+            new = np.full(cap, fill)
+            if hasattr(self, name):
+                old = getattr(self, name)
+                new[: old.size] = old
+            setattr(self, name, new)
+
+        for name, fill in (("steps", 0.0), ("sum_a", 0.0), ("sum_a2", 0.0), ("sum_v", 0.0), ("peak_jerk", 0.0),
+                           ("prev_a", np.nan), ("min_gap", np.inf), ("min_ttc", np.inf)):  # fmt: skip
+            grow(name, fill)
+
+    def new_slot(self) -> int:
+        if self._n == self.steps.size:
+            self._alloc(2 * self._n)
+        self._n += 1
+        return self._n - 1
+
+    def update(self, slots: np.ndarray, speed: np.ndarray, accel: np.ndarray, gap: np.ndarray, ttc: np.ndarray) -> None:
+        """One step for the vehicles in ``slots``: m/s, realized m/s^2, bumper gap m, TTC s."""
+        self.steps[slots] += 1
+        self.sum_a[slots] += accel
+        self.sum_a2[slots] += accel * accel
+        self.sum_v[slots] += speed
+        prev = self.prev_a[slots]
+        jerk = np.abs(accel - prev) / self.dt_s
+        self.peak_jerk[slots] = np.where(np.isnan(prev), self.peak_jerk[slots], np.fmax(self.peak_jerk[slots], jerk))
+        self.prev_a[slots] = accel
+        self.min_gap[slots] = np.minimum(self.min_gap[slots], gap)
+        self.min_ttc[slots] = np.minimum(self.min_ttc[slots], ttc)
+
+    def break_jerk(self, slot: int) -> None:
+        """Forget the previous acceleration (after a teleport), so no jerk spans the gap."""
+        self.prev_a[slot] = np.nan
+
+    def summary(self, slot: int) -> dict[str, float | int | None]:
+        n = self.steps[slot]
+        if n == 0:
+            return {"steps": 0}
+        mean_a = self.sum_a[slot] / n
+        var = max(self.sum_a2[slot] / n - mean_a * mean_a, 0.0)
+        return {
+            "steps": int(n),
+            "mean_speed": float(self.sum_v[slot] / n),
+            "accel_std": float(np.sqrt(var)),
+            "peak_jerk": float(self.peak_jerk[slot]),
+            "min_gap": _finite(self.min_gap[slot]),
+            "min_ttc": _finite(self.min_ttc[slot]),
+        }
+
+
+def _finite(x: float) -> float | None:
+    """JSON has no inf: ``None`` stands for 'never' (no leader, never closing in)."""
+    return float(x) if np.isfinite(x) else None
+
+
+class LoopCounter:
+    """Vehicles passing one induction loop, counted in :data:`FLOW_BIN_S` bins."""
+
+    def __init__(self, begin_s: float) -> None:
+        self.begin_s = begin_s
+        self.bins: list[int] = []
+        self._last: set[str] = set()
+
+    def update(self, time_s: float, on_loop: tuple[str, ...]) -> None:
+        """``on_loop``: vehicles on the loop in the step that ended at ``time_s``; new ones are counted."""
+        now = set(on_loop)
+        entered = len(now - self._last)
+        self._last = now
+        b = int((time_s - self.begin_s - 1e-9) // FLOW_BIN_S)
+        while len(self.bins) <= b:
+            self.bins.append(0)
+        self.bins[b] += entered
+
+    def summary(self, end_s: float) -> dict:
+        """Flows in veh/h: overall, per bin, the best 5-minute average and the sustained flow.
+
+        ``sustained_flow_vph``: the mean flow from the first time the 5-minute
+        average reaches 90 % of its maximum until the end (the last, partial
+        bin dropped) - in a bottleneck fed beyond capacity, the discharge flow.
+        """
+        counts = np.asarray(self.bins, dtype=float)
+        duration = max(end_s - self.begin_s, 1e-9)
+        full = counts[: int(duration // FLOW_BIN_S)]
+        out = {
+            "count": int(counts.sum()),
+            "flow_vph": float(counts.sum() / duration * 3600.0),
+            "bin_s": FLOW_BIN_S,
+            "flow_series_vph": [float(c / FLOW_BIN_S * 3600.0) for c in full],
+            "max_flow_5min_vph": None,
+            "sustained_flow_vph": None,
+        }
+        w = int(FLOW_AVG_S // FLOW_BIN_S)
+        if full.size >= w:
+            avg = np.convolve(full, np.ones(w) / w, mode="valid") / FLOW_BIN_S * 3600.0
+            out["max_flow_5min_vph"] = float(avg.max())
+            start = int(np.argmax(avg >= 0.9 * avg.max()))
+            out["sustained_flow_vph"] = float(full[start:].mean() / FLOW_BIN_S * 3600.0)
+        return out

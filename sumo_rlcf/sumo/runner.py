@@ -1,0 +1,533 @@
+"""One SUMO run with RL-driven vehicles: options, the control loop, start.
+
+Each step, for all observed vehicles at once: speed, realized acceleration,
+leader and bumper-to-bumper gap (look-ahead 200 m), leader speed; one batched
+``model.acceleration`` call per policy; ``setSpeed(max(0, v + a dt))`` with
+speed mode 32. Vehicles that depart, arrive, teleport or change lanes are
+picked up from SUMO's own lists every step; vehicles not selected keep SUMO's
+model. A vehicle on a lane that ends (a lane drop) sees the lane's end as a
+standing obstacle, as SUMO's own models do, until SUMO's lane-change model
+moves it over.
+
+``mode='idm'`` runs the same scenario with the selected vehicles switched, at
+departure, to an IDM copy of their vType carrying the model's parameters
+(``--compare-idm``); they are observed exactly as in the RL run.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+
+from sumo_rlcf.dynamics import DT_S
+from sumo_rlcf.policy import Model
+from sumo_rlcf.safety import time_to_collision
+from sumo_rlcf.sumo.adapter import SPEED_MODE_ALL_CHECKS_OFF, Simulation
+from sumo_rlcf.sumo.control import IDM_SUFFIX, Selection, idm_vtypes_xml, load_policies, next_speeds, resolve_policy
+from sumo_rlcf.sumo.control import select as select_vehicles
+from sumo_rlcf.sumo.metrics import LoopCounter, VehicleStats
+from sumo_rlcf.sumo.profiles import DEFAULT_OU_DURATION_S, CsvProfile, Profile, ProfileError, parse_profile
+from sumo_rlcf.sumo.scenario import PROFILE_KEY, Scenario, ScenarioError, load_scenario
+
+LOOKAHEAD_M = 200.0
+"""Leader search distance, m (the model's g_max)."""
+SERIES_VEHICLES = 8
+"""Vehicles (the first to depart) whose full time series are kept for the plots."""
+TRAJECTORY_COLUMNS = ["time", "vehicle", "vtype", "controlled", "lane", "pos", "speed", "accel", "gap", "leader", "leader_speed"]  # fmt: skip
+MODES = ("rl", "idm")
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """Command-line options of a run (see ``python -m sumo_rlcf.run --help``)."""
+
+    policy: str | None = None
+    """Model of every selected vehicle (shipped name or path); ``None``: each vType's ``rlcf.policy``."""
+    control: tuple[str, ...] = ()
+    """Further vTypes, vTypeDistributions, vehicles or flows to drive with the policy."""
+    end_s: float | None = None
+    """Simulation end, s; ``None``: the config's end (or until no vehicle is left)."""
+    seed: int = 42
+    """SUMO's ``--seed`` and the base of derived OU profile seeds."""
+    trajectory_period_s: float = DT_S
+    """Interval of ``trajectories.csv`` rows, s; 0 writes none."""
+    gui: bool = False
+    """Run in sumo-gui through traci instead of libsumo."""
+    progress: bool = True
+    """Show a progress bar (on a terminal)."""
+
+
+@dataclass
+class Prepared:
+    """A scenario checked in the parent process, ready for a worker."""
+
+    scenario: Scenario
+    selection: Selection
+    warnings: list[str] = field(default_factory=list)
+
+
+def prepare(path: str | Path, options: RunOptions) -> Prepared:
+    """Check a scenario completely before anything runs; raises :class:`ScenarioError`."""
+    sc = load_scenario(path)
+    policy = resolve_policy(options.policy, Path.cwd()) if options.policy else None
+    selection = select_vehicles(sc, tuple(options.control), policy)
+    load_policies(selection)
+    for owner, params in [*((f"vType {t.id!r}", t.params) for t in sc.vtypes.values()),
+                          *((f"vehicle {v!r}", p) for v, p in sc.vehicle_params.items())]:  # fmt: skip
+        if PROFILE_KEY in params:
+            try:
+                parse_profile(params[PROFILE_KEY], sc.folder)
+            except ProfileError as exc:
+                raise ScenarioError(f"{sc.path.name}, {owner}: {exc}") from None
+    warnings = []
+    if sc.step_length_s is not None and abs(sc.step_length_s - DT_S) > 1e-9:
+        warnings.append(f"{sc.path.name} sets step-length {sc.step_length_s} s: running at {DT_S} s, as the model was trained")
+    if sc.ballistic is False:
+        warnings.append(f"{sc.path.name} asks for the Euler update: running with the ballistic update, as the model was trained")
+    return Prepared(sc, selection, warnings)
+
+
+def sumo_args(sc: Scenario, options: RunOptions, extra_additional: list[Path] = ()) -> list[str]:
+    """SUMO options of a run: the scenario's config with 0.1 s ballistic steps and collisions only warned."""
+    args = ["-c", str(sc.path), "--step-length", str(DT_S), "--step-method.ballistic", "true",
+            "--collision.action", "warn", "--collision.mingap-factor", "0", "--seed", str(options.seed),
+            "--no-step-log", "true", "--duration-log.disable", "true"]  # fmt: skip
+    if options.end_s is not None:
+        args += ["--end", str(options.end_s)]
+    if extra_additional:
+        files = [*map(str, sc.additional_files), *map(str, extra_additional)]
+        args += ["--additional-files", ",".join(files)]
+    return args
+
+
+@dataclass
+class _Vehicle:
+    slot: int
+    vtype: str
+    policy: str | None
+    """The RL policy selected for it (in an IDM run: the one it stands in for)."""
+    profile: np.ndarray | None
+    """Remaining scripted speeds, m/s every step from departure; ``None`` once done."""
+    start_step: int
+    min_gap_m: float
+    role: str
+    """``'rl'``, ``'idm'`` or ``'profile'`` (scripted by ``rlcf.speed_profile``, also after its end)."""
+    depart_s: float
+    arrival_s: float | None = None
+    profile_end_s: float | None = None
+
+
+class Controller:
+    """The control loop of one run: call :meth:`run` once."""
+
+    def __init__(self, sim: Simulation, prep: Prepared, models: dict[str, Model], mode: str, options: RunOptions,
+                 trajectory_file: TextIO | None = None, progress_file: TextIO | None = None) -> None:  # fmt: skip
+        if mode not in MODES:
+            raise ValueError(f"mode {mode!r} is not one of {MODES}")
+        self.sim, self.prep, self.models, self.mode, self.opt = sim, prep, models, mode, options
+        self.sc = prep.scenario
+        self.dt = DT_S
+        self.stats = VehicleStats(self.dt)
+        self.vehicles: dict[str, _Vehicle] = {}
+        self._active: list[str] = []
+        self._dirty = True
+        self._profiles: dict[str, Profile] = {}
+        self._vtype_of: dict[str, str] = {}
+        self._min_gap_of: dict[str, float] = {}
+        self.end_s = options.end_s if options.end_s is not None else self.sc.end_s
+        self.begin_s = sim.time_s()
+        self.warnings: list[str] = []
+        self.collision_events: list[dict] = []
+        self._colliding: set[tuple[str, str]] = set()
+        self.teleports = 0
+        self.steps = 0
+        self.dead_ends = sim.dead_end_lanes() if mode == "rl" else {}
+        self.loops = {d: LoopCounter(self.begin_s) for d in sim.loops()}
+        self._loop_where = {d: (sim.loop_lane(d), sim.loop_position_m(d)) for d in self.loops}
+        self._series: list[tuple] = []
+        self._spread: list[tuple[float, float, float, int]] = []
+        self._traj = csv.writer(trajectory_file) if trajectory_file else None
+        if self._traj:
+            self._traj.writerow(TRAJECTORY_COLUMNS)
+        period = options.trajectory_period_s
+        self._traj_every = max(1, int(round(period / self.dt))) if period > 0 else 0
+        self._progress_file = progress_file
+        self._last: tuple = ()
+
+    # -- the loop --------------------------------------------------------------------------------------------
+    def run(self) -> None:
+        from tqdm import tqdm
+
+        n_steps = int(round((self.end_s - self.begin_s) / self.dt)) if self.end_s is not None else None
+        show = None if self.opt.progress else True  # tqdm: None = only on a terminal
+        with tqdm(total=n_steps, disable=show, unit="step", desc=self.sc.name, file=self._progress_file,
+                  mininterval=1.0, leave=False) as bar:  # fmt: skip
+            k = 0
+            while n_steps is None or k < n_steps:
+                self.sim.step()
+                k += 1
+                t = self.sim.time_s()
+                self._life_cycle(k, t)
+                self._count_collisions(t)
+                self._control(k, t)
+                for d, counter in self.loops.items():
+                    counter.update(t, self.sim.loop_vehicles(d))
+                if self._traj and k % self._traj_every == 0:
+                    self._record(t)
+                bar.update()
+                if self.sim.expected_vehicles() == 0:
+                    break
+        self.steps = k
+        self.end_time_s = self.sim.time_s()
+
+    # -- vehicles coming and going ------------------------------------------------------------------------------
+    def _life_cycle(self, k: int, t: float) -> None:
+        sim = self.sim
+        for vid in sim.arrived():
+            self._vtype_of.pop(vid, None)
+            self._min_gap_of.pop(vid, None)
+            if vid in self.vehicles:
+                self.vehicles[vid].arrival_s = t
+                if vid in self._active:
+                    self._active.remove(vid)
+                self._dirty = True
+        for vid in sim.teleport_started():
+            self.teleports += 1
+            if vid in self.vehicles and vid in self._active:
+                self._active.remove(vid)
+                self.stats.break_jerk(self.vehicles[vid].slot)
+                self._dirty = True
+        for vid in sim.teleport_ended():
+            if vid in self.vehicles and vid not in self._active:
+                self._active.append(vid)
+                self._dirty = True
+        for vid in sim.departed():
+            self._depart(vid, k, t)
+
+    def _depart(self, vid: str, k: int, t: float) -> None:
+        sim = self.sim
+        vtype = sim.vehicle_type(vid)
+        self._vtype_of[vid] = vtype
+        policy = self.prep.selection.policy_for(vid, vtype)
+        spec = sim.vehicle_param(vid, PROFILE_KEY) or sim.type_param(vtype, PROFILE_KEY)
+        if policy is None and not spec:
+            return
+        speeds = None
+        if spec:
+            speeds = self._profile_speeds(vid, spec, t)
+        if self.mode == "idm" and policy is not None:
+            sim.set_type(vid, vtype + IDM_SUFFIX)
+        if speeds is not None or (self.mode == "rl" and policy is not None):
+            sim.set_speed_mode(vid, SPEED_MODE_ALL_CHECKS_OFF)
+        if policy is not None and self.mode == "rl":
+            v_des = self.models[policy].params.v_des
+            if sim.max_speed_mps(vid) < v_des - 1e-6:
+                self._warn(f"vehicle {vid!r}: vType {vtype!r} maxSpeed {sim.max_speed_mps(vid)} m/s caps the model's v_des {v_des} m/s")
+        role = "profile" if speeds is not None else self.mode
+        self.vehicles[vid] = _Vehicle(self.stats.new_slot(), vtype, policy, speeds, k, sim.min_gap_m(vid), role, t)
+        self._active.append(vid)
+        self._dirty = True
+
+    def _profile_speeds(self, vid: str, spec: str, t: float) -> np.ndarray:
+        if spec not in self._profiles:
+            try:
+                self._profiles[spec] = parse_profile(spec, self.sc.folder, self.dt)
+            except ProfileError as exc:
+                raise ScenarioError(f"vehicle {vid!r}: {exc}") from None
+        prof = self._profiles[spec]
+        v0 = float(self.sim.speeds_mps([vid])[0])
+        horizon = self.end_s - t if self.end_s is not None else DEFAULT_OU_DURATION_S
+        speeds = prof.speeds(v0, self.opt.seed, vid, horizon)
+        if isinstance(prof, CsvProfile) and abs(speeds[0] - v0) > 0.1:
+            self._warn(f"vehicle {vid!r} departs at {v0:.2f} m/s but its profile {prof.path.name} starts at {speeds[0]:.2f} m/s")
+        vmax = self.sim.max_speed_mps(vid)
+        if speeds.max() > vmax + 1e-6:
+            self._warn(f"vehicle {vid!r}: profile reaches {speeds.max():.2f} m/s, above its vType's maxSpeed {vmax} m/s (capped)")
+        return speeds
+
+    def _warn(self, msg: str) -> None:
+        if msg not in self.warnings:
+            self.warnings.append(msg)
+
+    def _rebuild(self) -> None:
+        """Arrays over the active vehicles, recomputed only when the set changes."""
+        ids = self._active
+        veh = [self.vehicles[v] for v in ids]
+        self._ids = list(ids)
+        self._index = {v: i for i, v in enumerate(ids)}
+        self._slots = np.array([x.slot for x in veh], dtype=int)
+        self._min_gaps = np.array([x.min_gap_m for x in veh])
+        self._profiled = [(i, v) for i, (v, x) in enumerate(zip(ids, veh)) if x.profile is not None]
+        groups: dict[str, list[int]] = {}
+        if self.mode == "rl":
+            for i, x in enumerate(veh):
+                if x.profile is None and x.policy is not None:
+                    groups.setdefault(x.policy, []).append(i)
+        self._groups = [(p, np.array(idx), [ids[i] for i in idx]) for p, idx in groups.items()]
+        self._driven = np.zeros(len(ids), dtype=bool)
+        for _, idx, _ in self._groups:
+            self._driven[idx] = True
+        self._followers = np.array([i for i, x in enumerate(veh) if x.role != "profile"], dtype=int)
+        self._series_idx = np.array([i for i, x in enumerate(veh) if x.slot < SERIES_VEHICLES], dtype=int)
+        self._dirty = False
+
+    # -- one step of control ------------------------------------------------------------------------------------
+    def _control(self, k: int, t: float) -> None:
+        if self._dirty:
+            self._rebuild()
+        ids = self._ids
+        if not ids:
+            self._last = ()
+            return
+        sim = self.sim
+        v = sim.speeds_mps(ids)
+        a = sim.accelerations_mps2(ids)
+        leaders, gap = sim.leaders(ids, self._min_gaps, LOOKAHEAD_M)
+        vl = self._leader_speeds(leaders, v)
+
+        set_ids: list[str] = []
+        set_v: list[np.ndarray] = []
+        ended = []
+        for i, vid in self._profiled:
+            x = self.vehicles[vid]
+            kk = k - x.start_step + 1
+            if kk < x.profile.size:
+                set_ids.append(vid)
+                set_v.append(x.profile[kk : kk + 1])
+            else:
+                ended.append(vid)
+        for vid in ended:
+            self._end_profile(vid)
+        for policy, idx, gids in self._groups:
+            g, lv = gap[idx], vl[idx]
+            if self.dead_ends:
+                g, lv = self._lane_end_obstacles(gids, g, lv)
+            set_ids += gids
+            set_v.append(next_speeds(self.models[policy], v[idx], a[idx], lv, g, self.dt))
+        if set_ids:
+            sim.set_speeds(set_ids, np.concatenate(set_v))
+
+        ttc = time_to_collision(gap, v, vl)
+        self.stats.update(self._slots, v, a, gap, ttc)
+        if self._series_idx.size:
+            s = self._series_idx
+            self._series.append((t, self._slots[s], v[s], a[s], gap[s]))
+        if self._followers.size:
+            f = v[self._followers]
+            self._spread.append((t, float(f.mean()), float(f.std()), int(f.size)))
+        self._last = (v, a, leaders, gap, vl, self._driven.copy())
+
+    def _leader_speeds(self, leaders: list[str], v: np.ndarray) -> np.ndarray:
+        """Leader speeds, m/s (NaN: no leader): from this step's readings, or asked of SUMO for unobserved leaders."""
+        get = self._index.get
+        j = np.fromiter((get(lead, -1) for lead in leaders), dtype=int, count=len(leaders))
+        vl = np.where(j >= 0, v[j], np.nan)
+        unknown = [i for i in np.flatnonzero(j < 0).tolist() if leaders[i]]
+        if unknown:
+            vl[unknown] = self.sim.speeds_mps([leaders[i] for i in unknown])
+        return vl
+
+    def _end_profile(self, vid: str) -> None:
+        """The profile is used up: the policy takes over if the vehicle is selected, else SUMO's model."""
+        x = self.vehicles[vid]
+        x.profile = None
+        x.profile_end_s = self.sim.time_s()
+        if not (self.mode == "rl" and x.policy is not None):
+            self.sim.release(vid)
+        self._dirty = True
+
+    def _lane_end_obstacles(self, ids: list[str], gap: np.ndarray, vl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The end of a lane that stops (lane drop) as a standing leader, if nearer than the real one."""
+        lanes = self.sim.lanes(ids)
+        hit = [i for i, lane in enumerate(lanes) if lane in self.dead_ends]
+        if not hit:
+            return gap, vl
+        gap, vl = gap.copy(), vl.copy()
+        pos = self.sim.lane_positions_m([ids[i] for i in hit])
+        for i, p in zip(hit, pos):
+            to_end = self.dead_ends[lanes[i]] - p
+            if to_end < gap[i]:
+                gap[i], vl[i] = to_end, 0.0
+        return gap, vl
+
+    def _count_collisions(self, t: float) -> None:
+        now = self.sim.collisions()
+        pairs = set()
+        for c in now:
+            pair = (c.collider, c.victim)
+            pairs.add(pair)
+            if pair not in self._colliding:
+                self.collision_events.append(
+                    {"time": round(t, 3), "collider": c.collider, "victim": c.victim, "type": c.type, "lane": c.lane, "pos": round(c.pos_m, 3)}
+                )
+        self._colliding = pairs
+
+    # -- trajectories.csv -------------------------------------------------------------------------------------------
+    def _record(self, t: float) -> None:
+        sim = self.sim
+        rows = []
+        tt = f"{t:.2f}"
+        speed_of: dict[str, float] = {}
+        if self._last:
+            v, a, leaders, gap, vl, driven = self._last
+            ids = self._ids
+            lanes = sim.lanes(ids)
+            pos = sim.lane_positions_m(ids)
+            speed_of.update(zip(ids, v.tolist()))
+            for i, vid in enumerate(ids):
+                rows.append((tt, vid, self.vehicles[vid].vtype, int(driven[i]), lanes[i], pos[i], v[i], a[i], gap[i], leaders[i], vl[i]))
+        observed = self._index if self._last else {}
+        others = [x for x in sim.running() if x not in observed]
+        if others:
+            for vid in others:
+                if vid not in self._min_gap_of:
+                    self._min_gap_of[vid] = sim.min_gap_m(vid)
+                    self._vtype_of.setdefault(vid, sim.vehicle_type(vid))
+            ov = sim.speeds_mps(others)
+            oa = sim.accelerations_mps2(others)
+            ol, og = sim.leaders(others, np.array([self._min_gap_of[x] for x in others]), LOOKAHEAD_M)
+            olanes = sim.lanes(others)
+            opos = sim.lane_positions_m(others)
+            speed_of.update(zip(others, ov.tolist()))
+            missing = [lead for lead in ol if lead and lead not in speed_of]
+            if missing:
+                speed_of.update(zip(missing, sim.speeds_mps(missing).tolist()))
+            for i, vid in enumerate(others):
+                lv = speed_of[ol[i]] if ol[i] else np.nan
+                rows.append((tt, vid, self._vtype_of[vid], 0, olanes[i], opos[i], ov[i], oa[i], og[i], ol[i], lv))
+        self._traj.writerows(
+            (r[0], r[1], r[2], r[3], r[4], f"{r[5]:.3f}", f"{r[6]:.4f}", f"{r[7]:.4f}",
+             f"{r[8]:.3f}" if np.isfinite(r[8]) else "", r[9], f"{r[10]:.4f}" if r[9] else "")
+            for r in rows
+        )  # fmt: skip
+
+    # -- results --------------------------------------------------------------------------------------------------
+    def metrics(self, wall_s: float) -> dict:
+        """Everything ``metrics.json`` holds (SI units; ``None`` where a figure does not exist)."""
+        per_vehicle = {}
+        for vid, x in self.vehicles.items():
+            per_vehicle[vid] = {"vtype": x.vtype, "role": x.role, "policy": x.policy, "depart": round(x.depart_s, 3),
+                                "arrival": None if x.arrival_s is None else round(x.arrival_s, 3),
+                                "profile_end": None if x.profile_end_s is None else round(x.profile_end_s, 3),
+                                **self.stats.summary(x.slot)}  # fmt: skip
+        # safety and comfort figures are about the selected vehicles (RL, or their IDM stand-ins), not scripted leaders
+        followers = {k: m for k, m in per_vehicle.items() if m["policy"] is not None and m["steps"]}
+        gaps = [(m["min_gap"], k) for k, m in followers.items() if m["min_gap"] is not None]
+        ttcs = [(m["min_ttc"], k) for k, m in followers.items() if m["min_ttc"] is not None]
+        steps = sum(m["steps"] for m in followers.values())
+        mean_speed = sum(m["mean_speed"] * m["steps"] for m in followers.values()) / steps if steps else None
+        stds = [m["accel_std"] for m in followers.values()]
+        spread = np.array([s[2] for s in self._spread]) if self._spread else np.zeros(0)
+        times = np.array([s[0] for s in self._spread]) if self._spread else np.zeros(0)
+        last = times >= (times[-1] - 60.0) if times.size else np.zeros(0, dtype=bool)
+        return {
+            "scenario": str(self.sc.path),
+            "mode": self.mode,
+            "policies": {k: v for k, v in sorted(self.prep.selection.types(self.sc).items())},
+            "seed": self.opt.seed,
+            "begin": self.begin_s,
+            "end": round(self.end_time_s, 3),
+            "steps": self.steps,
+            "wall_s": round(wall_s, 3),
+            "collisions": len(self.collision_events),
+            "collision_events": self.collision_events[:1000],
+            "teleports": self.teleports,
+            "controlled_vehicles": sum(1 for m in per_vehicle.values() if m["policy"] is not None),
+            "min_gap": min(gaps)[0] if gaps else None,
+            "min_gap_vehicle": min(gaps)[1] if gaps else None,
+            "min_ttc": min(ttcs)[0] if ttcs else None,
+            "min_ttc_vehicle": min(ttcs)[1] if ttcs else None,
+            "mean_speed": mean_speed,
+            "mean_accel_std": float(np.mean(stds)) if stds else None,
+            "max_peak_jerk": max((m["peak_jerk"] for m in followers.values()), default=None),
+            "speed_spread": {
+                "mean_last_60s": float(spread[last].mean()) if spread.size else None,
+                "max": float(spread.max()) if spread.size else None,
+            },
+            "detectors": {
+                d: {"lane": self._loop_where[d][0], "pos": self._loop_where[d][1], **c.summary(self.end_time_s)}
+                for d, c in self.loops.items()
+            },
+            "vehicles": per_vehicle,
+            "warnings": self.warnings,
+        }
+
+    def series(self) -> dict:
+        """Time series for the plots: the first :data:`SERIES_VEHICLES` vehicles, and the speed spread."""
+        out: dict = {"order": [vid for vid, x in sorted(self.vehicles.items(), key=lambda kv: kv[1].slot)]}
+        per: dict[int, list] = {}
+        for t, slots, v, a, g in self._series:
+            for j, s in enumerate(slots.tolist()):
+                per.setdefault(s, []).append((t, v[j], a[j], g[j]))
+        by_slot = {x.slot: (vid, x) for vid, x in self.vehicles.items()}
+        out["vehicles"] = {
+            by_slot[s][0]: {"role": by_slot[s][1].role, **dict(zip(("time", "speed", "accel", "gap"), map(np.array, zip(*rows))))}
+            for s, rows in sorted(per.items())
+        }
+        if self._spread:
+            t, mean, std, n = map(np.array, zip(*self._spread))
+            out["spread"] = {"time": t, "mean": mean, "std": std, "n": n}
+        out["flows"] = {d: c.summary(self.end_time_s) for d, c in self.loops.items()}
+        return out
+
+
+@contextmanager
+def _sumo_output_to(log_path: Path | None):
+    """Send SUMO's console chatter (C++ stdout/stderr) to ``log_path``; yields a stream for the progress bar."""
+    if log_path is None:
+        yield None
+        return
+    import sys
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved_out, saved_err = os.dup(1), os.dup(2)
+    fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    progress = os.fdopen(os.dup(saved_err), "w")
+    try:
+        os.dup2(fd, 1)
+        os.dup2(fd, 2)
+        yield progress
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.dup2(saved_out, 1)
+        os.dup2(saved_err, 2)
+        for f in (fd, saved_out, saved_err):
+            os.close(f)
+        progress.close()
+
+
+def simulate(prep: Prepared, mode: str, out_dir: Path, options: RunOptions, capture_log: bool = False) -> dict:
+    """Run one simulation in this process, writing ``trajectories.csv`` into ``out_dir``.
+
+    Returns ``{"metrics": ..., "series": ...}``. With ``capture_log``, SUMO's
+    console output goes to ``out_dir/sumo.log`` (worker processes do this).
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    models = load_policies(prep.selection)
+    extra = []
+    if mode == "idm":
+        add = out_dir / "idm_vtypes.add.xml"
+        add.write_text(idm_vtypes_xml(prep.selection.types(prep.scenario), prep.scenario, models))
+        extra.append(add)
+    args = sumo_args(prep.scenario, options, extra)
+    traj = (out_dir / "trajectories.csv").open("w", newline="") if options.trajectory_period_s > 0 else None
+    try:
+        with _sumo_output_to(out_dir / "sumo.log" if capture_log else None) as progress:
+            t0 = time.perf_counter()
+            with Simulation(args, gui=options.gui) as sim:
+                ctl = Controller(sim, prep, models, mode, options, traj, progress)
+                ctl.run()
+            wall = time.perf_counter() - t0
+    finally:
+        if traj:
+            traj.close()
+    return {"metrics": ctl.metrics(wall), "series": ctl.series()}

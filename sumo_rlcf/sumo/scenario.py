@@ -1,0 +1,185 @@
+"""Reading a ``.sumocfg`` and the files it names, before SUMO starts.
+
+Checked here so that bad input fails at once with a one-line message, before
+any output is written: the config, network, route and additional files must
+exist and be well-formed XML; vTypes, vehicles, flows, their ``rlcf.*``
+params and the induction loops are collected for the controller. SUMO itself
+still checks the semantics (unknown edges, ...) when it loads them.
+"""
+
+from __future__ import annotations
+
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+POLICY_KEY = "rlcf.policy"
+PROFILE_KEY = "rlcf.speed_profile"
+DEFAULT_VTYPE = "DEFAULT_VEHTYPE"
+VEHICLE_TAGS = ("vehicle", "trip", "flow")
+LOOP_TAGS = ("inductionLoop", "e1Detector")
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot run; the message says which file and what is wrong."""
+
+
+@dataclass
+class VType:
+    id: str
+    attrib: dict[str, str]
+    """The ``<vType>`` element's XML attributes."""
+    params: dict[str, str]
+    """Its ``<param key= value=/>`` children."""
+    file: Path
+
+
+@dataclass
+class Scenario:
+    """A parsed ``.sumocfg`` with everything the controller needs to know up front."""
+
+    path: Path
+    net_file: Path
+    route_files: list[Path]
+    additional_files: list[Path]
+    begin_s: float
+    end_s: float | None
+    """``None``: the config sets no end."""
+    step_length_s: float | None
+    """As the config says (``None``: not set); the run forces 0.1 s."""
+    ballistic: bool | None
+    """As the config says; the run forces the ballistic update."""
+    time_to_teleport_s: float | None
+    vtypes: dict[str, VType] = field(default_factory=dict)
+    distributions: dict[str, list[str]] = field(default_factory=dict)
+    """vTypeDistribution id -> member vType ids."""
+    vehicles: dict[str, str] = field(default_factory=dict)
+    """Vehicle / trip id -> vType (or distribution) id."""
+    flows: dict[str, str] = field(default_factory=dict)
+    """Flow id -> vType (or distribution) id; its vehicles are ``FLOW.N``."""
+    vehicle_params: dict[str, dict[str, str]] = field(default_factory=dict)
+    """Vehicle or flow id -> its ``<param>`` children."""
+    loops: list[str] = field(default_factory=list)
+    """Induction loop ids."""
+
+    @property
+    def folder(self) -> Path:
+        return self.path.parent
+
+    @property
+    def name(self) -> str:
+        return self.path.stem
+
+    def member_types(self, type_or_dist: str) -> list[str]:
+        """vType ids a vehicle of this type attribute can have."""
+        return self.distributions.get(type_or_dist, [type_or_dist])
+
+    def used_types(self) -> set[str]:
+        """vType ids some vehicle or flow in the files can have."""
+        out: set[str] = set()
+        for t in (*self.vehicles.values(), *self.flows.values()):
+            out.update(self.member_types(t))
+        return out
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Parse and check a ``.sumocfg`` and the files it names; raises :class:`ScenarioError`."""
+    cfg = Path(path)
+    if cfg.suffix != ".sumocfg" and not cfg.name.endswith(".sumocfg.xml"):
+        raise ScenarioError(f"{cfg}: not a .sumocfg file")
+    root = _parse(cfg, "SUMO config")
+    if root.tag not in ("configuration", "sumoConfiguration"):
+        raise ScenarioError(f"{cfg}: root element <{root.tag}> is not <configuration>")
+    opts = {el.tag: el.get("value", "") for el in root.iter() if el is not root and "value" in el.attrib}
+    base = cfg.resolve().parent
+
+    def files(key: str) -> list[Path]:
+        return [base / p if not Path(p).is_absolute() else Path(p) for p in re.split(r"[,\s]+", opts.get(key, "")) if p]
+
+    nets = files("net-file")
+    if len(nets) != 1:
+        raise ScenarioError(f"{cfg}: needs exactly one <net-file value=.../>, found {len(nets)}")
+    sc = Scenario(
+        path=cfg.resolve(),
+        net_file=nets[0],
+        route_files=files("route-files"),
+        additional_files=files("additional-files"),
+        begin_s=_number(cfg, opts, "begin", 0.0),
+        end_s=_number(cfg, opts, "end", None),
+        step_length_s=_number(cfg, opts, "step-length", None),
+        ballistic=_bool(cfg, opts, "step-method.ballistic"),
+        time_to_teleport_s=_number(cfg, opts, "time-to-teleport", None),
+    )
+    if sc.end_s is not None and sc.end_s <= sc.begin_s:
+        raise ScenarioError(f"{cfg}: end {sc.end_s} s is not after begin {sc.begin_s} s")
+    net = _parse(sc.net_file, "network", cfg)
+    if net.tag != "net":
+        raise ScenarioError(f"network file {sc.net_file}: root element <{net.tag}> is not <net>")
+    for f in sc.additional_files + sc.route_files:
+        _collect(sc, f, cfg)
+    for dist, members in sc.distributions.items():
+        missing = [m for m in members if m not in sc.vtypes]
+        if missing:
+            raise ScenarioError(f"vTypeDistribution {dist!r} refers to unknown vType(s) {missing}")
+    return sc
+
+
+def _parse(path: Path, what: str, cfg: Path | None = None) -> ET.Element:
+    ref = f" (named in {cfg})" if cfg else ""
+    if not path.is_file():
+        raise ScenarioError(f"{what} file {path} does not exist{ref}")
+    try:
+        return ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise ScenarioError(f"{what} file {path} is not well-formed XML: {exc}{ref}") from None
+
+
+def _number(cfg: Path, opts: dict, key: str, default):
+    if key not in opts or opts[key] == "":
+        return default
+    try:
+        return float(opts[key])
+    except ValueError:
+        raise ScenarioError(f"{cfg}: <{key} value={opts[key]!r}/> is not a number (give seconds)") from None
+
+
+def _bool(cfg: Path, opts: dict, key: str) -> bool | None:
+    if key not in opts:
+        return None
+    val = opts[key].strip().lower()
+    if val in ("true", "1", "yes", "on", "x"):
+        return True
+    if val in ("false", "0", "no", "off", "-"):
+        return False
+    raise ScenarioError(f"{cfg}: <{key} value={opts[key]!r}/> is not a boolean")
+
+
+def _params(el: ET.Element) -> dict[str, str]:
+    return {p.get("key", ""): p.get("value", "") for p in el.findall("param")}
+
+
+def _collect(sc: Scenario, path: Path, cfg: Path) -> None:
+    root = _parse(path, "route" if path in sc.route_files else "additional", cfg)
+    for el in root.iter():
+        tag = el.tag
+        if tag == "vType":
+            vid = el.get("id")
+            if not vid:
+                raise ScenarioError(f"{path}: a <vType> has no id")
+            sc.vtypes[vid] = VType(vid, dict(el.attrib), _params(el), path)
+        elif tag == "vTypeDistribution":
+            did = el.get("id", "")
+            members = [v.get("id", "") for v in el.findall("vType")]
+            members += el.get("vTypes", "").split()
+            sc.distributions[did] = members
+        elif tag in VEHICLE_TAGS:
+            vid = el.get("id")
+            if not vid:
+                raise ScenarioError(f"{path}: a <{tag}> has no id")
+            (sc.flows if tag == "flow" else sc.vehicles)[vid] = el.get("type", DEFAULT_VTYPE)
+            params = _params(el)
+            if params:
+                sc.vehicle_params[vid] = params
+        elif tag in LOOP_TAGS:
+            sc.loops.append(el.get("id", ""))

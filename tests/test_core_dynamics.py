@@ -1,0 +1,61 @@
+"""Kinematics properties (hypothesis) and the OU leader."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sumo_rlcf.dynamics import ballistic_step
+from sumo_rlcf.leader import OUParams, ou_speed_profile
+
+speeds = st.floats(0.0, 60.0)
+accels = st.floats(-9.0, 2.0)
+
+
+@given(speeds, accels, st.floats(-1e4, 1e4))
+@settings(max_examples=300, deadline=None)
+def test_speed_never_negative_position_never_back(v, a, x):
+    x1, v1, ar = ballistic_step(np.array([x]), np.array([v]), np.array([a]))
+    assert v1[0] >= 0.0
+    assert x1[0] >= x
+    assert ar[0] >= a - 1e-9  # stopping early can only make the realized deceleration smaller
+
+
+@given(speeds, accels)
+@settings(max_examples=300, deadline=None)
+def test_ballistic_update_when_not_stopping(v, a):
+    x1, v1, ar = ballistic_step(np.zeros(1), np.array([v]), np.array([a]), 0.1)
+    if v + 0.1 * a >= 0:
+        assert np.isclose(v1[0], v + 0.1 * a)
+        assert np.isclose(x1[0], 0.5 * (v + v1[0]) * 0.1)
+        assert np.isclose(ar[0], a)
+    else:
+        # stops within the step after its stopping distance v^2 / (2|a|)
+        assert v1[0] == 0.0
+        assert np.isclose(x1[0], v * v / (-2 * a))
+
+
+def test_ou_profile_statistics_and_clip():
+    rng = np.random.default_rng(0)
+    prof = ou_speed_profile(rng, np.full(2000, 7.5), 2000)
+    assert prof.shape == (2000, 2001)
+    assert prof.min() >= 0.0 and prof.max() <= 16.6
+    # one-step increment std sigma*sqrt(dt) = 1.2165 (where unclipped)
+    inc = np.diff(prof[:, :50], axis=1)
+    interior = (prof[:, :49] > 1.0) & (prof[:, :49] < 15.0) & (prof[:, 1:50] > 0) & (prof[:, 1:50] < 16.6)
+    assert abs(inc[interior].std() - 3.847 * np.sqrt(0.1)) < 0.03
+
+
+
+def test_ou_profile_is_euler_maruyama_then_clipped():
+    prof = ou_speed_profile(np.random.default_rng(1), np.array([12.0]), 300, OUParams())
+    dw = np.random.default_rng(1).normal(0.0, np.sqrt(0.1), size=(1, 300))
+    v = [12.0]
+    for k in range(300):  # the whole unclipped path first, clipped afterwards
+        v.append(v[-1] + 0.132 * (7.5 - v[-1]) * 0.1 + 3.847 * dw[0, k])
+    np.testing.assert_allclose(prof[0], np.clip(v, 0.0, 16.6))
+
+
+def test_ou_profile_is_seeded():
+    a = ou_speed_profile(np.random.default_rng(5), np.array([3.0, 9.0]), 100)
+    b = ou_speed_profile(np.random.default_rng(5), np.array([3.0, 9.0]), 100)
+    np.testing.assert_array_equal(a, b)

@@ -1,0 +1,133 @@
+"""Numpy inference, arbitration, file round trips and the errors bad input gets."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sumo_rlcf import load_model
+from sumo_rlcf.observation import action_to_accel, follow_observation, free_observation
+from sumo_rlcf.policy import Model, Policy, load_policy, shipped_models
+from sumo_rlcf.reward import RewardParams
+
+
+def random_policy(kind: str, hidden: list[int], seed: int = 0) -> Policy:
+    rng = np.random.default_rng(seed)
+    sizes = [4 if kind == "follow" else 2, *hidden, 1]
+    weights = [(rng.normal(0, 0.5, (o, i)), rng.normal(0, 0.1, o)) for i, o in zip(sizes[:-1], sizes[1:])]
+    return Policy(kind, weights, {"reward_params": RewardParams().to_dict(), "seed": seed})
+
+
+@pytest.fixture
+def model() -> Model:
+    return Model(random_policy("free", [16], 1), random_policy("follow", [32, 32], 2), name="test")
+
+
+def inputs(n=7, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(0, 20, n), rng.uniform(-3, 2, n), rng.uniform(0, 20, n), rng.uniform(1, 150, n)
+
+
+def test_action_mapping():
+    np.testing.assert_allclose(action_to_accel(np.array([-1.0, -0.5, 0.0, 0.2, 1.0]), RewardParams()), [-9, -4.5, 0, 1.8, 2])
+
+
+def test_acceleration_is_min_of_both_policies(model):
+    v, a, vl, g = inputs()
+    p = model.params
+    expected = np.minimum(
+        model.free.accel(free_observation(v, a, p)), model.follow.accel(follow_observation(v, a, vl, g, p))
+    )
+    np.testing.assert_array_equal(model.acceleration(v, a, vl, g), expected)
+    out = model.acceleration(v, a, vl, g)
+    assert out.shape == (7,) and (out <= 2.0).all() and (out >= -9.0).all()
+
+
+def test_manual_forward_pass_matches(model):
+    v, a, vl, g = inputs(1)
+    x = follow_observation(v, a, vl, g, model.params)[0]
+    for w, b in model.follow.weights[:-1]:
+        x = np.maximum(w @ x + b, 0)
+    w, b = model.follow.weights[-1]
+    u = np.tanh(w @ x + b)[0]
+    assert model.follow.accel(follow_observation(v, a, vl, g, model.params))[0] == pytest.approx(min(9 * u, 2))
+
+
+def test_no_leader_observes_g_max(model):
+    v, a, vl, g = inputs(3)
+    obs = follow_observation(v, a, np.full(3, np.nan), np.full(3, np.inf), model.params)
+    np.testing.assert_allclose(obs[:, 3], 1.0)
+    np.testing.assert_allclose(obs[:, 2], 0.0)
+    far = model.acceleration(v, a, v, np.full(3, 500.0))
+    np.testing.assert_allclose(model.acceleration(v, a, np.full(3, np.nan), np.full(3, np.inf)), far)
+
+
+def test_model_round_trip_identical_actions(model, tmp_path):
+    path = tmp_path / "m.safetensors"
+    model.save(path)
+    again = load_model(path)
+    v, a, vl, g = inputs(50, seed=3)
+    np.testing.assert_allclose(again.acceleration(v, a, vl, g), model.acceleration(v, a, vl, g), rtol=0, atol=1e-5)
+    assert again.free.hidden == [16] and again.follow.hidden == [32, 32]
+    assert again.params == model.params
+
+
+def test_policy_round_trip(tmp_path):
+    pol = random_policy("follow", [32, 32])
+    pol.save(tmp_path / "p.safetensors")
+    again = load_policy(tmp_path / "p.safetensors")
+    obs = np.random.default_rng(0).uniform(0, 1, (20, 4))
+    np.testing.assert_allclose(again.accel(obs), pol.accel(obs), atol=1e-5)
+    assert again.meta["seed"] == 0
+
+
+def test_bad_inputs_raise_value_errors(model):
+    v, a, vl, g = inputs(4)
+    with pytest.raises(ValueError, match="same shape"):
+        model.acceleration(v, a[:3], vl, g)
+    with pytest.raises(ValueError, match="1-d"):
+        model.acceleration(v[None], a[None], vl[None], g[None])
+    bad = v.copy()
+    bad[2] = np.nan
+    with pytest.raises(ValueError, match=r"speed contains NaN or inf at index \[2\]"):
+        model.acceleration(bad, a, vl, g)
+    with pytest.raises(ValueError, match="leader_speed"):
+        model.acceleration(v, a, np.full(4, np.nan), g)
+    with pytest.raises(ValueError, match="non-negative"):
+        model.acceleration(-v - 1, a, vl, g)
+
+
+def test_unknown_name_lists_shipped_models():
+    with pytest.raises(ValueError, match="unknown policy 'nope'") as exc:
+        load_model("nope")
+    for name in shipped_models():
+        assert name in str(exc.value)
+
+
+def test_corrupt_and_mismatched_files(tmp_path, model):
+    junk = tmp_path / "junk.safetensors"
+    junk.write_bytes(b"not a safetensors file at all")
+    with pytest.raises(ValueError, match="not a readable safetensors"):
+        load_model(junk)
+    with pytest.raises(ValueError, match="does not exist"):
+        load_model(tmp_path / "missing.safetensors")
+    # a single policy is not a model
+    model.follow.save(tmp_path / "p.safetensors")
+    with pytest.raises(ValueError, match="single follow policy"):
+        load_model(tmp_path / "p.safetensors")
+    # weights that do not fit the architecture
+    from safetensors.numpy import save_file
+
+    tensors = model.free.tensors("free.") | model.follow.tensors("follow.")
+    tensors["follow.layers.1.weight"] = np.zeros((32, 7), dtype=np.float32)
+    meta = {"format": "sumo_rlcf.model/1", "free": model.free.meta, "follow": model.follow.meta}
+    save_file(tensors, str(tmp_path / "bad.safetensors"), metadata={"sumo_rlcf": json.dumps(meta)})
+    with pytest.raises(ValueError, match="do not chain"):
+        load_model(tmp_path / "bad.safetensors")
+
+
+def test_mismatched_pair_is_refused():
+    other = random_policy("follow", [32, 32])
+    other.params = RewardParams(v_des=20.0)
+    with pytest.raises(ValueError, match="disagree on v_des"):
+        Model(random_policy("free", [16]), other)
