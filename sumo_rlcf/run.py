@@ -30,8 +30,12 @@ def parser() -> argparse.ArgumentParser:
                     help="run again with the selected vehicles on SUMO's IDM with the model's parameters")  # fmt: skip
     ap.add_argument("--out", type=Path, help="output folder (default runs/NAME; with several scenarios OUT/NAME each)")
     ap.add_argument("--end", type=float, metavar="SECONDS", help="simulation end time (default: the config's)")
-    ap.add_argument("--seed", type=int, default=42, help="SUMO's seed and the base of derived OU profile seeds (default 42)")
-    ap.add_argument("--jobs", type=int, default=1, metavar="N", help="simulations run in parallel processes (default 1)")
+    ap.add_argument(
+        "--seed", type=int, default=42, help="SUMO's seed and the base of derived OU profile seeds (default 42)"
+    )
+    ap.add_argument(
+        "--jobs", type=int, default=1, metavar="N", help="simulations run in parallel processes (default 1)"
+    )
     ap.add_argument("--trajectory-period", type=float, default=0.1, metavar="S",
                     help="seconds between trajectories.csv rows; 0 writes none (default 0.1: every step)")  # fmt: skip
     ap.add_argument("--gui", action="store_true", help="run in sumo-gui (through traci) instead of libsumo")

@@ -81,17 +81,32 @@ def sumocfg(net: str, routes: list[str], end_s: float, additional: list[str] = (
     )
 
 
-def platoon_routes(leader_profile: str, leader_speed: float, follower_speeds: list[float], gaps: list[float],
-                   lead_pos_m: float, policy: str = "default") -> str:  # fmt: skip
+def platoon_routes(
+    leader_profile: str,
+    leader_speed: float,
+    follower_speeds: list[float],
+    gaps: list[float],
+    lead_pos_m: float,
+    policy: str = "default",
+) -> str:
     """A leader at ``lead_pos_m`` followed by RL vehicles at bumper gaps ``gaps`` (m)."""
-    out = ["<routes>\n", _leader_vtype(leader_profile), _rl_vtype(policy=policy), '    <route id="road" edges="road"/>\n']
-    out.append(f'    <vehicle id="leader" type="leader" route="road" depart="0" departPos="{lead_pos_m:.3f}" departSpeed="{leader_speed:.4f}"/>\n')  # fmt: skip
+    out = [
+        "<routes>\n",
+        _leader_vtype(leader_profile),
+        _rl_vtype(policy=policy),
+        '    <route id="road" edges="road"/>\n',
+    ]
+    out.append(
+        f'    <vehicle id="leader" type="leader" route="road" depart="0" departPos="{lead_pos_m:.3f}" departSpeed="{leader_speed:.4f}"/>\n'
+    )
     pos = lead_pos_m
     for k, (v, g) in enumerate(zip(follower_speeds, gaps), start=1):
         pos -= LENGTH_M + g
         if pos < 0:
             raise ValueError(f"platoon does not fit: follower {k} would start at {pos:.1f} m")
-        out.append(f'    <vehicle id="rl_{k}" type="rl" route="road" depart="0" departPos="{pos:.3f}" departSpeed="{v:.4f}"/>\n')  # fmt: skip
+        out.append(
+            f'    <vehicle id="rl_{k}" type="rl" route="road" depart="0" departPos="{pos:.3f}" departSpeed="{v:.4f}"/>\n'
+        )
     out.append("</routes>\n")
     return "".join(out)
 
@@ -124,13 +139,37 @@ def string_stability(n_followers: int = 5, v0: float = 7.5, seed: int = 3, end_s
     }
 
 
-def ring(n: int = 22, circumference_m: float = 230.0, n_arcs: int = 4, shift_m: float = 2.0, end_s: float = 600.0,
-         policy: str = "default", net: str = "ring", repeat: int = 1000) -> dict[str, str]:  # fmt: skip
-    """Scenario 4 (Sugiyama): ``n`` RL vehicles evenly spaced at rest on a ring; vehicle 0 is
-    ``shift_m`` closer to the one ahead (the perturbation). ``--compare-idm`` gives the IDM run."""
+HUMAN_RING = (
+    '    <vType id="human" length="5" minGap="2" maxSpeed="15" carFollowModel="IDM" accel="0.5" decel="1.5" '
+    'tau="1.5" delta="4" speedDev="0" color="0.6,0.6,0.6"/>\n'
+)
+"""Human drivers of the mixed ring: a sluggish IDM (a = 0.5 m/s^2, b = 1.5 m/s^2), string-unstable at the
+ring's density, so the 2 m perturbation grows into stop-and-go waves. (The IDM with the model's own
+a_max = b_comf = 2 m/s^2 is string-stable at every ring density: waves die out.)"""
+
+
+def ring(
+    n: int = 22,
+    circumference_m: float = 230.0,
+    n_arcs: int = 4,
+    shift_m: float = 2.0,
+    end_s: float = 600.0,
+    policy: str = "default",
+    net: str = "ring",
+    repeat: int = 1000,
+    n_rl: int | None = None,
+    name: str = "ring",
+) -> dict[str, str]:
+    """Scenario 4 (Sugiyama): ``n`` vehicles evenly spaced at rest on a ring, vehicle 0 ``shift_m``
+    closer to the one ahead (the perturbation). ``n_rl`` of them (default all, spread evenly) are RL,
+    the others :data:`HUMAN_RING` drivers; ``--compare-idm`` swaps the RL vehicles for IDM ones."""
+    n_rl = n if n_rl is None else n_rl
+    rl_ids = {round(i * n / n_rl) for i in range(n_rl)} if n_rl else set()
     arc = circumference_m / n_arcs
     spacing = circumference_m / n
     out = ["<routes>\n", _rl_vtype(policy=policy)]
+    if n_rl < n:
+        out.append(HUMAN_RING)
     for i in range(n_arcs):
         edges = " ".join(f"ring{(i + j) % n_arcs}" for j in range(n_arcs))
         out.append(f'    <route id="from{i}" edges="{edges}" repeat="{repeat}"/>\n')
@@ -139,9 +178,18 @@ def ring(n: int = 22, circumference_m: float = 230.0, n_arcs: int = 4, shift_m: 
         s = k * spacing + (shift_m if k == 0 else 0.0) + LENGTH_M  # front bumper along the ring
         vehicles.append((int(s // arc), s % arc, k))
     for edge, pos, k in sorted(vehicles, key=lambda x: -(x[0] * arc + x[1])):  # front-most first
-        out.append(f'    <vehicle id="v{k:02d}" type="rl" route="from{edge}" depart="0" departPos="{pos:.3f}" departSpeed="0"/>\n')  # fmt: skip
+        vt = "rl" if k in rl_ids else "human"
+        out.append(
+            f'    <vehicle id="v{k:02d}" type="{vt}" route="from{edge}" depart="0" departPos="{pos:.3f}" departSpeed="0"/>\n'
+        )
     out.append("</routes>\n")
-    return {"routes.rou.xml": "".join(out), "ring.sumocfg": sumocfg(net, ["routes.rou.xml"], end_s)}
+    rou = f"{name}.rou.xml"
+    return {rou: "".join(out), f"{name}.sumocfg": sumocfg(net, [rou], end_s)}
+
+
+def rings() -> dict[str, str]:
+    """Scenario 4: all 22 RL (``ring``), and 21 humans with one RL vehicle (``ring_mixed``, as Stern et al. 2018)."""
+    return {**ring(), **ring(n_rl=1, name="ring_mixed")}
 
 
 BOTTLENECK_DEMAND = [(0, 300, 1000), (300, 600, 1500), (600, 900, 2000), (900, 1800, 2800)]
@@ -165,21 +213,27 @@ def bottleneck(shares=(25, 50, 100), end_s: float = 1800.0) -> dict[str, str]:
     }
     for share in shares:
         out = ["<routes>\n", _rl_vtype(color="0.2,0.4,0.9", max_speed=P.v_des), _idm_vtype()]
-        out.append(f'    <vTypeDistribution id="mix" vTypes="rl human" probabilities="{share / 100:g} {1 - share / 100:g}"/>\n')  # fmt: skip
+        out.append(
+            f'    <vTypeDistribution id="mix" vTypes="rl human" probabilities="{share / 100:g} {1 - share / 100:g}"/>\n'
+        )
         out.append('    <route id="through" edges="up down"/>\n')
         for i, (b, e, q) in enumerate(BOTTLENECK_DEMAND):
-            out.append(f'    <flow id="demand{i}" type="mix" route="through" begin="{b}" end="{e}" vehsPerHour="{q}" '
-                       'departLane="random" departSpeed="desired"/>\n')  # fmt: skip
+            out.append(
+                f'    <flow id="demand{i}" type="mix" route="through" begin="{b}" end="{e}" vehsPerHour="{q}" '
+                'departLane="random" departSpeed="desired"/>\n'
+            )
         out.append("</routes>\n")
         files[f"rl{share}.rou.xml"] = "".join(out)
-        files[f"bottleneck_rl{share}.sumocfg"] = sumocfg("bottleneck", [f"rl{share}.rou.xml"], end_s, ["detectors.add.xml"])
+        files[f"bottleneck_rl{share}.sumocfg"] = sumocfg(
+            "bottleneck", [f"rl{share}.rou.xml"], end_s, ["detectors.add.xml"]
+        )
     return files
 
 
 SHIPPED = {
     "1_external_leader": external_leader,
     "2_string_stability": string_stability,
-    "4_ring": ring,
+    "4_ring": rings,
     "5_bottleneck": bottleneck,
 }
 
@@ -224,7 +278,9 @@ def real_leader(source: Path, n_followers: int = 5) -> tuple[dict[str, str], flo
     duration = float(platoon.time[-1] - platoon.time[0])
     files = {
         "measured/leader.csv": canonical,
-        "measured/platoon.rou.xml": platoon_routes("measured/leader.csv", float(platoon.speed[0, 0]), speeds, gaps, 400.0),
+        "measured/platoon.rou.xml": platoon_routes(
+            "measured/leader.csv", float(platoon.speed[0, 0]), speeds, gaps, 400.0
+        ),
         "measured/SOURCE.txt": f"Converted by 'python -m sumo_rlcf.scenarios real-leader' from {source}\n"
         f"({duration:.1f} s, {n_meas} measured followers). Measured data: never commit it.\n",
     }
@@ -237,13 +293,19 @@ def main(argv: list[str] | None = None) -> None:
     sub.add_parser("build", help="rewrite the shipped scenarios 1, 2, 4, 5 (default)")
     rl = sub.add_parser("real-leader", help="convert a measured recording into scenario 3's input")
     rl.add_argument("--data", type=Path, default=DATA, help=f"measured data folder (default {DATA})")
-    rl.add_argument("--source", default=DEFAULT_SOURCE, help=f"file inside --data (default {DEFAULT_SOURCE}); "
-                    "OpenACC (Time,Speed1,Speed2,IVS1) or an NGSIM chain (ngsim_i80/*.csv)")  # fmt: skip
+    rl.add_argument(
+        "--source",
+        default=DEFAULT_SOURCE,
+        help=f"file inside --data (default {DEFAULT_SOURCE}); "
+        "OpenACC (Time,Speed1,Speed2,IVS1) or an NGSIM chain (ngsim_i80/*.csv)",
+    )
     args = ap.parse_args(argv)
     if args.cmd == "real-leader":
         src = args.data / args.source
         if not src.is_file():
-            raise SystemExit(f"error: {src} does not exist: measured data is not shipped; see scenarios/3_real_leader/README.md")
+            raise SystemExit(
+                f"error: {src} does not exist: measured data is not shipped; see scenarios/3_real_leader/README.md"
+            )
         try:
             files, duration = real_leader(src)
         except ValueError as exc:
@@ -251,7 +313,9 @@ def main(argv: list[str] | None = None) -> None:
         for p in write(files, SCENARIOS / "3_real_leader"):
             print(p)
         end = "" if args.source == DEFAULT_SOURCE else f" --end {duration:.1f}"
-        print(f"recording of {duration:.1f} s; run: python -m sumo_rlcf.run scenarios/3_real_leader/real_leader.sumocfg{end}")
+        print(
+            f"recording of {duration:.1f} s; run: python -m sumo_rlcf.run scenarios/3_real_leader/real_leader.sumocfg{end}"
+        )
         return
     for name, make in SHIPPED.items():
         for p in write(make(), SCENARIOS / name):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ def _signed_linear(w: np.ndarray, b: float, hidden: list[int]) -> list[tuple[np.
     b1 = np.zeros(hidden[0])
     w1[0], b1[0], w1[1], b1[1] = w, b, -w, -b
     layers.append((w1, b1))
-    for h_prev, h in zip(hidden[:-1], hidden[1:]):
+    for h_prev, h in pairwise(hidden):
         wk = np.zeros((h, h_prev))
         wk[0, 0], wk[0, 1], wk[1, 0], wk[1, 1] = 1.0, -1.0, -1.0, 1.0
         layers.append((wk, np.zeros(h)))
@@ -31,12 +32,15 @@ def _signed_linear(w: np.ndarray, b: float, hidden: list[int]) -> list[tuple[np.
     return layers
 
 
-def linear_model(params: RewardParams = RewardParams(), k_gap: float = 2.0, k_dv: float = 3.0, k_free: float = 3.0) -> Model:
+def linear_model(
+    params: RewardParams | None = None, k_gap: float = 2.0, k_dv: float = 3.0, k_free: float = 3.0
+) -> Model:
     """A safe, smooth stand-in for a trained model, built from the same layers the trainer ships.
 
     Follow actor: ``tanh(k_gap (g - g_min - v T)/g_max + k_dv (v_l - v)/v_des)``;
     free actor: ``tanh(k_free (1 - v/v_des))``; both mapped to ``min(9 a, 2)`` and arbitrated by ``min``.
     """
+    params = params or RewardParams()
     meta = {"reward_params": params.to_dict()}
     gm, vd = params.g_max, params.v_des
     # follow observation [v/v_des, (a - a_min)/(a_max - a_min), (v_l - v)/v_des, g/g_max]

@@ -28,10 +28,12 @@ Semantics worth knowing (SUMO 1.28):
 
 from __future__ import annotations
 
+import contextlib
 import shutil
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Self
 
 import numpy as np
 
@@ -65,13 +67,14 @@ def sumo_binary(name: str = "sumo") -> str:
 
 
 def _api(gui: bool):
+    """The TraCI API module (libsumo, or traci for sumo-gui) and the exceptions it raises."""
     if gui:
         import traci
 
-        return traci
+        return traci, (traci.TraCIException, traci.FatalTraCIError)
     import libsumo
 
-    return libsumo
+    return libsumo, (libsumo.TraCIException, libsumo.FatalTraCIError)
 
 
 @dataclass(frozen=True)
@@ -96,11 +99,11 @@ class Simulation:
 
     def __init__(self, args: Sequence[str], gui: bool = False) -> None:
         self._gui = gui
-        self._t = _api(gui)
+        self._t, self._errors = _api(gui)
         binary = sumo_binary("sumo-gui" if gui else "sumo")
         try:
             self._t.start([binary, *args])
-        except Exception as exc:  # libsumo raises its own TraCIException / FatalTraCIError types
+        except self._errors as exc:
             raise SumoError(str(exc) or type(exc).__name__) from None
         self._closed = False
         v = self._t.vehicle
@@ -124,7 +127,7 @@ class Simulation:
         """Advance one simulation step (``simulationStep``)."""
         try:
             self._step()
-        except Exception as exc:
+        except self._errors as exc:
             raise SumoError(str(exc) or type(exc).__name__) from None
 
     def time_s(self) -> float:
@@ -162,7 +165,9 @@ class Simulation:
 
     def collisions(self) -> list[Collision]:
         """Colliding pairs of the last step (``simulation.getCollisions``)."""
-        return [Collision(c.collider, c.victim, c.type, c.lane, float(c.pos)) for c in self._t.simulation.getCollisions()]
+        return [
+            Collision(c.collider, c.victim, c.type, c.lane, float(c.pos)) for c in self._t.simulation.getCollisions()
+        ]
 
     # -- per-vehicle attributes (read once, at departure) ------------------------------------------------------
     def vehicle_type(self, veh: str) -> str:
@@ -206,9 +211,7 @@ class Simulation:
         """``vehicle.getAcceleration`` of each vehicle: realized over the last step, m/s^2."""
         return np.fromiter(map(self._get_accel, vehs), dtype=float, count=len(vehs))
 
-    def leaders(
-        self, vehs: Sequence[str], min_gaps_m: np.ndarray, lookahead_m: float
-    ) -> tuple[list[str], np.ndarray]:
+    def leaders(self, vehs: Sequence[str], min_gaps_m: np.ndarray, lookahead_m: float) -> tuple[list[str], np.ndarray]:
         """Leader id and bumper-to-bumper gap (m) of each vehicle (``vehicle.getLeader``).
 
         SUMO's gap excludes the ego's minGap, so ``min_gaps_m`` (the egos')
@@ -279,12 +282,10 @@ class Simulation:
         """End the simulation (``close``); safe to call twice."""
         if not self._closed:
             self._closed = True
-            try:
+            with contextlib.suppress(*self._errors):  # already closed by SUMO after a fatal error
                 self._t.close()
-            except Exception:  # already closed by SUMO after a fatal error
-                pass
 
-    def __enter__(self) -> "Simulation":
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -27,6 +27,8 @@ from sumo_rlcf.sumo.scenario import ScenarioError
 DEFAULT_OUT = Path("runs")
 MARKER = "metrics.json"
 """A folder holding this file is a previous output and may be replaced."""
+SPREAD_MIN_VEHICLES = 10
+"""From this many vehicles on the road, the speed spread across them is worth a plot."""
 BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
@@ -144,8 +146,8 @@ def _write_run(folder: Path, res: dict, title: str) -> None:
     plots.platoon(s, folder / "platoon.png", title)
     plots.accel_variance(res["metrics"], s["order"], folder / "accel_variance.png", f"{title}: acceleration variance")
     plots.flow(s, folder / "flow.png", f"{title}: flow at the induction loops")
-    if len(s["order"]) > plots.VARIANCE_MAX_VEHICLES // 4:
-        plots.speed_spread(s, folder / "speed_spread.png", f"{title}: speed across vehicles")
+    if "spread" in s and s["spread"]["n"].max() >= SPREAD_MIN_VEHICLES:
+        plots.speed_spread(s, folder / "speed_spread.png", f"{title}: speed across all vehicles")
 
 
 def _finish(prep: Prepared, tmp: Path, final: Path, results: dict[str, dict], report: ScenarioReport) -> None:
@@ -161,14 +163,20 @@ def _finish(prep: Prepared, tmp: Path, final: Path, results: dict[str, dict], re
         summary = {k: {"rl": rl["metrics"][k], "idm": idm["metrics"][k]} for k in keys}
         for det in rl["metrics"]["detectors"]:
             for k in ("sustained_flow_vph", "max_flow_5min_vph", "flow_vph"):
-                summary[f"{det}.{k}"] = {"rl": rl["metrics"]["detectors"][det][k], "idm": idm["metrics"]["detectors"][det][k]}
-        _write_json(tmp / "comparison.json", {
-            "scenario": str(prep.scenario.path),
-            "wall_s": {"rl": rl["metrics"]["wall_s"], "idm": idm["metrics"]["wall_s"]},
-            "summary": summary,
-            "rl": rl["metrics"],
-            "idm": idm["metrics"],
-        })  # fmt: skip
+                summary[f"{det}.{k}"] = {
+                    "rl": rl["metrics"]["detectors"][det][k],
+                    "idm": idm["metrics"]["detectors"][det][k],
+                }
+        _write_json(
+            tmp / "comparison.json",
+            {
+                "scenario": str(prep.scenario.path),
+                "wall_s": {"rl": rl["metrics"]["wall_s"], "idm": idm["metrics"]["wall_s"]},
+                "summary": summary,
+                "rl": rl["metrics"],
+                "idm": idm["metrics"],
+            },
+        )
         plots.comparison(rl, idm, tmp, name)
     if final.exists():
         shutil.rmtree(final)

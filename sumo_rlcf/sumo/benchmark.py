@@ -32,10 +32,12 @@ CIRCUMFERENCE_M = 24000.0
 
 def write_scenario(folder: Path, n: int = N_VEHICLES, policy: str = "default", end_s: float = 60.0) -> Path:
     """The benchmark scenario: ``n`` vehicles evenly spaced at 10 m/s on the 24 km ring."""
-    files = ring(n=n, circumference_m=CIRCUMFERENCE_M, shift_m=0.0, end_s=end_s, policy=policy, net="ring_1000", repeat=20)
-    files["routes.rou.xml"] = files["routes.rou.xml"].replace('departSpeed="0"', 'departSpeed="10"')
+    files = ring(
+        n=n, circumference_m=CIRCUMFERENCE_M, shift_m=0.0, end_s=end_s, policy=policy, net="ring_1000", repeat=20
+    )
+    files["ring.rou.xml"] = files["ring.rou.xml"].replace('departSpeed="0"', 'departSpeed="10"')
     repo_net = Path(__file__).resolve().parents[2] / "networks"
-    files["ring.sumocfg"] = sumocfg("ring_1000", ["routes.rou.xml"], end_s).replace("../../networks", str(repo_net))
+    files["ring.sumocfg"] = sumocfg("ring_1000", ["ring.rou.xml"], end_s).replace("../../networks", str(repo_net))
     for name, text in files.items():
         (folder / name).write_text(text)
     return folder / "ring.sumocfg"
@@ -50,7 +52,7 @@ def _plain_sumo(cfg: str, end_s: float) -> dict:
     sc = load_scenario(cfg)
     t0 = time.perf_counter()
     with Simulation(sumo_args(sc, RunOptions(end_s=end_s))) as sim:
-        steps = int(round(end_s / 0.1))
+        steps = round(end_s / 0.1)
         for _ in range(steps):
             sim.step()
         n = len(sim.running())
@@ -74,8 +76,11 @@ def benchmark(n: int = N_VEHICLES, end_s: float = 60.0, policy: str | None = Non
     out: dict = {"vehicles": n, "sim_s": end_s, "policy": policy or "default"}
     with tempfile.TemporaryDirectory() as tmp:
         cfg = str(write_scenario(Path(tmp), n, policy or "default", end_s))
-        runs = {"idm": (_plain_sumo, (cfg, end_s)), "idm_observed": (_plugin, (cfg, end_s, "idm", policy)),
-                "rl": (_plugin, (cfg, end_s, "rl", policy))}  # fmt: skip
+        runs = {
+            "idm": (_plain_sumo, (cfg, end_s)),
+            "idm_observed": (_plugin, (cfg, end_s, "idm", policy)),
+            "rl": (_plugin, (cfg, end_s, "rl", policy)),
+        }
         for name, (fn, args) in runs.items():
             with single_threaded_blas(), ProcessPoolExecutor(1, mp_context=ctx) as pool:
                 r = pool.submit(fn, *args).result()
@@ -95,7 +100,9 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     res = benchmark(args.vehicles, args.end, args.policy)
     print(json.dumps(res, indent=1))
-    print(f"RL / IDM wall time: {res['ratio_rl_to_idm']:.2f} (target <= 2), RL / IDM observed: {res['ratio_rl_to_idm_observed']:.2f}")
+    print(
+        f"RL / IDM wall time: {res['ratio_rl_to_idm']:.2f} (target <= 2), RL / IDM observed: {res['ratio_rl_to_idm_observed']:.2f}"
+    )
 
 
 if __name__ == "__main__":

@@ -149,8 +149,21 @@ def idm_params(params: RewardParams) -> dict[str, str]:
 
 
 # attributes of the original vType that describe another car-following model and must not be copied
-_CF_ATTRS = {"carFollowModel", "sigma", "tau", "accel", "decel", "minGap", "maxSpeed", "desiredMaxSpeed", "delta",
-             "stepping", "speedFactor", "speedDev", "id"}  # fmt: skip
+_CF_ATTRS = {
+    "carFollowModel",
+    "sigma",
+    "tau",
+    "accel",
+    "decel",
+    "minGap",
+    "maxSpeed",
+    "desiredMaxSpeed",
+    "delta",
+    "stepping",
+    "speedFactor",
+    "speedDev",
+    "id",
+}
 
 
 def idm_vtypes_xml(types: dict[str, str], scenario: Scenario, models: dict[str, Model]) -> str:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 
-
 FLOW_BIN_S = 60.0
 """Width of the flow time series bins, s."""
 FLOW_AVG_S = 300.0
@@ -31,8 +30,16 @@ class VehicleStats:
                 new[: old.size] = old
             setattr(self, name, new)
 
-        for name, fill in (("steps", 0.0), ("sum_a", 0.0), ("sum_a2", 0.0), ("sum_v", 0.0), ("peak_jerk", 0.0),
-                           ("prev_a", np.nan), ("min_gap", np.inf), ("min_ttc", np.inf)):  # fmt: skip
+        for name, fill in (
+            ("steps", 0.0),
+            ("sum_a", 0.0),
+            ("sum_a2", 0.0),
+            ("sum_v", 0.0),
+            ("peak_jerk", 0.0),
+            ("prev_a", np.nan),
+            ("min_gap", np.inf),
+            ("min_ttc", np.inf),
+        ):
             grow(name, fill)
 
     def new_slot(self) -> int:

@@ -26,7 +26,14 @@ from pathlib import Path
 from sumo_rlcf.sumo.adapter import SumoError, sumo_binary
 
 ROOT = Path(__file__).resolve().parents[2] / "networks"
-NETCONVERT_OPTIONS = ["--no-internal-links", "true", "--no-turnarounds", "true", "--offset.disable-normalization", "true"]
+NETCONVERT_OPTIONS = [
+    "--no-internal-links",
+    "true",
+    "--no-turnarounds",
+    "true",
+    "--offset.disable-normalization",
+    "true",
+]
 LIMIT_MPS = 30.0
 
 
@@ -35,7 +42,9 @@ def _ring_edges(prefix: str, circumference_m: float, n_arcs: int = 4) -> tuple[l
     nodes, edges = [], []
     for i in range(n_arcs):
         phi = 2 * math.pi * i / n_arcs
-        nodes.append(f'<node id="{prefix}{i}" x="{r * math.cos(phi):.3f}" y="{r * math.sin(phi):.3f}" type="priority"/>')
+        nodes.append(
+            f'<node id="{prefix}{i}" x="{r * math.cos(phi):.3f}" y="{r * math.sin(phi):.3f}" type="priority"/>'
+        )
     for i in range(n_arcs):
         j = (i + 1) % n_arcs
         pts = [2 * math.pi * (i + f / 8) / n_arcs for f in range(9)]
@@ -49,6 +58,7 @@ def _ring_edges(prefix: str, circumference_m: float, n_arcs: int = 4) -> tuple[l
 
 def sources() -> dict[str, dict[str, str]]:
     """Plain-XML sources per network: ``{name: {suffix: text}}``."""
+
     def doc(root: str, items: list[str]) -> str:
         return f"<{root}>\n" + "".join(f"    {x}\n" for x in items) + f"</{root}>\n"
 
@@ -66,12 +76,21 @@ def sources() -> dict[str, dict[str, str]]:
     nodes, edges = _ring_edges("ring", 24000.0)
     out["ring_1000"] = {"nod": doc("nodes", nodes), "edg": doc("edges", edges)}
     out["bottleneck"] = {
-        "nod": doc("nodes", ['<node id="in" x="0" y="0"/>', '<node id="drop" x="2000" y="0" type="priority"/>',
-                             '<node id="out" x="3500" y="0"/>']),  # fmt: skip
-        "edg": doc("edges", [
-            f'<edge id="up" from="in" to="drop" numLanes="2" speed="{LIMIT_MPS}" length="2000"/>',
-            f'<edge id="down" from="drop" to="out" numLanes="1" speed="{LIMIT_MPS}" length="1500"/>',
-        ]),  # fmt: skip
+        "nod": doc(
+            "nodes",
+            [
+                '<node id="in" x="0" y="0"/>',
+                '<node id="drop" x="2000" y="0" type="priority"/>',
+                '<node id="out" x="3500" y="0"/>',
+            ],
+        ),
+        "edg": doc(
+            "edges",
+            [
+                f'<edge id="up" from="in" to="drop" numLanes="2" speed="{LIMIT_MPS}" length="2000"/>',
+                f'<edge id="down" from="drop" to="out" numLanes="1" speed="{LIMIT_MPS}" length="1500"/>',
+            ],
+        ),
         # only the right lane continues: the left lane ends at the drop, its vehicles must merge before
         "con": doc("connections", ['<connection from="up" to="down" fromLane="0" toLane="0"/>']),
     }
@@ -95,7 +114,7 @@ def build(root: Path = ROOT, write_sources: bool = True, names: list[str] | None
         if (folder / f"{name}.con.xml").is_file():
             cmd += ["--connection-files", f"{name}.con.xml"]
         cmd += [*NETCONVERT_OPTIONS, "--output-file", net.name]
-        res = subprocess.run(cmd, cwd=folder, capture_output=True, text=True)
+        res = subprocess.run(cmd, cwd=folder, capture_output=True, text=True, check=False)
         if res.returncode != 0:
             raise SumoError(f"netconvert failed for {name}: {res.stderr.strip() or res.stdout.strip()}")
         built.append(net)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROLE_STYLE = {"profile": dict(color="k", lw=1.6, ls="--"), "rl": dict(lw=1.1), "idm": dict(lw=1.1), "sumo": dict(lw=1.1)}
+ROLE_STYLE = {"profile": {"color": "k", "lw": 1.6, "ls": "--"}, "rl": {"lw": 1.1}, "idm": {"lw": 1.1}}
 VARIANCE_MAX_VEHICLES = 40
 """Above this many observed vehicles there is no single platoon to draw bars for."""
 
@@ -62,7 +62,12 @@ def platoon(series: dict, path: Path, title: str) -> Path:
 
 def _gap_limits(axes, all_series: list[dict]) -> None:
     """Gaps of 200 m (free road) would flatten the plot: clip the axis at the following range."""
-    gaps = [s["gap"][np.isfinite(s["gap"])] for ser in all_series for s in ser.get("vehicles", {}).values() if s["role"] != "profile"]
+    gaps = [
+        s["gap"][np.isfinite(s["gap"])]
+        for ser in all_series
+        for s in ser.get("vehicles", {}).values()
+        if s["role"] != "profile"
+    ]
     gaps = np.concatenate(gaps) if gaps else np.zeros(0)
     if gaps.size:
         top = min(float(np.percentile(gaps, 99)) * 1.1 + 1.0, float(gaps.max()) + 1.0)
@@ -172,7 +177,8 @@ def comparison(rl: dict, idm: dict, folder: Path, title: str) -> list[Path]:
         fig.savefig(out[-1], dpi=110)
         plt.close(fig)
 
-    if rl["series"].get("spread") is not None and idm["series"].get("spread") is not None:
+    spreads = [r["series"].get("spread") for r in (rl, idm)]
+    if all(sp is not None and sp["n"].max() >= 10 for sp in spreads):
         fig, ax = plt.subplots(figsize=(10, 4))
         for name, res, ls in (("RL", rl, "-"), ("IDM", idm, "--")):
             sp = res["series"]["spread"]
@@ -180,7 +186,7 @@ def comparison(rl: dict, idm: dict, folder: Path, title: str) -> list[Path]:
             ax.plot(sp["time"], sp["mean"], ls=ls, alpha=0.6, label=f"{name}: mean speed")
         ax.set_xlabel("time (s)")
         ax.set_ylabel("m/s")
-        ax.set_title(f"{title}: speed spread (stop-and-go waves)")
+        ax.set_title(f"{title}: speed across all vehicles (stop-and-go waves widen the spread)")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
         fig.tight_layout()

@@ -74,7 +74,7 @@ class OUProfile:
         """The profile for one vehicle: speed every ``dt_s`` from departure, m/s."""
         seed = self.seed if self.seed is not None else [seed_base, zlib.crc32(vehicle.encode())]
         duration = self.duration_s if self.duration_s is not None else horizon_s
-        n_steps = max(1, int(round(duration / self.dt_s)))
+        n_steps = max(1, round(duration / self.dt_s))
         v0 = self.v0_mps if self.v0_mps is not None else v0_mps
         return ou_speed_profile(np.random.default_rng(seed), np.array([v0]), n_steps, self.ou, self.dt_s)[0]
 
@@ -160,7 +160,9 @@ def read_profile_csv(path: Path, dt_s: float = DT_S) -> np.ndarray:
             times.append(float(row[it]))
             speeds.append(float(row[iv]))
         except (ValueError, IndexError):
-            raise ProfileError(f"speed profile {path}: line {lineno} is not numeric in columns time and {col}") from None
+            raise ProfileError(
+                f"speed profile {path}: line {lineno} is not numeric in columns time and {col}"
+            ) from None
     t, v = np.array(times), np.array(speeds)
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
         raise ProfileError(f"speed profile {path}: NaN or inf values")

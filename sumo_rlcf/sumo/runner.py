@@ -40,7 +40,19 @@ LOOKAHEAD_M = 200.0
 """Leader search distance, m (the model's g_max)."""
 SERIES_VEHICLES = 8
 """Vehicles (the first to depart) whose full time series are kept for the plots."""
-TRAJECTORY_COLUMNS = ["time", "vehicle", "vtype", "controlled", "lane", "pos", "speed", "accel", "gap", "leader", "leader_speed"]  # fmt: skip
+TRAJECTORY_COLUMNS = [
+    "time",
+    "vehicle",
+    "vtype",
+    "controlled",
+    "lane",
+    "pos",
+    "speed",
+    "accel",
+    "gap",
+    "leader",
+    "leader_speed",
+]
 MODES = ("rl", "idm")
 
 
@@ -79,8 +91,10 @@ def prepare(path: str | Path, options: RunOptions) -> Prepared:
     policy = resolve_policy(options.policy, Path.cwd()) if options.policy else None
     selection = select_vehicles(sc, tuple(options.control), policy)
     load_policies(selection)
-    for owner, params in [*((f"vType {t.id!r}", t.params) for t in sc.vtypes.values()),
-                          *((f"vehicle {v!r}", p) for v, p in sc.vehicle_params.items())]:  # fmt: skip
+    for owner, params in [
+        *((f"vType {t.id!r}", t.params) for t in sc.vtypes.values()),
+        *((f"vehicle {v!r}", p) for v, p in sc.vehicle_params.items()),
+    ]:
         if PROFILE_KEY in params:
             try:
                 parse_profile(params[PROFILE_KEY], sc.folder)
@@ -88,17 +102,36 @@ def prepare(path: str | Path, options: RunOptions) -> Prepared:
                 raise ScenarioError(f"{sc.path.name}, {owner}: {exc}") from None
     warnings = []
     if sc.step_length_s is not None and abs(sc.step_length_s - DT_S) > 1e-9:
-        warnings.append(f"{sc.path.name} sets step-length {sc.step_length_s} s: running at {DT_S} s, as the model was trained")
+        warnings.append(
+            f"{sc.path.name} sets step-length {sc.step_length_s} s: running at {DT_S} s, as the model was trained"
+        )
     if sc.ballistic is False:
-        warnings.append(f"{sc.path.name} asks for the Euler update: running with the ballistic update, as the model was trained")
+        warnings.append(
+            f"{sc.path.name} asks for the Euler update: running with the ballistic update, as the model was trained"
+        )
     return Prepared(sc, selection, warnings)
 
 
 def sumo_args(sc: Scenario, options: RunOptions, extra_additional: list[Path] = ()) -> list[str]:
     """SUMO options of a run: the scenario's config with 0.1 s ballistic steps and collisions only warned."""
-    args = ["-c", str(sc.path), "--step-length", str(DT_S), "--step-method.ballistic", "true",
-            "--collision.action", "warn", "--collision.mingap-factor", "0", "--seed", str(options.seed),
-            "--no-step-log", "true", "--duration-log.disable", "true"]  # fmt: skip
+    args = [
+        "-c",
+        str(sc.path),
+        "--step-length",
+        str(DT_S),
+        "--step-method.ballistic",
+        "true",
+        "--collision.action",
+        "warn",
+        "--collision.mingap-factor",
+        "0",
+        "--seed",
+        str(options.seed),
+        "--no-step-log",
+        "true",
+        "--duration-log.disable",
+        "true",
+    ]
     if options.end_s is not None:
         args += ["--end", str(options.end_s)]
     if extra_additional:
@@ -127,8 +160,16 @@ class _Vehicle:
 class Controller:
     """The control loop of one run: call :meth:`run` once."""
 
-    def __init__(self, sim: Simulation, prep: Prepared, models: dict[str, Model], mode: str, options: RunOptions,
-                 trajectory_file: TextIO | None = None, progress_file: TextIO | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        sim: Simulation,
+        prep: Prepared,
+        models: dict[str, Model],
+        mode: str,
+        options: RunOptions,
+        trajectory_file: TextIO | None = None,
+        progress_file: TextIO | None = None,
+    ) -> None:
         if mode not in MODES:
             raise ValueError(f"mode {mode!r} is not one of {MODES}")
         self.sim, self.prep, self.models, self.mode, self.opt = sim, prep, models, mode, options
@@ -152,12 +193,13 @@ class Controller:
         self.loops = {d: LoopCounter(self.begin_s) for d in sim.loops()}
         self._loop_where = {d: (sim.loop_lane(d), sim.loop_position_m(d)) for d in self.loops}
         self._series: list[tuple] = []
+        # (time s, mean speed m/s, std of speed m/s, vehicles) over all vehicles, at the trajectory samples
         self._spread: list[tuple[float, float, float, int]] = []
         self._traj = csv.writer(trajectory_file) if trajectory_file else None
         if self._traj:
             self._traj.writerow(TRAJECTORY_COLUMNS)
         period = options.trajectory_period_s
-        self._traj_every = max(1, int(round(period / self.dt))) if period > 0 else 0
+        self._traj_every = max(1, round(period / self.dt)) if period > 0 else 0
         self._progress_file = progress_file
         self._last: tuple = ()
 
@@ -165,10 +207,17 @@ class Controller:
     def run(self) -> None:
         from tqdm import tqdm
 
-        n_steps = int(round((self.end_s - self.begin_s) / self.dt)) if self.end_s is not None else None
+        n_steps = round((self.end_s - self.begin_s) / self.dt) if self.end_s is not None else None
         show = None if self.opt.progress else True  # tqdm: None = only on a terminal
-        with tqdm(total=n_steps, disable=show, unit="step", desc=self.sc.name, file=self._progress_file,
-                  mininterval=1.0, leave=False) as bar:  # fmt: skip
+        with tqdm(
+            total=n_steps,
+            disable=show,
+            unit="step",
+            desc=self.sc.name,
+            file=self._progress_file,
+            mininterval=1.0,
+            leave=False,
+        ) as bar:
             k = 0
             while n_steps is None or k < n_steps:
                 self.sim.step()
@@ -229,7 +278,9 @@ class Controller:
         if policy is not None and self.mode == "rl":
             v_des = self.models[policy].params.v_des
             if sim.max_speed_mps(vid) < v_des - 1e-6:
-                self._warn(f"vehicle {vid!r}: vType {vtype!r} maxSpeed {sim.max_speed_mps(vid)} m/s caps the model's v_des {v_des} m/s")
+                self._warn(
+                    f"vehicle {vid!r}: vType {vtype!r} maxSpeed {sim.max_speed_mps(vid)} m/s caps the model's v_des {v_des} m/s"
+                )
         role = "profile" if speeds is not None else self.mode
         self.vehicles[vid] = _Vehicle(self.stats.new_slot(), vtype, policy, speeds, k, sim.min_gap_m(vid), role, t)
         self._active.append(vid)
@@ -246,10 +297,14 @@ class Controller:
         horizon = self.end_s - t if self.end_s is not None else DEFAULT_OU_DURATION_S
         speeds = prof.speeds(v0, self.opt.seed, vid, horizon)
         if isinstance(prof, CsvProfile) and abs(speeds[0] - v0) > 0.1:
-            self._warn(f"vehicle {vid!r} departs at {v0:.2f} m/s but its profile {prof.path.name} starts at {speeds[0]:.2f} m/s")
+            self._warn(
+                f"vehicle {vid!r} departs at {v0:.2f} m/s but its profile {prof.path.name} starts at {speeds[0]:.2f} m/s"
+            )
         vmax = self.sim.max_speed_mps(vid)
         if speeds.max() > vmax + 1e-6:
-            self._warn(f"vehicle {vid!r}: profile reaches {speeds.max():.2f} m/s, above its vType's maxSpeed {vmax} m/s (capped)")
+            self._warn(
+                f"vehicle {vid!r}: profile reaches {speeds.max():.2f} m/s, above its vType's maxSpeed {vmax} m/s (capped)"
+            )
         return speeds
 
     def _warn(self, msg: str) -> None:
@@ -274,7 +329,6 @@ class Controller:
         self._driven = np.zeros(len(ids), dtype=bool)
         for _, idx, _ in self._groups:
             self._driven[idx] = True
-        self._followers = np.array([i for i, x in enumerate(veh) if x.role != "profile"], dtype=int)
         self._series_idx = np.array([i for i, x in enumerate(veh) if x.slot < SERIES_VEHICLES], dtype=int)
         self._dirty = False
 
@@ -319,9 +373,6 @@ class Controller:
         if self._series_idx.size:
             s = self._series_idx
             self._series.append((t, self._slots[s], v[s], a[s], gap[s]))
-        if self._followers.size:
-            f = v[self._followers]
-            self._spread.append((t, float(f.mean()), float(f.std()), int(f.size)))
         self._last = (v, a, leaders, gap, vl, self._driven.copy())
 
     def _leader_speeds(self, leaders: list[str], v: np.ndarray) -> np.ndarray:
@@ -365,7 +416,14 @@ class Controller:
             pairs.add(pair)
             if pair not in self._colliding:
                 self.collision_events.append(
-                    {"time": round(t, 3), "collider": c.collider, "victim": c.victim, "type": c.type, "lane": c.lane, "pos": round(c.pos_m, 3)}
+                    {
+                        "time": round(t, 3),
+                        "collider": c.collider,
+                        "victim": c.victim,
+                        "type": c.type,
+                        "lane": c.lane,
+                        "pos": round(c.pos_m, 3),
+                    }
                 )
         self._colliding = pairs
 
@@ -382,7 +440,21 @@ class Controller:
             pos = sim.lane_positions_m(ids)
             speed_of.update(zip(ids, v.tolist()))
             for i, vid in enumerate(ids):
-                rows.append((tt, vid, self.vehicles[vid].vtype, int(driven[i]), lanes[i], pos[i], v[i], a[i], gap[i], leaders[i], vl[i]))
+                rows.append(
+                    (
+                        tt,
+                        vid,
+                        self.vehicles[vid].vtype,
+                        int(driven[i]),
+                        lanes[i],
+                        pos[i],
+                        v[i],
+                        a[i],
+                        gap[i],
+                        leaders[i],
+                        vl[i],
+                    )
+                )
         observed = self._index if self._last else {}
         others = [x for x in sim.running() if x not in observed]
         if others:
@@ -402,21 +474,40 @@ class Controller:
             for i, vid in enumerate(others):
                 lv = speed_of[ol[i]] if ol[i] else np.nan
                 rows.append((tt, vid, self._vtype_of[vid], 0, olanes[i], opos[i], ov[i], oa[i], og[i], ol[i], lv))
+        if rows:
+            speeds = np.array([r[6] for r in rows])
+            self._spread.append((t, float(speeds.mean()), float(speeds.std()), len(rows)))
         self._traj.writerows(
-            (r[0], r[1], r[2], r[3], r[4], f"{r[5]:.3f}", f"{r[6]:.4f}", f"{r[7]:.4f}",
-             f"{r[8]:.3f}" if np.isfinite(r[8]) else "", r[9], f"{r[10]:.4f}" if r[9] else "")
+            (
+                r[0],
+                r[1],
+                r[2],
+                r[3],
+                r[4],
+                f"{r[5]:.3f}",
+                f"{r[6]:.4f}",
+                f"{r[7]:.4f}",
+                f"{r[8]:.3f}" if np.isfinite(r[8]) else "",
+                r[9],
+                f"{r[10]:.4f}" if r[9] else "",
+            )
             for r in rows
-        )  # fmt: skip
+        )
 
     # -- results --------------------------------------------------------------------------------------------------
     def metrics(self, wall_s: float) -> dict:
         """Everything ``metrics.json`` holds (SI units; ``None`` where a figure does not exist)."""
         per_vehicle = {}
         for vid, x in self.vehicles.items():
-            per_vehicle[vid] = {"vtype": x.vtype, "role": x.role, "policy": x.policy, "depart": round(x.depart_s, 3),
-                                "arrival": None if x.arrival_s is None else round(x.arrival_s, 3),
-                                "profile_end": None if x.profile_end_s is None else round(x.profile_end_s, 3),
-                                **self.stats.summary(x.slot)}  # fmt: skip
+            per_vehicle[vid] = {
+                "vtype": x.vtype,
+                "role": x.role,
+                "policy": x.policy,
+                "depart": round(x.depart_s, 3),
+                "arrival": None if x.arrival_s is None else round(x.arrival_s, 3),
+                "profile_end": None if x.profile_end_s is None else round(x.profile_end_s, 3),
+                **self.stats.summary(x.slot),
+            }
         # safety and comfort figures are about the selected vehicles (RL, or their IDM stand-ins), not scripted leaders
         followers = {k: m for k, m in per_vehicle.items() if m["policy"] is not None and m["steps"]}
         gaps = [(m["min_gap"], k) for k, m in followers.items() if m["min_gap"] is not None]
@@ -468,7 +559,10 @@ class Controller:
                 per.setdefault(s, []).append((t, v[j], a[j], g[j]))
         by_slot = {x.slot: (vid, x) for vid, x in self.vehicles.items()}
         out["vehicles"] = {
-            by_slot[s][0]: {"role": by_slot[s][1].role, **dict(zip(("time", "speed", "accel", "gap"), map(np.array, zip(*rows))))}
+            by_slot[s][0]: {
+                "role": by_slot[s][1].role,
+                **dict(zip(("time", "speed", "accel", "gap"), map(np.array, zip(*rows)))),
+            }
             for s, rows in sorted(per.items())
         }
         if self._spread:
