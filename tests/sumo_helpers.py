@@ -53,3 +53,40 @@ def linear_model(
 def save_linear_model(path: Path, **kw) -> Path:
     linear_model(**kw).save(path)
     return path
+
+
+def write_scenario(folder: Path, routes: str, net: str = "straight", end_s: float = 60.0, processing: str = "") -> Path:
+    """A scenario folder: ``routes.rou.xml`` (the ``<routes>`` body given) and ``test.sumocfg`` on a repo network."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "routes.rou.xml").write_text(f"<routes>\n{routes}\n</routes>\n")
+    cfg = folder / "test.sumocfg"
+    cfg.write_text(
+        "<configuration>\n"
+        f'  <input><net-file value="{NETWORKS / net / (net + ".net.xml")}"/><route-files value="routes.rou.xml"/></input>\n'
+        f'  <time><begin value="0"/><end value="{end_s}"/><step-length value="0.1"/></time>\n'
+        f'  <processing><step-method.ballistic value="true"/>{processing}</processing>\n'
+        "</configuration>\n"
+    )
+    return cfg
+
+
+RL_VTYPE = (
+    '<vType id="rl" length="5" minGap="{min_gap}" maxSpeed="30" carFollowModel="IDM" accel="2" decel="2" tau="{tau}"{extra}>'
+    '<param key="rlcf.policy" value="{policy}"/></vType>'
+)
+
+
+def rl_vtype(policy: Path | str, min_gap: float = 2.0, extra: str = "", tau: float = 1.5) -> str:
+    """An RL vType; ``tau`` is only for SUMO's insertion check (a small one lets vehicles start close)."""
+    return RL_VTYPE.format(policy=policy, min_gap=min_gap, extra=extra, tau=tau)
+
+
+def leader_vtype(profile: str, vid: str = "lead") -> str:
+    return f'<vType id="{vid}" length="5" minGap="2" maxSpeed="40"><param key="rlcf.speed_profile" value="{profile}"/></vType>'
+
+
+def rows_of(csv_path: Path, vehicle: str) -> list[dict]:
+    import csv
+
+    with csv_path.open() as f:
+        return [r for r in csv.DictReader(f) if r["vehicle"] == vehicle]

@@ -186,6 +186,10 @@ class Simulation:
         """The vehicle's maximum speed (``vehicle.getMaxSpeed``), m/s; setSpeed never exceeds it."""
         return self._t.vehicle.getMaxSpeed(veh)
 
+    def depart_delay_s(self, veh: str) -> float:
+        """How much later than its ``depart`` time SUMO inserted the vehicle (``vehicle.getDepartDelay``), s."""
+        return self._t.vehicle.getDepartDelay(veh)
+
     def vehicle_param(self, veh: str, key: str) -> str:
         """A ``<param>`` of the vehicle (``vehicle.getParameter``); ``''`` when unset."""
         return self._t.vehicle.getParameter(veh, key)

@@ -109,7 +109,8 @@ def load_policies(selection: Selection) -> dict[str, Model]:
         try:
             models[name] = load_model(name)
         except ValueError as exc:
-            raise ScenarioError(f"policy {name!r}: {exc}") from None
+            msg = str(exc)
+            raise ScenarioError(msg if name in msg else f"policy {name!r}: {msg}") from None
         if abs(models[name].params.dt - 0.1) > 1e-9:
             raise ScenarioError(f"policy {name!r} was trained with dt={models[name].params.dt} s; SUMO runs at 0.1 s")
     return models

@@ -281,6 +281,12 @@ class Controller:
                 self._warn(
                     f"vehicle {vid!r}: vType {vtype!r} maxSpeed {sim.max_speed_mps(vid)} m/s caps the model's v_des {v_des} m/s"
                 )
+        delay = sim.depart_delay_s(vid)
+        if delay > 0.5 * self.dt and (self.sc.vehicles.get(vid) is not None):
+            self._warn(
+                f"vehicle {vid!r} was inserted {delay:.1f} s late: its departure is unsafe for its vType's "
+                "carFollowModel (SUMO's insertion check)"
+            )
         role = "profile" if speeds is not None else self.mode
         self.vehicles[vid] = _Vehicle(self.stats.new_slot(), vtype, policy, speeds, k, sim.min_gap_m(vid), role, t)
         self._active.append(vid)

@@ -128,7 +128,9 @@ def load_scenario(path: str | Path) -> Scenario:
 def _parse(path: Path, what: str, cfg: Path | None = None) -> ET.Element:
     ref = f" (named in {cfg})" if cfg else ""
     if not path.is_file():
-        raise ScenarioError(f"{what} file {path} does not exist{ref}")
+        readme = cfg.parent / "README.md" if cfg else None
+        hint = f"; see {readme}" if readme is not None and readme.is_file() else ""
+        raise ScenarioError(f"{what} file {path} does not exist{ref}{hint}")
     try:
         return ET.parse(path).getroot()
     except ET.ParseError as exc:
