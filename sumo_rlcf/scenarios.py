@@ -89,7 +89,8 @@ def platoon_routes(
     lead_pos_m: float,
     policy: str = "default",
 ) -> str:
-    """A leader at ``lead_pos_m`` followed by RL vehicles at bumper gaps ``gaps`` (m)."""
+    """A leader at ``lead_pos_m`` followed by RL vehicles at bumper gaps ``gaps`` (m), inserted exactly there
+    (``insertionChecks="none"``: SUMO would otherwise delay a follower its vType's model finds too close)."""
     out = [
         "<routes>\n",
         _leader_vtype(leader_profile),
@@ -105,7 +106,7 @@ def platoon_routes(
         if pos < 0:
             raise ValueError(f"platoon does not fit: follower {k} would start at {pos:.1f} m")
         out.append(
-            f'    <vehicle id="rl_{k}" type="rl" route="road" depart="0" departPos="{pos:.3f}" departSpeed="{v:.4f}"/>\n'
+            f'    <vehicle id="rl_{k}" type="rl" route="road" depart="0" departPos="{pos:.3f}" departSpeed="{v:.4f}" insertionChecks="none"/>\n'
         )
     out.append("</routes>\n")
     return "".join(out)

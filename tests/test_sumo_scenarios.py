@@ -67,6 +67,8 @@ def test_shipped_scenarios_run_briefly(cfg, policy, tmp_path):
     assert (tmp_path / "trajectories.csv").stat().st_size > 0
     if "bottleneck" in cfg.stem:
         assert set(m["detectors"]) == {"up_0", "up_1", "down"} and m["detectors"]["down"]["count"] > 0
+        assert m["sections"]["up"]["loops"] == ["up_0", "up_1"]
+        assert m["sections"]["up"]["count"] == m["detectors"]["up_0"]["count"] + m["detectors"]["up_1"]["count"]
 
 
 @pytest.mark.skipif(not DATA.is_file(), reason=f"measured data not present: {DATA}")

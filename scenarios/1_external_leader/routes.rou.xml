@@ -7,5 +7,5 @@
     </vType>
     <route id="road" edges="road"/>
     <vehicle id="leader" type="leader" route="road" depart="0" departPos="305.000" departSpeed="0.0000"/>
-    <vehicle id="rl_1" type="rl" route="road" depart="0" departPos="100.000" departSpeed="0.0000"/>
+    <vehicle id="rl_1" type="rl" route="road" depart="0" departPos="100.000" departSpeed="0.0000" insertionChecks="none"/>
 </routes>

@@ -7,9 +7,9 @@
     </vType>
     <route id="road" edges="road"/>
     <vehicle id="leader" type="leader" route="road" depart="0" departPos="400.000" departSpeed="7.5000"/>
-    <vehicle id="rl_1" type="rl" route="road" depart="0" departPos="381.750" departSpeed="7.5000"/>
-    <vehicle id="rl_2" type="rl" route="road" depart="0" departPos="363.500" departSpeed="7.5000"/>
-    <vehicle id="rl_3" type="rl" route="road" depart="0" departPos="345.250" departSpeed="7.5000"/>
-    <vehicle id="rl_4" type="rl" route="road" depart="0" departPos="327.000" departSpeed="7.5000"/>
-    <vehicle id="rl_5" type="rl" route="road" depart="0" departPos="308.750" departSpeed="7.5000"/>
+    <vehicle id="rl_1" type="rl" route="road" depart="0" departPos="381.750" departSpeed="7.5000" insertionChecks="none"/>
+    <vehicle id="rl_2" type="rl" route="road" depart="0" departPos="363.500" departSpeed="7.5000" insertionChecks="none"/>
+    <vehicle id="rl_3" type="rl" route="road" depart="0" departPos="345.250" departSpeed="7.5000" insertionChecks="none"/>
+    <vehicle id="rl_4" type="rl" route="road" depart="0" departPos="327.000" departSpeed="7.5000" insertionChecks="none"/>
+    <vehicle id="rl_5" type="rl" route="road" depart="0" departPos="308.750" departSpeed="7.5000" insertionChecks="none"/>
 </routes>

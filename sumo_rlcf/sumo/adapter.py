@@ -278,6 +278,10 @@ class Simulation:
         """The loop's lane (``inductionloop.getLaneID``)."""
         return self._t.inductionloop.getLaneID(loop)
 
+    def lane_edge(self, lane: str) -> str:
+        """The edge a lane belongs to (``lane.getEdgeID``)."""
+        return self._t.lane.getEdgeID(lane)
+
     def loop_position_m(self, loop: str) -> float:
         """The loop's lane position (``inductionloop.getPosition``), m."""
         return self._t.inductionloop.getPosition(loop)

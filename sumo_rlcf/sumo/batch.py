@@ -82,9 +82,11 @@ def _one_line(m: dict) -> str:
         f"{m['controlled_vehicles']} selected vehicles, {m['collisions']} collisions, min gap {num(m['min_gap'], 'm')}, "
         f"min TTC {num(m['min_ttc'], 's')}, mean speed {num(m['mean_speed'], 'm/s')}, wall {m['wall_s']:.1f} s"
     )
-    for det, d in m["detectors"].items():
-        if d.get("sustained_flow_vph") is not None and det.startswith("down"):
-            text += f", sustained flow at {det} {d['sustained_flow_vph']:.0f} veh/h"
+    flows = [
+        f"{e} {d['sustained_flow_vph']:.0f}" for e, d in m["sections"].items() if d["sustained_flow_vph"] is not None
+    ]
+    if flows:
+        text += ", sustained flow (veh/h): " + ", ".join(flows)
     return text
 
 
@@ -140,10 +142,33 @@ def _write_json(path: Path, data: dict) -> None:
     path.write_text(json.dumps(_json(data), indent=1, allow_nan=False) + "\n")
 
 
+def measured_followers(metrics: dict) -> list[dict]:
+    """The recorded followers of a scripted leader whose CSV is canonical (``speed_1, gap_1, ...``), on the run's clock.
+
+    Follower k of the recording is drawn beside the k-th selected vehicle.
+    """
+    from sumo_rlcf.data import load_canonical
+
+    for m in metrics["vehicles"].values():
+        path = m.get("profile_file")
+        if m["role"] != "profile" or not path:
+            continue
+        header = Path(path).read_text().split("\n", 1)[0].split(",")
+        if "speed_1" not in header:
+            continue
+        try:
+            rec = load_canonical(path)
+        except ValueError:
+            return []
+        t = m["depart"] + rec.time - rec.time[0]
+        return [{"time": t, "speed": rec.speed[k], "gap": rec.gap[k - 1]} for k in range(1, rec.speed.shape[0])]
+    return []
+
+
 def _write_run(folder: Path, res: dict, title: str) -> None:
     _write_json(folder / "metrics.json", res["metrics"])
     s = res["series"]
-    plots.platoon(s, folder / "platoon.png", title)
+    plots.platoon(s, folder / "platoon.png", title, measured_followers(res["metrics"]))
     plots.accel_variance(res["metrics"], s["order"], folder / "accel_variance.png", f"{title}: acceleration variance")
     plots.flow(s, folder / "flow.png", f"{title}: flow at the induction loops")
     if "spread" in s and s["spread"]["n"].max() >= SPREAD_MIN_VEHICLES:
@@ -161,11 +186,11 @@ def _finish(prep: Prepared, tmp: Path, final: Path, results: dict[str, dict], re
         report.idm_metrics = idm["metrics"]
         keys = ["collisions", "min_gap", "min_ttc", "mean_speed", "mean_accel_std", "max_peak_jerk", "teleports"]
         summary = {k: {"rl": rl["metrics"][k], "idm": idm["metrics"][k]} for k in keys}
-        for det in rl["metrics"]["detectors"]:
+        for sec in rl["metrics"]["sections"]:
             for k in ("sustained_flow_vph", "max_flow_5min_vph", "flow_vph"):
-                summary[f"{det}.{k}"] = {
-                    "rl": rl["metrics"]["detectors"][det][k],
-                    "idm": idm["metrics"]["detectors"][det][k],
+                summary[f"{sec}.{k}"] = {
+                    "rl": rl["metrics"]["sections"][sec][k],
+                    "idm": idm["metrics"]["sections"][sec][k],
                 }
         _write_json(
             tmp / "comparison.json",
@@ -177,7 +202,7 @@ def _finish(prep: Prepared, tmp: Path, final: Path, results: dict[str, dict], re
                 "idm": idm["metrics"],
             },
         )
-        plots.comparison(rl, idm, tmp, name)
+        plots.comparison(rl, idm, tmp, name, measured_followers(rl["metrics"]))
     if final.exists():
         shutil.rmtree(final)
     final.parent.mkdir(parents=True, exist_ok=True)

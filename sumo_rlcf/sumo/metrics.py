@@ -105,27 +105,45 @@ class LoopCounter:
         self.bins[b] += entered
 
     def summary(self, end_s: float) -> dict:
-        """Flows in veh/h: overall, per bin, the best 5-minute average and the sustained flow.
+        """This loop's flows: see :func:`flow_summary`."""
+        return flow_summary(self.bins, self.begin_s, end_s)
 
-        ``sustained_flow_vph``: the mean flow from the first time the 5-minute
-        average reaches 90 % of its maximum until the end (the last, partial
-        bin dropped) - in a bottleneck fed beyond capacity, the discharge flow.
-        """
-        counts = np.asarray(self.bins, dtype=float)
-        duration = max(end_s - self.begin_s, 1e-9)
-        full = counts[: int(duration // FLOW_BIN_S)]
-        out = {
-            "count": int(counts.sum()),
-            "flow_vph": float(counts.sum() / duration * 3600.0),
-            "bin_s": FLOW_BIN_S,
-            "flow_series_vph": [float(c / FLOW_BIN_S * 3600.0) for c in full],
-            "max_flow_5min_vph": None,
-            "sustained_flow_vph": None,
-        }
-        w = int(FLOW_AVG_S // FLOW_BIN_S)
-        if full.size >= w:
-            avg = np.convolve(full, np.ones(w) / w, mode="valid") / FLOW_BIN_S * 3600.0
-            out["max_flow_5min_vph"] = float(avg.max())
-            start = int(np.argmax(avg >= 0.9 * avg.max()))
-            out["sustained_flow_vph"] = float(full[start:].mean() / FLOW_BIN_S * 3600.0)
-        return out
+
+def flow_summary(bins: list[int] | np.ndarray, begin_s: float, end_s: float) -> dict:
+    """Flows in veh/h from vehicle counts per :data:`FLOW_BIN_S` bin: overall, per bin, best 5 minutes, sustained.
+
+    ``sustained_flow_vph``: the mean flow from the first time the 5-minute
+    average reaches 90 % of its maximum until the end (the last, partial bin
+    dropped) - in a bottleneck fed beyond capacity, the discharge flow.
+    """
+    counts = np.asarray(bins, dtype=float)
+    duration = max(end_s - begin_s, 1e-9)
+    full = counts[: int(duration // FLOW_BIN_S)]
+    out = {
+        "count": int(counts.sum()),
+        "flow_vph": float(counts.sum() / duration * 3600.0),
+        "bin_s": FLOW_BIN_S,
+        "flow_series_vph": [float(c / FLOW_BIN_S * 3600.0) for c in full],
+        "max_flow_5min_vph": None,
+        "sustained_flow_vph": None,
+    }
+    w = int(FLOW_AVG_S // FLOW_BIN_S)
+    if full.size >= w:
+        avg = np.convolve(full, np.ones(w) / w, mode="valid") / FLOW_BIN_S * 3600.0
+        out["max_flow_5min_vph"] = float(avg.max())
+        start = int(np.argmax(avg >= 0.9 * avg.max()))
+        out["sustained_flow_vph"] = float(full[start:].mean() / FLOW_BIN_S * 3600.0)
+    return out
+
+
+def section_flows(loops: dict[str, LoopCounter], edge_of: dict[str, str], begin_s: float, end_s: float) -> dict:
+    """Flows per road section (edge): the counts of all its lanes' loops added up."""
+    out = {}
+    for edge in sorted(set(edge_of.values())):
+        members = sorted(d for d in loops if edge_of[d] == edge)
+        n = max(len(loops[d].bins) for d in members)
+        total = np.zeros(n)
+        for d in members:
+            total[: len(loops[d].bins)] += loops[d].bins
+        out[edge] = {"loops": members, **flow_summary(total, begin_s, end_s)}
+    return out

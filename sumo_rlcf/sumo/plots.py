@@ -25,12 +25,20 @@ def _plt():
     return plt
 
 
-def _platoon_axes(axes, series: dict, title: str) -> None:
+def _platoon_axes(axes, series: dict, title: str, measured: list[dict] = ()) -> None:
+    """Speed, gap, acceleration per vehicle; ``measured`` followers dotted in the colour of the k-th RL follower."""
     vehicles = series.get("vehicles", {})
+    k = 0
     for n, (vid, s) in enumerate(vehicles.items()):
         style = dict(ROLE_STYLE.get(s["role"], {}))
         if s["role"] != "profile":
             style["color"] = f"C{n % 10}"
+            if k < len(measured):
+                m = measured[k]
+                kw = {"color": style["color"], "ls": ":", "lw": 1.0}
+                axes[0].plot(m["time"], m["speed"], label=f"measured follower {k + 1}", **kw)
+                axes[1].plot(m["time"], m["gap"], **kw)
+            k += 1
         label = f"{vid} ({s['role']})"
         axes[0].plot(s["time"], s["speed"], label=label, **style)
         gap = np.where(np.isfinite(s["gap"]), s["gap"], np.nan)
@@ -48,11 +56,11 @@ def _platoon_axes(axes, series: dict, title: str) -> None:
         ax.grid(alpha=0.3)
 
 
-def platoon(series: dict, path: Path, title: str) -> Path:
+def platoon(series: dict, path: Path, title: str, measured: list[dict] = ()) -> Path:
     """Speed, gap and acceleration over time of the first vehicles to depart (the platoon)."""
     plt = _plt()
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
-    _platoon_axes(axes, series, title)
+    _platoon_axes(axes, series, title, measured)
     _gap_limits([axes[1]], [series])
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -117,13 +125,15 @@ def speed_spread(series: dict, path: Path, title: str) -> Path | None:
 
 
 def _flow_axes(ax, flows: dict, label_prefix: str = "", ls: str = "-") -> None:
-    for n, (det, f) in enumerate(sorted(flows.items())):
+    """Flow per road section (all its lanes' loops); dotted: the section's sustained flow."""
+    for n, (sec, f) in enumerate(sorted(flows.items())):
         q = np.asarray(f["flow_series_vph"])
         if q.size == 0:
             continue
         t = (np.arange(q.size) + 0.5) * f["bin_s"]
-        ax.step(t, q, where="mid", color=f"C{n}", ls=ls, lw=1.0, label=f"{label_prefix}{det}")
-        if f.get("sustained_flow_vph") is not None and det.startswith("down"):
+        label = f"{label_prefix}{sec} ({', '.join(f['loops'])})"
+        ax.step(t, q, where="mid", color=f"C{n}", ls=ls, lw=1.2, label=label)
+        if f.get("sustained_flow_vph") is not None:
             ax.axhline(f["sustained_flow_vph"], color=f"C{n}", ls=":", lw=0.8)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("flow (veh/h, 1-min bins)")
@@ -131,7 +141,7 @@ def _flow_axes(ax, flows: dict, label_prefix: str = "", ls: str = "-") -> None:
 
 
 def flow(series: dict, path: Path, title: str) -> Path | None:
-    """Flow over time at every induction loop (dotted: the downstream loop's sustained flow)."""
+    """Flow over time per road section with induction loops (dotted: its sustained flow)."""
     flows = series.get("flows") or {}
     if not flows:
         return None
@@ -146,13 +156,13 @@ def flow(series: dict, path: Path, title: str) -> Path | None:
     return path
 
 
-def comparison(rl: dict, idm: dict, folder: Path, title: str) -> list[Path]:
+def comparison(rl: dict, idm: dict, folder: Path, title: str, measured: list[dict] = ()) -> list[Path]:
     """Side-by-side figures of the RL and the IDM run; returns the files written."""
     plt = _plt()
     out = []
     fig, axes = plt.subplots(3, 2, figsize=(14, 8), sharex=True, sharey="row")
-    _platoon_axes(axes[:, 0], rl["series"], f"{title}: RL")
-    _platoon_axes(axes[:, 1], idm["series"], f"{title}: IDM (same parameters)")
+    _platoon_axes(axes[:, 0], rl["series"], f"{title}: RL", measured)
+    _platoon_axes(axes[:, 1], idm["series"], f"{title}: IDM (same parameters)", measured)
     _gap_limits(axes[1, :], [rl["series"], idm["series"]])
     fig.tight_layout()
     out.append(folder / "comparison_platoon.png")

@@ -32,7 +32,7 @@ from sumo_rlcf.safety import time_to_collision
 from sumo_rlcf.sumo.adapter import SPEED_MODE_ALL_CHECKS_OFF, Simulation
 from sumo_rlcf.sumo.control import IDM_SUFFIX, Selection, idm_vtypes_xml, load_policies, next_speeds, resolve_policy
 from sumo_rlcf.sumo.control import select as select_vehicles
-from sumo_rlcf.sumo.metrics import LoopCounter, VehicleStats
+from sumo_rlcf.sumo.metrics import LoopCounter, VehicleStats, section_flows
 from sumo_rlcf.sumo.profiles import DEFAULT_OU_DURATION_S, CsvProfile, Profile, ProfileError, parse_profile
 from sumo_rlcf.sumo.scenario import PROFILE_KEY, Scenario, ScenarioError, load_scenario
 
@@ -155,6 +155,8 @@ class _Vehicle:
     depart_s: float
     arrival_s: float | None = None
     profile_end_s: float | None = None
+    profile_file: str | None = None
+    """The CSV a scripted vehicle replays (``None`` for OU profiles)."""
 
 
 class Controller:
@@ -192,6 +194,7 @@ class Controller:
         self.dead_ends = sim.dead_end_lanes() if mode == "rl" else {}
         self.loops = {d: LoopCounter(self.begin_s) for d in sim.loops()}
         self._loop_where = {d: (sim.loop_lane(d), sim.loop_position_m(d)) for d in self.loops}
+        self._loop_edge = {d: sim.lane_edge(lane) for d, (lane, _) in self._loop_where.items()}
         self._series: list[tuple] = []
         # (time s, mean speed m/s, std of speed m/s, vehicles) over all vehicles, at the trajectory samples
         self._spread: list[tuple[float, float, float, int]] = []
@@ -289,6 +292,9 @@ class Controller:
             )
         role = "profile" if speeds is not None else self.mode
         self.vehicles[vid] = _Vehicle(self.stats.new_slot(), vtype, policy, speeds, k, sim.min_gap_m(vid), role, t)
+        prof = self._profiles.get(spec) if spec else None
+        if isinstance(prof, CsvProfile):
+            self.vehicles[vid].profile_file = str(prof.path)
         self._active.append(vid)
         self._dirty = True
 
@@ -512,6 +518,7 @@ class Controller:
                 "depart": round(x.depart_s, 3),
                 "arrival": None if x.arrival_s is None else round(x.arrival_s, 3),
                 "profile_end": None if x.profile_end_s is None else round(x.profile_end_s, 3),
+                "profile_file": x.profile_file,
                 **self.stats.summary(x.slot),
             }
         # safety and comfort figures are about the selected vehicles (RL, or their IDM stand-ins), not scripted leaders
@@ -552,6 +559,7 @@ class Controller:
                 d: {"lane": self._loop_where[d][0], "pos": self._loop_where[d][1], **c.summary(self.end_time_s)}
                 for d, c in self.loops.items()
             },
+            "sections": section_flows(self.loops, self._loop_edge, self.begin_s, self.end_time_s) if self.loops else {},
             "vehicles": per_vehicle,
             "warnings": self.warnings,
         }
@@ -574,7 +582,7 @@ class Controller:
         if self._spread:
             t, mean, std, n = map(np.array, zip(*self._spread))
             out["spread"] = {"time": t, "mean": mean, "std": std, "n": n}
-        out["flows"] = {d: c.summary(self.end_time_s) for d, c in self.loops.items()}
+        out["flows"] = section_flows(self.loops, self._loop_edge, self.begin_s, self.end_time_s) if self.loops else {}
         return out
 
 
