@@ -40,6 +40,8 @@ class AlgoConfig:
     """Actor learning rate (paper: 0.001)."""
     critic_lr: float = 1e-3
     """Critic learning rate (paper: 0.001)."""
+    lr_final_frac: float = 1.0
+    """Learning rates decay linearly to this fraction of their start over total_steps (1 = constant, paper)."""
     batch_size: int = 256
     """Minibatch size (paper: 32)."""
     buffer_size: int = 100_000
@@ -48,8 +50,8 @@ class AlgoConfig:
     """Actor hidden layer sizes (paper: [16] free, [32, 32] follow)."""
     critic_hidden: list[int] = field(default_factory=lambda: [64, 64])
     """Critic hidden layer sizes (paper: as the actor)."""
-    next_speed_feature: bool = False
-    """Give the critics the speed after the step as an extra input (see agents.td3.Critics)."""
+    reward_features: bool = False
+    """Give the critics the step's predicted reward terms as extra inputs (see agents.td3.reward_features)."""
     exploration: str = "ou"
     """'ou' (paper) or 'gaussian' action noise, in actor units."""
     ou_theta: float = 0.15

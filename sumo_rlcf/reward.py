@@ -71,35 +71,60 @@ class RewardParams:
         return cls(**{k: float(v) for k, v in d.items()})
 
 
+def _xp(x):
+    """The array namespace of ``x``: numpy, or torch for tensors (the trainer's critic features).
+
+    The reward formulas below are written once, against the operations both share.
+    """
+    if type(x).__module__.startswith("torch"):
+        import torch
+
+        return torch
+    return np
+
+
+def _arr(x, xp):
+    return x if xp is not np else np.asarray(x, dtype=float)
+
+
+def _sqrt0(x, xp):
+    # sqrt of a clipped-at-0 argument; under torch keep the derivative finite at 0 (a stopped vehicle)
+    return np.sqrt(x) if xp is np else xp.sqrt(xp.clamp(x, min=1e-12))
+
+
 def r_speed(speed_mps: np.ndarray, params: RewardParams = RewardParams()) -> np.ndarray:
     """Eq. (r1Free): ``v / v_des`` up to the desired speed, 0 above it."""
-    v = np.asarray(speed_mps, dtype=float)
-    return np.where(v <= params.v_des, v / params.v_des, 0.0)
+    xp = _xp(speed_mps)
+    v = _arr(speed_mps, xp)
+    return xp.where(v <= params.v_des, v / params.v_des, 0.0 * v)
 
 
 def r_jerk(accel_mps2: np.ndarray, prev_accel_mps2: np.ndarray, params: RewardParams = RewardParams()) -> np.ndarray:
     """Eqs. (r2Free, r3_CFP): ``-((a_t - a_{t-1}) / dt / j_comf)^2``."""
-    jerk = (np.asarray(accel_mps2, dtype=float) - np.asarray(prev_accel_mps2, dtype=float)) / params.dt
+    xp = _xp(accel_mps2)
+    jerk = (_arr(accel_mps2, xp) - _arr(prev_accel_mps2, xp)) / params.dt
     return -((jerk / params.j_comf) ** 2)
 
 
 def kinematic_deceleration(gap_m: np.ndarray, speed_mps: np.ndarray, leader_speed_mps: np.ndarray) -> np.ndarray:
     """Eq. (bkin): ``(v - v_l)^2 / g`` when approaching, else 0; m/s^2. Infinite at ``g <= 0``."""
-    g = np.asarray(gap_m, dtype=float)
-    dv = np.asarray(speed_mps, dtype=float) - np.asarray(leader_speed_mps, dtype=float)
+    xp = _xp(gap_m)
+    g = _arr(gap_m, xp)
+    dv = _arr(speed_mps, xp) - _arr(leader_speed_mps, xp)
     with np.errstate(divide="ignore", invalid="ignore"):
-        b = np.where(g > 0, dv * dv / np.where(g > 0, g, 1.0), np.inf)
-    return np.where(dv > 0, b, 0.0)
+        b = xp.where(g > 0, dv * dv / xp.where(g > 0, g, 1.0 + 0.0 * g), 0.0 * g + float("inf"))
+    return xp.where(dv > 0, b, 0.0 * b)
 
 
 def r_safe(
     gap_m: np.ndarray, speed_mps: np.ndarray, leader_speed_mps: np.ndarray, params: RewardParams = RewardParams()
 ) -> np.ndarray:
     """Eq. (r1_CFP): ``-tanh((b_kin - b_comf) / -a_min)`` when ``b_kin > b_comf``, else 0."""
+    xp = _xp(gap_m)
     b_kin = kinematic_deceleration(gap_m, speed_mps, leader_speed_mps)
     with np.errstate(invalid="ignore"):
-        val = -np.tanh((b_kin - params.b_comf) / -params.a_min)
-    return np.where(b_kin > params.b_comf, val, 0.0)
+        val = -xp.tanh((b_kin - params.b_comf) / -params.a_min)
+    return xp.where(b_kin > params.b_comf, val, 0.0 * b_kin)
 
 
 def gap_shape(speed_mps: np.ndarray, params: RewardParams = RewardParams()) -> tuple[np.ndarray, ...]:
@@ -108,25 +133,28 @@ def gap_shape(speed_mps: np.ndarray, params: RewardParams = RewardParams()) -> t
     ``g_star`` is where the straight line down to ``(g_lim, 0)`` touches the
     Gaussian branch: the smaller root of ``(g - g_opt)(g_lim - g) = g_var^2``.
     """
-    v = np.asarray(speed_mps, dtype=float)
+    xp = _xp(speed_mps)
+    v = _arr(speed_mps, xp)
     g_opt = v * params.T + params.g_min
     g_var = 0.5 * g_opt
     g_lim = v * params.T_lim + 2.0 * params.g_min
-    disc = np.maximum((g_lim - g_opt) ** 2 - 4.0 * g_var**2, 0.0)
-    g_star = 0.5 * (g_opt + g_lim - np.sqrt(disc))
+    disc = (g_lim - g_opt) ** 2 - 4.0 * g_var**2
+    disc = xp.where(disc > 0, disc, 0.0 * disc)
+    g_star = 0.5 * (g_opt + g_lim - _sqrt0(disc, xp))
     return g_opt, g_var, g_lim, g_star
 
 
 def r_gap(gap_m: np.ndarray, speed_mps: np.ndarray, params: RewardParams = RewardParams()) -> np.ndarray:
     """Eq. (r2_CFP): Gaussian around ``g_opt`` below ``g*``, then linear (tangent) to 0 at ``g_lim``."""
-    g = np.asarray(gap_m, dtype=float)
+    xp = _xp(gap_m)
+    g = _arr(gap_m, xp)
     g_opt, g_var, g_lim, g_star = gap_shape(speed_mps, params)
-    gauss = np.exp(-0.5 * ((g - g_opt) / g_var) ** 2)  # phi(x) / phi(0)
-    gauss_star = np.exp(-0.5 * ((g_star - g_opt) / g_var) ** 2)
+    gauss = xp.exp(-0.5 * ((g - g_opt) / g_var) ** 2)  # phi(x) / phi(0)
+    gauss_star = xp.exp(-0.5 * ((g_star - g_opt) / g_var) ** 2)
     with np.errstate(divide="ignore", invalid="ignore"):
         line = gauss_star * (g_lim - g) / (g_lim - g_star)
-    line = np.where(g_lim > g_star, line, 0.0)
-    return np.where(g < g_star, gauss, np.clip(line, 0.0, None))
+    line = xp.where((g_lim > g_star) & (line > 0), line, 0.0 * line)
+    return xp.where(g < g_star, gauss, line)
 
 
 def free_reward(

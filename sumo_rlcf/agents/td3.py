@@ -31,6 +31,7 @@ from sumo_rlcf import __version__
 from sumo_rlcf.config import TrainConfig
 from sumo_rlcf.env import ENVS
 from sumo_rlcf.policy import Policy
+from sumo_rlcf.reward import RewardParams, r_gap, r_jerk, r_safe, r_speed
 
 
 def mlp(sizes: list[int], out_act: nn.Module | None = None) -> nn.Sequential:
@@ -70,25 +71,48 @@ class Actor(nn.Module):
         return Policy(kind, weights, meta)
 
 
-class Critics(nn.Module):
-    """``n`` Q networks on (observation, scaled action[, next-speed feature]).
+def reward_features(kind: str, params: RewardParams):
+    """Critic input features: the reward terms of the step, predicted from (observation, realized action).
 
-    With ``next_speed_feature`` the critics also see ``v/v_des + a dt / v_des``
-    (observation 0 plus the action's speed change): both rewards depend on the
-    speed *after* the step, and r_speed drops to 0 right above v_des, so this
-    one input lets a critic place that cliff sharply instead of blurring it.
+    The reward is a known function of the state after the step; assuming the
+    leader keeps its speed over the 0.1 s, that state follows from the
+    observation and the action by the ballistic update. Handing the critic
+    these terms (computed by the same ``sumo_rlcf.reward`` functions, on
+    tensors) spares it learning their sharp shapes (the r_speed cliff at v_des,
+    the r_safe threshold, the narrow r_gap Gaussian at standstill) from
+    samples. Only the critic sees them; the shipped actor is unchanged.
     """
+    p = params
 
-    def __init__(self, obs_dim: int, hidden: list[int], n: int, speed_gain: float = 0.0) -> None:
+    def feats(obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        v = obs[:, :1] * p.v_des
+        a_prev = obs[:, 1:2] * (p.a_max - p.a_min) + p.a_min
+        a = act * -p.a_min
+        v1 = (v + a * p.dt).clamp(min=0.0)
+        jerk = p.w_jerk * r_jerk(a, a_prev, p)
+        if kind == "free":
+            return torch.cat([r_speed(v1, p), jerk], dim=1)
+        vl = v + obs[:, 2:3] * p.v_des
+        g1 = obs[:, 3:4] * p.g_max + vl * p.dt - 0.5 * (v + v1) * p.dt
+        return torch.cat([r_safe(g1, v1, vl, p), p.w_gap * r_gap(g1, v1, p), jerk], dim=1)
+
+    feats.n = 2 if kind == "free" else 3
+    return feats
+
+
+class Critics(nn.Module):
+    """``n`` Q networks on (observation, realized scaled action[, reward features])."""
+
+    def __init__(self, obs_dim: int, hidden: list[int], n: int, features=None) -> None:
         super().__init__()
-        self.extra = 1 if speed_gain else 0
-        self.register_buffer("speed_gain", torch.tensor(float(speed_gain)))
-        self.qs = nn.ModuleList(mlp([obs_dim + 1 + self.extra, *hidden, 1]) for _ in range(n))
+        self.features = features
+        extra = features.n if features is not None else 0
+        self.qs = nn.ModuleList(mlp([obs_dim + 1 + extra, *hidden, 1]) for _ in range(n))
 
     def inputs(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         parts = [obs, act]
-        if self.extra:
-            parts.append(obs[:, :1] + self.speed_gain * act)
+        if self.features is not None:
+            parts.append(self.features(obs, act))
         return torch.cat(parts, dim=1)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> list[torch.Tensor]:
@@ -219,9 +243,8 @@ class TD3:
         env_cls = ENVS[cfg.kind]
         self.obs_dim = env_cls.obs_dim
         self.actor = Actor(self.obs_dim, a.actor_hidden, cfg.reward.a_min, cfg.reward.a_max)
-        # scaled action u is accel / |a_min|, so the speed change over dt in units of v_des is u |a_min| dt / v_des
-        gain = -cfg.reward.a_min * cfg.reward.dt / cfg.reward.v_des if a.next_speed_feature else 0.0
-        self.critic = Critics(self.obs_dim, a.critic_hidden, a.n_critics, gain)
+        feats = reward_features(cfg.kind, cfg.reward) if a.reward_features else None
+        self.critic = Critics(self.obs_dim, a.critic_hidden, a.n_critics, feats)
         self.actor_t = copy.deepcopy(self.actor)
         self.critic_t = copy.deepcopy(self.critic)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=a.actor_lr, foreach=True)
@@ -334,6 +357,11 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainR
         if bar is not None:
             bar.update(cfg.n_envs)
         if step >= cfg.learning_starts:
+            if a.lr_final_frac != 1.0:
+                frac = 1.0 - (1.0 - a.lr_final_frac) * step / cfg.total_steps
+                for opt, lr in ((agent.actor_opt, a.actor_lr), (agent.critic_opt, a.critic_lr)):
+                    for group in opt.param_groups:
+                        group["lr"] = lr * frac
             update_credit += cfg.updates_per_step
             while update_credit >= 1.0:
                 agent.update(buf)

@@ -1,0 +1,81 @@
+"""Trainer pieces and a short training run whose return improves."""
+
+import numpy as np
+import pytest
+import torch
+
+from sumo_rlcf.agents.td3 import TD3, NStepCollector, ReplayBuffer, polyak_update, train
+from sumo_rlcf.config import AlgoConfig, TrainConfig, config_from_dict, load_config
+from sumo_rlcf.training import make_gate
+
+
+def test_polyak_update():
+    a, b = [torch.ones(3)], [torch.zeros(3)]
+    polyak_update(a, b, 0.1)
+    np.testing.assert_allclose(b[0].numpy(), 0.1)
+
+
+def test_ddpg_is_a_td3_preset():
+    cfg = config_from_dict({"algo": {"algorithm": "ddpg"}})
+    assert (cfg.algo.n_critics, cfg.algo.target_noise, cfg.algo.policy_delay) == (1, 0.0, 1)
+    paper = load_config("training/paper_ddpg_follow.toml")
+    a = paper.algo
+    assert (a.algorithm, a.actor_lr, a.critic_lr, a.gamma, a.buffer_size, a.batch_size, a.tau) == (
+        "ddpg", 1e-3, 1e-3, 0.95, 100_000, 32, 0.001,
+    )  # fmt: skip
+    assert (a.exploration, a.ou_theta, a.ou_sigma, a.actor_hidden, a.critic_hidden, a.n_step) == ("ou", 0.15, 0.2, [32, 32], [32, 32], 1)
+    assert paper.n_envs == 1
+
+
+def test_config_errors_name_the_key(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text("kind = 'follow'\n[algo]\nlearning_rate = 1\n")
+    with pytest.raises(ValueError, match="unknown keys \\['learning_rate'\\]"):
+        load_config(p)
+    p.write_text("kind = 'drive'\n")
+    with pytest.raises(ValueError, match="kind must be"):
+        load_config(p)
+
+
+def test_n_step_returns_by_hand():
+    buf = ReplayBuffer(100, 1, torch.Generator().manual_seed(0))
+    col = NStepCollector(1, 3, 1, 0.5, buf)
+    f = np.zeros(1, dtype=bool)
+    for k, r in enumerate([1.0, 2.0, 4.0, 8.0]):
+        col.add(np.array([[k]]), np.array([0.0]), np.array([r]), np.array([[k + 1]]), f, f)
+    # two full 3-step windows: 1 + 0.5*2 + 0.25*4 = 3 (boot from s3), 2 + 2 + 2 = 6 (boot from s4)
+    rows = buf.data[: len(buf)].numpy()
+    np.testing.assert_allclose(rows[:, 2], [3.0, 6.0])
+    np.testing.assert_allclose(rows[:, 3], [3.0, 4.0])
+    np.testing.assert_allclose(rows[:, 4], [0.125, 0.125])
+    # a termination flushes the pending ones without bootstrap
+    col.add(np.array([[4]]), np.array([0.0]), np.array([16.0]), np.array([[5]]), np.array([True]), f)
+    rows = buf.data[: len(buf)].numpy()
+    np.testing.assert_allclose(rows[2:, 2], [4 + 4 + 4, 8 + 8, 16])
+    np.testing.assert_allclose(rows[2:, 4], 0.0)
+
+
+def _short_cfg(steps: int) -> TrainConfig:
+    return TrainConfig(
+        kind="free", seed=3, total_steps=steps, n_envs=8, learning_starts=1000, updates_per_step=4.0,
+        eval_every=max(steps // 4, 1000), algo=AlgoConfig(actor_hidden=[16], critic_hidden=[64, 64], n_step=3, target_noise=0.05, target_noise_clip=0.1),
+    )  # fmt: skip
+
+
+def test_training_is_reproducible():
+    runs = []
+    for _ in range(2):
+        res = train(_short_cfg(2000), make_gate(_short_cfg(2000)), progress=False, log=None)
+        runs.append(np.concatenate([w.ravel() for w, _ in res.best.weights]))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+@pytest.mark.slow
+def test_short_training_improves_return():
+    cfg = _short_cfg(20000)
+    gate = make_gate(cfg)
+    untrained = TD3(cfg).actor.to_policy("free", {"reward_params": cfg.reward.to_dict()})
+    before = gate(untrained).figures["score"]
+    res = train(cfg, gate, progress=False, log=None)
+    after = res.best_gate["figures"]["score"]
+    assert after > before + 100, (before, after)
