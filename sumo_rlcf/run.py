@@ -10,7 +10,9 @@ an ``idm/`` run plus ``comparison.json`` and side-by-side plots.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from sumo_rlcf.sumo.adapter import SumoError
@@ -42,8 +44,14 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _exit_on_sigterm(signum, frame) -> None:
+    raise SystemExit(128 + signum)  # so the partial outputs are cleaned up on the way out
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _exit_on_sigterm)
     if args.trajectory_period < 0:
         print("error: --trajectory-period must be >= 0", file=sys.stderr)
         return 2

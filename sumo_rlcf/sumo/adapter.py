@@ -102,7 +102,7 @@ class Simulation:
         self._t, self._errors = _api(gui)
         binary = sumo_binary("sumo-gui" if gui else "sumo")
         try:
-            self._t.start([binary, *args])
+            self._t.start([binary, *args], **({"numRetries": 2} if gui else {}))
         except self._errors as exc:
             raise SumoError(str(exc) or type(exc).__name__) from None
         self._closed = False

@@ -106,6 +106,19 @@ def _check_out(path: Path) -> None:
         raise ScenarioError(f"--out {path} exists and is not a previous sumo_rlcf output: choose another folder")
 
 
+def _remove_stale_partials(final: Path) -> None:
+    """Remove hidden partial folders of earlier runs that were killed (their process is gone)."""
+    for tmp in final.parent.glob(f".{final.name}.partial-*"):
+        try:
+            os.kill(int(tmp.name.rpartition("-")[2]), 0)
+        except ValueError:
+            continue
+        except ProcessLookupError:
+            shutil.rmtree(tmp, ignore_errors=True)
+        except PermissionError:  # alive, someone else's
+            continue
+
+
 def _worker(prep: Prepared, mode: str, out_dir: str, options: RunOptions) -> dict:
     """Runs in a child process; returns the result, or ``{'error': message}``."""
     folder = Path(out_dir)
@@ -225,6 +238,8 @@ def run_scenarios(
     modes = ["rl", "idm"] if compare_idm else ["rl"]
     tasks = [(i, m) for i in range(len(preps)) for m in modes]
     reports = [ScenarioReport(p.scenario.name, f, warnings=list(p.warnings)) for p, f in zip(preps, finals)]
+    for f in finals:
+        _remove_stale_partials(f)
     tmps = [f.parent / f".{f.name}.partial-{os.getpid()}" for f in finals]
     results: list[dict[str, dict]] = [{} for _ in preps]
     try:
