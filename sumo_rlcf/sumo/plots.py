@@ -44,6 +44,8 @@ def _platoon_axes(axes, series: dict, title: str, measured: list[dict] = ()) -> 
         gap = np.where(np.isfinite(s["gap"]), s["gap"], np.nan)
         if np.isfinite(gap).any() and s["role"] != "profile":
             axes[1].plot(s["time"], gap, **style)
+        if s["role"] == "profile":  # a scripted (OU) leader's acceleration is noise: keep it in the background
+            style = {**style, "lw": 0.6, "alpha": 0.35}
         axes[2].plot(s["time"], s["accel"], **style)
     axes[0].set_ylabel("speed (m/s)")
     axes[1].set_ylabel("gap to leader (m)")
@@ -62,10 +64,21 @@ def platoon(series: dict, path: Path, title: str, measured: list[dict] = ()) -> 
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
     _platoon_axes(axes, series, title, measured)
     _gap_limits([axes[1]], [series])
+    _accel_limits([axes[2]], [series])
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _accel_limits(axes, all_series: list[dict]) -> None:
+    """A scripted OU leader's acceleration (std ~12 m/s^2 at 0.1 s) would hide the followers': clip to theirs."""
+    acc = [s["accel"] for ser in all_series for s in ser.get("vehicles", {}).values() if s["role"] != "profile"]
+    if acc:
+        lo, hi = float(min(a.min() for a in acc)), float(max(a.max() for a in acc))
+        pad = 0.1 * (hi - lo) + 0.2
+        for ax in axes:
+            ax.set_ylim(lo - pad, hi + pad)
 
 
 def _gap_limits(axes, all_series: list[dict]) -> None:
@@ -93,6 +106,7 @@ def accel_variance(metrics: dict, order: list[str], path: Path, title: str) -> P
     var = [m["accel_std"] ** 2 for _, m in rows]
     colors = ["k" if m["role"] == "profile" else "C0" for _, m in rows]
     ax.bar(range(len(rows)), var, color=colors)
+    _log_if_wide(ax, var)
     ax.set_xticks(range(len(rows)), [vid for vid, _ in rows], rotation=60 if len(rows) > 8 else 0, fontsize=8)
     ax.set_ylabel("acceleration variance (m²/s⁴)")
     ax.set_xlabel("vehicle (departure order; black: scripted leader)")
@@ -102,6 +116,13 @@ def accel_variance(metrics: dict, order: list[str], path: Path, title: str) -> P
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _log_if_wide(ax, values: list[float]) -> None:
+    """Log scale when the bars span more than a factor of 30 (a scripted leader against smooth followers)."""
+    pos = [v for v in values if v > 0]
+    if pos and max(pos) > 30 * min(pos):
+        ax.set_yscale("log")
 
 
 def speed_spread(series: dict, path: Path, title: str) -> Path | None:
@@ -164,6 +185,7 @@ def comparison(rl: dict, idm: dict, folder: Path, title: str, measured: list[dic
     _platoon_axes(axes[:, 0], rl["series"], f"{title}: RL", measured)
     _platoon_axes(axes[:, 1], idm["series"], f"{title}: IDM (same parameters)", measured)
     _gap_limits(axes[1, :], [rl["series"], idm["series"]])
+    _accel_limits(axes[2, :], [rl["series"], idm["series"]])
     fig.tight_layout()
     out.append(folder / "comparison_platoon.png")
     fig.savefig(out[-1], dpi=100)
@@ -174,9 +196,12 @@ def comparison(rl: dict, idm: dict, folder: Path, title: str, measured: list[dic
     if rows and len(rows) <= VARIANCE_MAX_VEHICLES:
         fig, ax = plt.subplots(figsize=(max(6, 0.6 * len(rows) + 2), 4))
         x = np.arange(len(rows))
+        all_var: list[float] = []
         for off, (name, res) in zip((-0.2, 0.2), (("RL", rl), ("IDM", idm))):
             var = [(res["metrics"]["vehicles"][v].get("accel_std") or 0.0) ** 2 for v in rows]
             ax.bar(x + off, var, width=0.4, label=name)
+            all_var += var
+        _log_if_wide(ax, all_var)
         ax.set_xticks(x, rows, rotation=60 if len(rows) > 8 else 0, fontsize=8)
         ax.set_ylabel("acceleration variance (m²/s⁴)")
         ax.set_title(f"{title}: acceleration variance along the platoon")
