@@ -153,3 +153,24 @@ def test_idm_run_switches_selected_vehicles_to_idm(policy, tmp_path):
     assert res["metrics"]["vehicles"]["A"]["role"] == "idm"
     add = (tmp_path / "out_idm" / "idm_vtypes.add.xml").read_text()
     assert 'id="rl@rlcf_idm"' in add and 'carFollowModel="IDM"' in add and 'tau="1.5"' in add and 'delta="4.0"' in add
+
+
+def test_two_driver_styles_in_one_scenario(tmp_path):
+    """Two vTypes with their own policy files (v_des 10 and 15 m/s), batched per policy; a vehicle-level profile."""
+    from sumo_rlcf.reward import RewardParams
+
+    slow = save_linear_model(tmp_path / "slow.safetensors", params=RewardParams(v_des=10.0))
+    fast = save_linear_model(tmp_path / "fast.safetensors")
+    routes = rl_vtype(slow).replace('id="rl"', 'id="slow"') + rl_vtype(fast).replace('id="rl"', 'id="fast"')
+    routes += '<vType id="car" maxSpeed="40"/><route id="r" edges="road"/>'
+    routes += '<vehicle id="S" type="slow" route="r" depart="0" departPos="300" departSpeed="5"/>'
+    routes += '<vehicle id="F" type="fast" route="r" depart="0" departPos="600" departSpeed="5"/>'
+    routes += '<vehicle id="P" type="car" route="r" depart="0" departPos="100" departSpeed="3">'
+    routes += '<param key="rlcf.speed_profile" value="ou:seed=5,duration=20"/></vehicle>'
+    res, traj = _run(write_scenario(tmp_path, routes, end_s=60.0), 60.0)
+    assert float(rows_of(traj, "S")[-1]["speed"]) == pytest.approx(10.0, abs=0.3)
+    assert float(rows_of(traj, "F")[-1]["speed"]) == pytest.approx(15.0, abs=0.3)
+    veh = res["metrics"]["vehicles"]
+    assert veh["S"]["policy"].endswith("slow.safetensors") and veh["F"]["policy"].endswith("fast.safetensors")
+    assert veh["P"]["role"] == "profile" and veh["P"]["profile_end"] == pytest.approx(20.1, abs=0.15)
+    assert {r["controlled"] for r in rows_of(traj, "P")} == {"0"}

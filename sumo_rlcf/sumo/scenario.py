@@ -113,9 +113,9 @@ def load_scenario(path: str | Path) -> Scenario:
     )
     if sc.end_s is not None and sc.end_s <= sc.begin_s:
         raise ScenarioError(f"{cfg}: end {sc.end_s} s is not after begin {sc.begin_s} s")
-    net = _parse(sc.net_file, "network", cfg)
-    if net.tag != "net":
-        raise ScenarioError(f"network file {sc.net_file}: root element <{net.tag}> is not <net>")
+    for el, depth in _stream(sc.net_file, "network", cfg):
+        if depth == -1 and el.tag != "net":
+            raise ScenarioError(f"network file {sc.net_file}: root element <{el.tag}> is not <net>")
     for f in sc.additional_files + sc.route_files:
         _collect(sc, f, cfg)
     for dist, members in sc.distributions.items():
@@ -125,16 +125,42 @@ def load_scenario(path: str | Path) -> Scenario:
     return sc
 
 
-def _parse(path: Path, what: str, cfg: Path | None = None) -> ET.Element:
+def _missing(path: Path, what: str, cfg: Path | None) -> ScenarioError:
     ref = f" (named in {cfg})" if cfg else ""
+    readme = cfg.parent / "README.md" if cfg else None
+    hint = f"; see {readme}" if readme is not None and readme.is_file() else ""
+    return ScenarioError(f"{what} file {path} does not exist{ref}{hint}")
+
+
+def _parse(path: Path, what: str, cfg: Path | None = None) -> ET.Element:
+    """The whole tree of a small file (the config)."""
     if not path.is_file():
-        readme = cfg.parent / "README.md" if cfg else None
-        hint = f"; see {readme}" if readme is not None and readme.is_file() else ""
-        raise ScenarioError(f"{what} file {path} does not exist{ref}{hint}")
+        raise _missing(path, what, cfg)
     try:
         return ET.parse(path).getroot()
     except ET.ParseError as exc:
-        raise ScenarioError(f"{what} file {path} is not well-formed XML: {exc}{ref}") from None
+        raise ScenarioError(f"{what} file {path} is not well-formed XML: {exc}") from None
+
+
+def _stream(path: Path, what: str, cfg: Path | None = None):
+    """``(element, depth)`` at each element's end, streaming: a city network or a day of routes never sits in
+    memory whole (children of the root are cleared once handled). The root comes first, as ``(root, -1)``."""
+    if not path.is_file():
+        raise _missing(path, what, cfg)
+    depth = 0
+    try:
+        for event, el in ET.iterparse(path, events=("start", "end")):
+            if event == "start":
+                if depth == 0:
+                    yield el, -1
+                depth += 1
+                continue
+            depth -= 1
+            yield el, depth
+            if depth == 1:
+                el.clear()
+    except ET.ParseError as exc:
+        raise ScenarioError(f"{what} file {path} is not well-formed XML: {exc}") from None
 
 
 def _number(cfg: Path, opts: dict, key: str, default):
@@ -162,9 +188,10 @@ def _params(el: ET.Element) -> dict[str, str]:
 
 
 def _collect(sc: Scenario, path: Path, cfg: Path) -> None:
-    root = _parse(path, "route" if path in sc.route_files else "additional", cfg)
-    for el in root.iter():
+    for el, depth in _stream(path, "route" if path in sc.route_files else "additional", cfg):
         tag = el.tag
+        if depth == -1:
+            continue
         if tag == "vType":
             vid = el.get("id")
             if not vid:
