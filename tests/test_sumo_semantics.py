@@ -174,3 +174,20 @@ def test_two_driver_styles_in_one_scenario(tmp_path):
     assert veh["S"]["policy"].endswith("slow.safetensors") and veh["F"]["policy"].endswith("fast.safetensors")
     assert veh["P"]["role"] == "profile" and veh["P"]["profile_end"] == pytest.approx(20.1, abs=0.15)
     assert {r["controlled"] for r in rows_of(traj, "P")} == {"0"}
+
+
+def test_policy_takes_over_when_the_profile_ends(policy, tmp_path):
+    """A selected vehicle with a 5 s warm-up profile: scripted (controlled 0) until then, the policy from the next step."""
+    (tmp_path / "warmup.csv").write_text("time,speed\n0,0\n5,5\n")
+    routes = rl_vtype(policy) + '<route id="r" edges="road"/>'
+    routes += '<vehicle id="F" type="rl" route="r" depart="0" departSpeed="0">'
+    routes += '<param key="rlcf.speed_profile" value="warmup.csv"/></vehicle>'
+    res, traj = _run(write_scenario(tmp_path, routes, end_s=30.0), 30.0)
+    rows = rows_of(traj, "F")
+    flags = [r["controlled"] for r in rows]
+    first = flags.index("1")
+    assert set(flags[:first]) == {"0"} and set(flags[first:]) == {"1"}
+    assert float(rows[first]["time"]) == pytest.approx(5.1, abs=0.01)  # profile's last speed reached at 5.1 s
+    assert float(rows[first - 1]["speed"]) == pytest.approx(4.9, abs=1e-3)
+    assert float(rows[-1]["speed"]) > 12.0  # the policy drives on towards v_des
+    assert res["metrics"]["vehicles"]["F"]["profile_end"] == pytest.approx(5.1, abs=0.01)

@@ -371,6 +371,8 @@ class Controller:
                 ended.append(vid)
         for vid in ended:
             self._end_profile(vid)
+        if ended:  # same vehicles in the same order: only the groups change, the policy takes over this step
+            self._rebuild()
         for policy, idx, gids in self._groups:
             g, lv = gap[idx], vl[idx]
             if self.dead_ends:
@@ -404,7 +406,6 @@ class Controller:
         x.profile_end_s = self.sim.time_s()
         if not (self.mode == "rl" and x.policy is not None):
             self.sim.release(vid)
-        self._dirty = True
 
     def _lane_end_obstacles(self, ids: list[str], gap: np.ndarray, vl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The end of a lane that stops (lane drop) as a standing leader, if nearer than the real one."""
