@@ -28,6 +28,7 @@ def _plt():
 def _platoon_axes(axes, series: dict, title: str, measured: list[dict] = ()) -> None:
     """Speed, gap, acceleration per vehicle; ``measured`` followers dotted in the colour of the k-th RL follower."""
     vehicles = series.get("vehicles", {})
+    noisy = _noisy_leader([series])
     k = 0
     for n, (vid, s) in enumerate(vehicles.items()):
         style = dict(ROLE_STYLE.get(s["role"], {}))
@@ -44,7 +45,7 @@ def _platoon_axes(axes, series: dict, title: str, measured: list[dict] = ()) -> 
         gap = np.where(np.isfinite(s["gap"]), s["gap"], np.nan)
         if np.isfinite(gap).any() and s["role"] != "profile":
             axes[1].plot(s["time"], gap, **style)
-        if s["role"] == "profile":  # a scripted (OU) leader's acceleration is noise: keep it in the background
+        if s["role"] == "profile" and noisy:  # a scripted OU leader's acceleration is noise: background
             style = {**style, "lw": 0.6, "alpha": 0.35}
         axes[2].plot(s["time"], s["accel"], **style)
     axes[0].set_ylabel("speed (m/s)")
@@ -71,11 +72,25 @@ def platoon(series: dict, path: Path, title: str, measured: list[dict] = ()) -> 
     return path
 
 
-def _accel_limits(axes, all_series: list[dict]) -> None:
-    """A scripted OU leader's acceleration (std ~12 m/s^2 at 0.1 s) would hide the followers': clip to theirs."""
+def _spans(all_series: list[dict]) -> tuple[tuple[float, float] | None, float]:
+    """Followers' acceleration range (m/s^2) and the scripted leaders' span."""
     acc = [s["accel"] for ser in all_series for s in ser.get("vehicles", {}).values() if s["role"] != "profile"]
-    if acc:
-        lo, hi = float(min(a.min() for a in acc)), float(max(a.max() for a in acc))
+    lead = [s["accel"] for ser in all_series for s in ser.get("vehicles", {}).values() if s["role"] == "profile"]
+    rng = (float(min(a.min() for a in acc)), float(max(a.max() for a in acc))) if acc else None
+    span = max((float(a.max() - a.min()) for a in lead), default=0.0)
+    return rng, span
+
+
+def _noisy_leader(all_series: list[dict]) -> bool:
+    """A scripted OU leader's acceleration (std ~12 m/s^2 at 0.1 s) spans far more than its followers'."""
+    rng, span = _spans(all_series)
+    return rng is not None and span > 3.0 * (rng[1] - rng[0] + 0.5)
+
+
+def _accel_limits(axes, all_series: list[dict]) -> None:
+    """Clip the acceleration axis to the followers' range when a noisy leader would hide them."""
+    if _noisy_leader(all_series):
+        (lo, hi), _ = _spans(all_series)
         pad = 0.1 * (hi - lo) + 0.2
         for ax in axes:
             ax.set_ylim(lo - pad, hi + pad)
