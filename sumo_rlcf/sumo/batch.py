@@ -261,7 +261,32 @@ def run_scenarios(
         for t in tmps:
             if t.exists():
                 shutil.rmtree(t)
+    if len(paths) > 1:
+        _write_summary((out if out is not None else DEFAULT_OUT) / "summary.json", reports)
     return reports
+
+
+SUMMARY_KEYS = ("collisions", "min_gap", "min_ttc", "mean_speed", "mean_accel_std", "teleports", "wall_s")
+
+
+def _write_summary(path: Path, reports: list[ScenarioReport]) -> None:
+    """The key figures of several scenarios side by side (e.g. the bottleneck's RL shares)."""
+
+    def key(m: dict | None) -> dict | None:
+        if m is None:
+            return None
+        out = {k: m[k] for k in SUMMARY_KEYS}
+        out["sustained_flow_vph"] = {sec: d["sustained_flow_vph"] for sec, d in m["sections"].items()}
+        return out
+
+    data = {
+        r.scenario: {"out": str(r.out_dir), "error": r.error, "rl": key(r.metrics), "idm": key(r.idm_metrics)}
+        for r in reports
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    _write_json(tmp, data)
+    os.replace(tmp, path)
 
 
 def _collect(done, preps, tmps, finals, results, reports, n_modes) -> None:
