@@ -23,7 +23,8 @@ observation   eq. (stateFree): ``[v/v_des, (a-a_min)/(a_max-a_min)]``
 action        as above
 reward        eq. (rt1) on the state after the step
 termination   none
-truncation    ``episode_steps`` steps; reset: speed ``U[0, v_des]``, acceleration 0
+truncation    ``episode_steps`` steps, or speed above ``max_speed_factor * v_des`` if set;
+              reset: speed ``U[0, v_des]``, acceleration 0
 ============  ==============================================================
 
 The acceleration in the observation and in the jerk term is the *realized*
@@ -60,6 +61,12 @@ class EnvConfig:
     """Initial bumper-to-bumper gap of car-following episodes, m (the paper's 120 m)."""
     init_gap_max_m: float = 0.0
     """If above ``init_gap_m``: initial gaps are drawn ``U[init_gap_m, init_gap_max_m]`` instead."""
+    max_speed_factor: float = 0.0
+    """Free driving only: truncate an episode once v exceeds this multiple of v_des (0 = never, the paper).
+
+    Above v_des every r_speed is 0, so a policy that overshoots early in training
+    fills the buffer with ever faster, reward-free states; cutting such
+    episodes short keeps the data where the reward is informative."""
     collision_penalty: float = -50.0
     """Reward of the step on which a collision (gap <= 0) ends the episode.
 
@@ -203,6 +210,8 @@ class FreeEnv:
         reward = free_reward(self.v, self.a, prev_a, self.params)
         terminated = np.zeros(self.n, dtype=bool)
         truncated = self.t >= self.config.episode_steps
+        if self.config.max_speed_factor > 0:
+            truncated |= self.v > self.config.max_speed_factor * self.params.v_des
         return self.observe(), reward, terminated, truncated
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -6,7 +6,10 @@
   through the emergency stop with peak deceleration <= 6 m/s^2, speed back to
   v_des +- 0.3 m/s when the leader is faster;
 * the mean time gap ``(g - g_min) / v`` in the following regime (v > 5 m/s,
-  leader slower than 0.9 v_des) within 20 % of T.
+  leader slower than 0.9 v_des) within 20 % of T;
+* beyond the issue: from rest behind a standing leader 3-100 m ahead, the
+  follower closes up to g_min +- 1 m within 40 s (else an all-RL queue or ring
+  started from rest never moves).
 
 The gate is a pure function of an acceleration function, so it runs on the
 numpy model, on a policy during training, or on anything else.
@@ -43,6 +46,9 @@ def external_leader_profile(dt_s: float = DT_S) -> np.ndarray:
     return piecewise_linear(list(t), list(v), dt_s)
 
 
+STANDSTILL_START_GAPS_M = (3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 50.0, 100.0)
+"""Initial gaps of the standstill-start check: follower and leader at rest, m."""
+
 EXTERNAL_PHASES_S = {"approach": (0.0, 30.0), "emergency": (46.0, 52.0), "fast_leader": (115.0, 130.0)}
 
 
@@ -54,6 +60,7 @@ class GateLimits:
     emergency_decel_max: float = 6.0
     v_des_tol_mps: float = 0.3
     time_gap_rel_tol: float = 0.2
+    standstill_start_s: float = 40.0
 
 
 @dataclass
@@ -150,6 +157,16 @@ def evaluate_gate(
     if check_free:
         checks["v_des_when_leader_fast"] = figures["fast_leader_speed_err"] <= limits.v_des_tol_mps
 
+    # from rest behind a standing leader (queues, a ring started from rest): close up to g_min, never stall
+    g0 = np.array(STANDSTILL_START_GAPS_M)
+    steps = int(round(limits.standstill_start_s / params.dt))
+    st = follow_speed_profile(accel_fn, np.zeros((g0.size, steps + 1)), np.zeros(g0.size), g0, 0.0, params.dt)
+    end_gap = st.gap[:, -1]
+    figures["standstill_start_worst_gap_m"] = float(np.max(np.abs(end_gap - params.g_min)) + params.g_min)
+    checks["standstill_start"] = bool(
+        np.all(np.abs(end_gap - params.g_min) <= limits.standstill_gap_tol_m) and not st.collided.any()
+    )
+
     # time gap behind smooth synthetic leaders (the measured-leader check is in the tests and the validation)
     lv_s = smooth_leaders(params.dt, seed + 1)
     tg_tr = follow_speed_profile(accel_fn, lv_s, lv_s[:, 0], params.g_min + params.T * lv_s[:, 0], 0.0, params.dt)
@@ -223,3 +240,25 @@ def evaluate_free_gate(
     }
     checks = {"settles_at_v_des": figures["settled_speed_err"] <= limits.v_des_tol_mps}
     return GateResult(all(checks.values()), checks, figures, asdict(limits))
+
+
+def full_gate(model, data_dir=None, limits: GateLimits = GateLimits()) -> GateResult:
+    """The whole gate on an arbitrated model: the synthetic part plus the time gap behind measured
+    NGSIM lead cars (within 20 % of T), where the data is present (else reported as skipped)."""
+    from sumo_rlcf.data import default_data_dir, measured_leaders
+
+    g = evaluate_gate(model.acceleration, model.params, limits, check_free=True)
+    root = default_data_dir() if data_dir is None else data_dir
+    platoons, _ = measured_leaders(root)
+    ngsim = [p for p in platoons if p.meta.get("format") == "ngsim"]
+    if ngsim:
+        tg, n, crashes = measured_time_gap(model.acceleration, ngsim, model.params)
+        g.figures["ngsim_time_gap_s"] = tg
+        g.figures["ngsim_leaders"] = float(len(ngsim))
+        g.figures["ngsim_collisions"] = float(crashes)
+        g.checks["ngsim_time_gap"] = bool(np.isfinite(tg) and abs(tg - model.params.T) <= limits.time_gap_rel_tol * model.params.T)
+        g.checks["ngsim_no_collision"] = crashes == 0
+    else:
+        g.limits["skipped"] = f"no NGSIM chains under {root}: measured-leader time gap not checked"
+    g.passed = all(g.checks.values())
+    return g

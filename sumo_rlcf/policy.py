@@ -216,6 +216,16 @@ def _check_inputs(speed, accel, leader_speed, gap) -> tuple[np.ndarray, ...]:
     return v, a, vl, g
 
 
+def limit_blas_threads(n: int = 1) -> None:
+    """Cap BLAS threads process-wide: the policies' small batched matmuls run 2-100x slower on several
+    BLAS threads than on one (measured here on 2 cores), and training runs share the cores."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # optional speed-up only
+        return
+    threadpool_limits(n)
+
+
 def shipped_models() -> list[str]:
     """Names of the models shipped inside the package."""
     root = resources.files("sumo_rlcf") / "models"

@@ -30,7 +30,7 @@ from torch import nn
 from sumo_rlcf import __version__
 from sumo_rlcf.config import TrainConfig
 from sumo_rlcf.env import ENVS
-from sumo_rlcf.policy import Policy
+from sumo_rlcf.policy import Policy, limit_blas_threads
 from sumo_rlcf.reward import RewardParams, r_gap, r_jerk, r_safe, r_speed
 
 
@@ -311,6 +311,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainR
     best episode.
     """
     torch.set_num_threads(1)
+    limit_blas_threads(1)
     agent = TD3(cfg)
     rng = np.random.default_rng(cfg.seed)
     env = ENVS[cfg.kind](cfg.n_envs, cfg.reward, cfg.leader, cfg.env, seed=int(rng.integers(2**31)))

@@ -1,0 +1,61 @@
+"""``python -m sumo_rlcf.benchmark [--config training/default_follow.toml] [--budget-s 600]``.
+
+Trains the car-following policy of a config from scratch, evaluating the
+quality gate every ``eval_every`` steps, and reports the environment steps
+per second and the wall time and environment steps until the gate first
+passed (against the paper's ~8900 episodes = 4.45 M steps). A benchmark, not
+a test: it takes minutes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+PAPER_FOLLOW_STEPS = 8900 * 500
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.benchmark", description=__doc__)
+    ap.add_argument("--config", type=Path, default=Path("training/default_follow.toml"))
+    ap.add_argument("--seed", type=int, help="override the config's seed")
+    ap.add_argument("--steps", type=int, help="cap on environment steps (default: the config's total_steps)")
+    ap.add_argument("--out", type=Path, help="also write the run (policy, log, learning curve) here")
+    args = ap.parse_args(argv)
+    from sumo_rlcf.config import load_config
+    from sumo_rlcf.training import load_free_policy, make_gate
+
+    try:
+        cfg = load_config(args.config, seed=args.seed, total_steps=args.steps, stop_after_pass=1)
+        free = load_free_policy(cfg.free_policy) if (cfg.kind == "follow" and cfg.free_policy) else None
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    import torch
+
+    from sumo_rlcf.agents.td3 import save_run, train
+
+    print(f"benchmark: {cfg.kind} policy from {args.config}, seed {cfg.seed}, torch {torch.__version__}, "
+          f"{torch.get_num_threads()} intra-op threads requested 1")
+    res = train(cfg, make_gate(cfg, free), progress=True)
+    if args.out:
+        save_run(res, args.out)
+    report = {
+        "config": str(args.config),
+        "seed": cfg.seed,
+        "env_steps": res.steps,
+        "wall_s": round(res.wall_s, 1),
+        "env_steps_per_s": round(res.env_steps_per_s),
+        "first_pass_step": res.first_pass_step,
+        "first_pass_wall_s": None if res.first_pass_wall_s is None else round(res.first_pass_wall_s, 1),
+        "paper_steps": PAPER_FOLLOW_STEPS,
+        "steps_ratio_vs_paper": None if res.first_pass_step is None else round(PAPER_FOLLOW_STEPS / res.first_pass_step, 1),
+    }
+    print(json.dumps(report, indent=1))
+    return 0 if res.first_pass_step is not None else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
