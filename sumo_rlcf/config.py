@@ -41,7 +41,9 @@ class AlgoConfig:
     critic_lr: float = 1e-3
     """Critic learning rate (paper: 0.001)."""
     lr_final_frac: float = 1.0
-    """Learning rates decay linearly to this fraction of their start over total_steps (1 = constant, paper)."""
+    """Learning rates decay linearly to this fraction of their start (1 = constant, paper), see decay_start."""
+    decay_start: float = 0.0
+    """Fraction of total_steps after which learning rates and exploration noise start to decay."""
     batch_size: int = 256
     """Minibatch size (paper: 32)."""
     buffer_size: int = 100_000
@@ -60,6 +62,8 @@ class AlgoConfig:
     """Exploration OU diffusion, 1/s^0.5 (paper: 0.2)."""
     gauss_sigma: float = 0.1
     """Std of Gaussian exploration noise, actor units."""
+    noise_final_frac: float = 1.0
+    """Exploration noise scale decays linearly to this fraction (1 = constant, paper), see decay_start."""
     saturation_penalty: float = 1.0
     """Weight of the penalty on actor outputs above the a_max kink (see agents.td3)."""
 

@@ -19,9 +19,10 @@ from sumo_rlcf.leader import OUParams
 from sumo_rlcf.reward import RewardParams
 
 _OBS_BOUNDS = {
-    # v/v_des may exceed 1, relative speed is in about [-2, 2], gap in [0, 1]
-    "follow": (np.array([0.0, 0.0, -np.inf, -np.inf]), np.array([np.inf, 1.0, np.inf, 1.0])),
-    "free": (np.array([0.0, 0.0]), np.array([np.inf, 1.0])),
+    # v/v_des may exceed 1 (bounded here at 10 v_des), relative speed likewise; the gap is capped at g_max
+    # (it turns negative only on the collision that ends an episode)
+    "follow": (np.array([0.0, 0.0, -10.0, -1.0]), np.array([10.0, 1.0, 10.0, 1.0])),
+    "free": (np.array([0.0, 0.0]), np.array([10.0, 1.0])),
 }
 
 

@@ -96,7 +96,7 @@ def r_speed(speed_mps: np.ndarray, params: RewardParams = RewardParams()) -> np.
     """Eq. (r1Free): ``v / v_des`` up to the desired speed, 0 above it."""
     xp = _xp(speed_mps)
     v = _arr(speed_mps, xp)
-    return xp.where(v <= params.v_des, v / params.v_des, 0.0 * v)
+    return xp.where(v <= params.v_des, v / params.v_des, xp.zeros_like(v))
 
 
 def r_jerk(accel_mps2: np.ndarray, prev_accel_mps2: np.ndarray, params: RewardParams = RewardParams()) -> np.ndarray:
@@ -112,8 +112,8 @@ def kinematic_deceleration(gap_m: np.ndarray, speed_mps: np.ndarray, leader_spee
     g = _arr(gap_m, xp)
     dv = _arr(speed_mps, xp) - _arr(leader_speed_mps, xp)
     with np.errstate(divide="ignore", invalid="ignore"):
-        b = xp.where(g > 0, dv * dv / xp.where(g > 0, g, 1.0 + 0.0 * g), 0.0 * g + float("inf"))
-    return xp.where(dv > 0, b, 0.0 * b)
+        b = xp.where(g > 0, dv * dv / xp.where(g > 0, g, xp.ones_like(g)), xp.full_like(g, float("inf")))
+    return xp.where(dv > 0, b, xp.zeros_like(b))
 
 
 def r_safe(
@@ -124,7 +124,7 @@ def r_safe(
     b_kin = kinematic_deceleration(gap_m, speed_mps, leader_speed_mps)
     with np.errstate(invalid="ignore"):
         val = -xp.tanh((b_kin - params.b_comf) / -params.a_min)
-    return xp.where(b_kin > params.b_comf, val, 0.0 * b_kin)
+    return xp.where(b_kin > params.b_comf, val, xp.zeros_like(b_kin))
 
 
 def gap_shape(speed_mps: np.ndarray, params: RewardParams = RewardParams()) -> tuple[np.ndarray, ...]:
@@ -139,7 +139,7 @@ def gap_shape(speed_mps: np.ndarray, params: RewardParams = RewardParams()) -> t
     g_var = 0.5 * g_opt
     g_lim = v * params.T_lim + 2.0 * params.g_min
     disc = (g_lim - g_opt) ** 2 - 4.0 * g_var**2
-    disc = xp.where(disc > 0, disc, 0.0 * disc)
+    disc = xp.where(disc > 0, disc, xp.zeros_like(disc))
     g_star = 0.5 * (g_opt + g_lim - _sqrt0(disc, xp))
     return g_opt, g_var, g_lim, g_star
 
@@ -153,7 +153,7 @@ def r_gap(gap_m: np.ndarray, speed_mps: np.ndarray, params: RewardParams = Rewar
     gauss_star = xp.exp(-0.5 * ((g_star - g_opt) / g_var) ** 2)
     with np.errstate(divide="ignore", invalid="ignore"):
         line = gauss_star * (g_lim - g) / (g_lim - g_star)
-    line = xp.where((g_lim > g_star) & (line > 0), line, 0.0 * line)
+    line = xp.where((g_lim > g_star) & (line > 0), line, xp.zeros_like(line))
     return xp.where(g < g_star, gauss, line)
 
 

@@ -72,10 +72,13 @@ def test_training_is_reproducible():
 
 @pytest.mark.slow
 def test_short_training_improves_return():
-    cfg = _short_cfg(20000)
-    gate = make_gate(cfg)
-    untrained = TD3(cfg).actor.to_policy("free", {"reward_params": cfg.reward.to_dict()})
-    before = gate(untrained).figures["score"]
-    res = train(cfg, gate, progress=False, log=None)
-    after = res.best_gate["figures"]["score"]
-    assert after > before + 100, (before, after)
+    # car following: the random policy of the first episodes crashes into the OU leader almost every time
+    cfg = TrainConfig(
+        kind="follow", seed=0, total_steps=20000, n_envs=8, learning_starts=4000, updates_per_step=4.0,
+        eval_every=20000, eval_episodes=100,
+        algo=AlgoConfig(n_step=5, target_noise=0.05, target_noise_clip=0.1, exploration="gaussian", gauss_sigma=0.1),
+    )  # fmt: skip
+    res = train(cfg, make_gate(cfg), progress=False, log=None)
+    r = np.array(res.episode_returns)
+    first, last = r[:40].mean(), r[-40:].mean()
+    assert last > first + 100, (first, last)

@@ -303,6 +303,12 @@ class TD3:
         }
 
 
+def decay_progress(step: int, cfg: TrainConfig) -> float:
+    """0 until ``decay_start * total_steps``, then linearly up to 1 at ``total_steps``."""
+    start = cfg.algo.decay_start * cfg.total_steps
+    return float(np.clip((step - start) / max(cfg.total_steps - start, 1.0), 0.0, 1.0))
+
+
 def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainResult:
     """Train one policy; ``gate_fn(policy) -> GateResult`` is evaluated every ``eval_every`` steps.
 
@@ -343,7 +349,8 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainR
         else:
             # noise on the *realized* action: outside [floor, kink] it would have no effect
             floor = np.maximum(-env.v / (cfg.reward.dt * -cfg.reward.a_min), -1.0)
-            u = np.clip(np.clip(agent.act(obs), floor, kink) + noise(), -1.0, kink)
+            scale = 1.0 - (1.0 - a.noise_final_frac) * decay_progress(step, cfg)
+            u = np.clip(np.clip(agent.act(obs), floor, kink) + scale * noise(), -1.0, kink)
         nobs, rew, term, trunc = env.step(u)
         collector.add(obs, env.a / -cfg.reward.a_min, rew, nobs, term, trunc)
         ep_ret += rew
@@ -359,7 +366,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainR
             bar.update(cfg.n_envs)
         if step >= cfg.learning_starts:
             if a.lr_final_frac != 1.0:
-                frac = 1.0 - (1.0 - a.lr_final_frac) * step / cfg.total_steps
+                frac = 1.0 - (1.0 - a.lr_final_frac) * decay_progress(step, cfg)
                 for opt, lr in ((agent.actor_opt, a.actor_lr), (agent.critic_opt, a.critic_lr)):
                     for group in opt.param_groups:
                         group["lr"] = lr * frac

@@ -1,0 +1,83 @@
+"""The gate itself: it passes a sound controller (IDM) on the checks IDM should pass and fails bad ones."""
+
+import numpy as np
+import pytest
+
+from sumo_rlcf.data import load_canonical, load_ngsim_chain, load_openacc, write_canonical
+from sumo_rlcf.gate import GateLimits, evaluate_gate, external_leader_profile, following_time_gap
+from sumo_rlcf.idm import IDMParams, idm_acceleration
+from sumo_rlcf.reward import RewardParams
+
+P = RewardParams()
+LIM = GateLimits(n_episodes=200)
+
+
+def idm(v, a, vl, g):
+    return np.clip(idm_acceleration(v, vl, g, IDMParams()), -9.0, 2.0)
+
+
+def test_external_leader_profile_matches_section_5_1():
+    v = external_leader_profile()
+    t = np.arange(v.size) * 0.1
+    assert v[t < 30].max() == 0.0  # standing until 30 s
+    brake = np.diff(v)[(t[:-1] >= 46) & (t[:-1] < 47.3)] / 0.1
+    assert np.allclose(brake, -9.0)  # emergency stop at -9 m/s^2
+    assert v[t > 100].min() == 20.0 > P.v_des  # finally faster than v_des
+
+
+def test_idm_passes_the_gate():
+    g = evaluate_gate(idm, P, LIM)
+    assert g.passed, g.summary()
+
+
+def test_a_controller_that_never_moves_fails():
+    g = evaluate_gate(lambda v, a, vl, gap: np.full_like(v, -1.0), P, LIM)
+    assert not g.checks["standstill_start"] and not g.checks["standstill_gap"] and not g.passed
+
+
+def test_a_reckless_controller_crashes():
+    g = evaluate_gate(lambda v, a, vl, gap: np.full_like(v, 2.0), P, LIM)
+    assert not g.checks["ou_no_collision"] and g.figures["ou_collisions"] > 0
+
+
+def test_time_gap_measure():
+    from sumo_rlcf.simulate import Trajectory
+
+    v = np.full((1, 5), 10.0)
+    tr = Trajectory(pos=v, speed=v, accel=0 * v, gap=np.full((1, 5), 17.0))
+    tg, n = following_time_gap(tr, np.full((1, 5), 10.0), P)
+    assert (tg, n) == (1.5, 5)
+    # leader faster than 0.9 v_des: not following
+    assert following_time_gap(tr, np.full((1, 5), 14.0), P)[1] == 0
+
+
+def test_loaders_and_their_errors(tmp_path):
+    f = tmp_path / "p.csv"
+    f.write_text("time,speed_0,speed_1,gap_1\n0.0,10,9,20\n0.1,10,9.1,20.1\n0.2,10,9.2,20.1\n")
+    pl = load_canonical(f)
+    assert pl.speed.shape == (2, 3) and pl.gap[0, 1] == 20.1 and pl.dt == pytest.approx(0.1)
+    write_canonical(pl, tmp_path / "q.csv")
+    np.testing.assert_allclose(load_canonical(tmp_path / "q.csv").speed, pl.speed)
+    f.write_text("time,speed_0\n0.0,10\n0.1,\n0.2,10\n")
+    with pytest.raises(ValueError, match="NaN/empty values at data rows \\[2\\]"):
+        load_canonical(f)
+    f.write_text("time,speed_0\n0.0,10\n0.1,10\n0.3,10\n0.4,10\n")
+    with pytest.raises(ValueError, match="non-uniform time steps"):
+        load_canonical(f)
+    f.write_text("time,speed_0\n0.0,abc\n0.1,10\n")
+    with pytest.raises(ValueError, match="'abc' is not a number"):
+        load_canonical(f)
+    orig = tmp_path / "orig.csv"
+    orig.write_text(
+        "Date,04,07,2019\nVehicle_order,veh1,veh2\nNumber_of_vehicles,2\nACC,1\nDistance_setting,min\n"
+        "Time,Speed1,Lat1,Lon1,Alt1,E1,N1,U1,IVS1,Driver1,Speed2,Lat2,Lon2,Alt2,E2,N2,U2,Driver2\n"
+        "0.0,20,0,0,0,0,0,0,30,ACC,19,0,0,0,0,0,0,Human\n0.1,20,0,0,0,0,0,0,30.1,ACC,19,0,0,0,0,0,0,Human\n"
+    )
+    o = load_openacc(orig)
+    assert o.gap[0, 1] == 30.1 and o.meta["Distance_setting"] == ["min"] and o.meta["driver"] == "Human"
+    ng = tmp_path / "ng.csv"
+    ng.write_text("t1,ID1,Y1,v1,a1,ID2,Y2,v2,a2\n0.0,1,20,5,0,2,10,5,0\n0.1,1,20.5,5,0,2,10.5,5,0\n")
+    assert load_ngsim_chain(ng).gap[0, 0] == pytest.approx(20 - 10 - 4.5)
+    ng.write_text("t1,ID1,Y1,v1,a1,ID2,Y2,v2,a2\n0.0,1,15,5,0,2,10,5,0\n0.1,1,15.5,5,0,2,10.5,5,0\n")
+    with pytest.raises(ValueError, match="implausible gap 0.50 m"):
+        load_ngsim_chain(ng)
