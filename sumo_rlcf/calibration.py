@@ -1,0 +1,122 @@
+"""IDM calibration to a measured follower: minimise SSE(ln g) (paper section 5.5, Table 4).
+
+The simulated IDM follower starts at the measured follower's speed and gap
+and drives behind the measured leader (positions integrated from its speed);
+the objective is ``sum_t (ln g_sim(t) - ln g_data(t))^2`` over every step.
+Optimisation is bounded L-BFGS-B from several starts, chosen as the best of a
+batch of random points; every objective and finite-difference gradient is one
+batched simulation (one IDM parameter set per row), so a calibration of a
+25-minute lap takes seconds to a minute.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sumo_rlcf.dynamics import DT_S
+from sumo_rlcf.idm import IDMParams
+from sumo_rlcf.simulate import follow
+
+PARAM_NAMES = ("T", "g_min", "a_max", "b_comf", "v_des")
+DEFAULT_BOUNDS = {"T": (0.3, 3.0), "g_min": (0.5, 10.0), "a_max": (0.3, 5.0), "b_comf": (0.3, 5.0), "v_des": (5.0, 45.0)}
+"""Search box, s, m, m/s^2, m/s^2, m/s."""
+MIN_GAP_FOR_LOG_M = 0.1
+"""Simulated gaps are floored here inside the logarithm, so a collision costs a large but finite error, m."""
+
+
+@dataclass
+class _BatchParams:
+    """IDM parameters as arrays (one set per row), duck-typed for ``idm_acceleration``."""
+
+    T: np.ndarray
+    g_min: np.ndarray
+    a_max: np.ndarray
+    b_comf: np.ndarray
+    v_des: np.ndarray
+    delta: float = 4.0
+
+
+def simulate_idm(x: np.ndarray, leader_pos: np.ndarray, leader_speed: np.ndarray, speed0: float, gap0: float, dt_s: float = DT_S):
+    """IDM followers for parameter rows ``x`` (n, 5) in ``PARAM_NAMES`` order behind one leader."""
+    from sumo_rlcf.validation.experiments import idm_follower
+
+    x = np.atleast_2d(x)
+    bp = _BatchParams(*(x[:, i] for i in range(len(PARAM_NAMES))))
+    n = x.shape[0]
+    return follow(idm_follower(bp), np.tile(leader_pos, (n, 1)), np.tile(leader_speed, (n, 1)),
+                  np.full(n, speed0), np.full(n, gap0), 0.0, dt_s)  # fmt: skip
+
+
+def sse_ln_gap(sim_gap: np.ndarray, data_gap: np.ndarray) -> np.ndarray:
+    """``sum_t (ln g_sim - ln g_data)^2`` per row; simulated gaps floored at ``MIN_GAP_FOR_LOG_M``."""
+    return np.sum((np.log(np.maximum(sim_gap, MIN_GAP_FOR_LOG_M)) - np.log(data_gap)) ** 2, axis=-1)
+
+
+@dataclass
+class Calibration:
+    params: IDMParams
+    sse_ln_gap: float
+    starts: list[dict] = field(default_factory=list)
+    """Per start: initial point, result, SSE, iterations."""
+    n_steps: int = 0
+
+    def to_dict(self) -> dict:
+        return {"params": self.params.to_dict(), "sse_ln_gap": self.sse_ln_gap, "starts": self.starts, "n_steps": self.n_steps}
+
+
+def calibrate_idm(
+    platoon,
+    n_starts: int = 3,
+    n_screen: int = 48,
+    maxiter: int = 40,
+    seed: int = 0,
+    bounds: dict[str, tuple[float, float]] = DEFAULT_BOUNDS,
+    progress=None,
+) -> Calibration:
+    """Calibrate IDM (T, g_min, a_max, b_comf, v_des) to the first follower of ``platoon`` (a ``data.Platoon``).
+
+    ``n_screen`` random points are simulated in one batch; L-BFGS-B runs from the ``n_starts`` best.
+    """
+    from scipy.optimize import minimize
+
+    if platoon.speed.shape[0] < 2 or not np.all(np.isfinite(platoon.gap[0])):
+        raise ValueError(f"{platoon.name}: calibration needs a measured first follower with a gap at every step")
+    data_gap = platoon.gap[0]
+    if (data_gap <= 0).any():
+        raise ValueError(f"{platoon.name}: measured gap is not positive everywhere (min {data_gap.min():.2f} m)")
+    lx, lv = platoon.leader_pos, platoon.leader_speed
+    v0, g0 = float(platoon.speed[1, 0]), float(data_gap[0])
+    lo = np.array([bounds[k][0] for k in PARAM_NAMES])
+    hi = np.array([bounds[k][1] for k in PARAM_NAMES])
+
+    def objective_rows(u: np.ndarray) -> np.ndarray:
+        tr = simulate_idm(lo + np.atleast_2d(u) * (hi - lo), lx, lv, v0, g0, platoon.dt)
+        return sse_ln_gap(tr.gap, data_gap)
+
+    h = 1e-4
+
+    def fun_and_grad(u: np.ndarray) -> tuple[float, np.ndarray]:
+        # forward differences, stepping inwards at the upper bound; one batched simulation
+        steps = np.where(u + h <= 1.0, h, -h)
+        rows = np.vstack([u, u + np.diag(steps)])
+        f = objective_rows(rows)
+        return float(f[0]), (f[1:] - f[0]) / steps
+
+    rng = np.random.default_rng(seed)
+    screen = rng.uniform(0.0, 1.0, (n_screen, len(PARAM_NAMES)))
+    f_screen = objective_rows(screen)
+    starts = screen[np.argsort(f_screen)[:n_starts]]
+    results = []
+    for i, u0 in enumerate(starts):
+        res = minimize(fun_and_grad, u0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(PARAM_NAMES),
+                       options={"maxiter": maxiter})  # fmt: skip
+        x = lo + res.x * (hi - lo)
+        results.append({"start": dict(zip(PARAM_NAMES, (lo + u0 * (hi - lo)).round(4).tolist())),
+                        "params": dict(zip(PARAM_NAMES, x.round(4).tolist())), "sse_ln_gap": float(res.fun),
+                        "iterations": int(res.nit)})  # fmt: skip
+        if progress:
+            progress(f"calibration start {i + 1}/{len(starts)}: SSE(ln g) {res.fun:.2f} after {res.nit} iterations")
+    best = min(results, key=lambda r: r["sse_ln_gap"])
+    return Calibration(IDMParams(**best["params"]), best["sse_ln_gap"], results, int(data_gap.size))

@@ -1,0 +1,425 @@
+"""``python -m sumo_rlcf.validate [--data DIR] [--out DIR] [--policy P] [--quick]``: the paper's section 5 on a model.
+
+Writes the figures, ``report.md``, a self-contained ``report.html`` and
+``summary.json`` into ``--out``; each item names the paper figure or table it
+reproduces and states PASS/FAIL against the issue-4 targets. Outputs are
+staged in ``OUT.partial`` and moved into place only when the whole run
+succeeded. Exit status 0 when every evaluated target passed, 1 otherwise,
+2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HUMAN_DRIVEN_OPENACC = ("ASta_040719_platoon3_new", "ASta_040719_platoon10_new")
+"""OpenACC laps with a human-driven follower (see ../shared/data/README.md)."""
+TTC_TARGET_S = 1.5
+RUNTIME_TARGET_S = 600.0
+ATTRIBUTION = "OpenACC data: European Commission, Joint Research Centre, Open ACC Database (CC BY 4.0). NGSIM I-80: US DOT NGSIM program."
+
+
+class Progress:
+    def __init__(self, enabled: bool = True) -> None:
+        self.t0 = time.time()
+        self.enabled = enabled
+
+    def __call__(self, msg: str) -> None:
+        if self.enabled:
+            print(f"[{time.time() - self.t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+
+def _load_style(name: str):
+    from sumo_rlcf import load_model
+
+    try:
+        return load_model(name), ""
+    except ValueError as exc:
+        return None, str(exc)
+
+
+def run_validation(policy: str, data_dir: Path | None, out: Path, quick: bool = False,
+                   styles: tuple[str, str, str] = ("T1.0", "", "T2.0"), crossval_json: Path | None = None,
+                   progress: Progress | None = None) -> dict:
+    """Run everything into ``out`` (staged, moved at the end); returns the summary dict."""
+    from sumo_rlcf import load_model
+    from sumo_rlcf.data import default_data_dir, measured_leaders
+    from sumo_rlcf.gate import GateLimits, evaluate_gate, external_leader_run
+    from sumo_rlcf.plots import external_leader
+    from sumo_rlcf.policy import limit_blas_threads
+    from sumo_rlcf.simulate import follow
+    from sumo_rlcf.validation import experiments as ex
+    from sumo_rlcf.validation import figures as fg
+    from sumo_rlcf.validation.report import Report
+
+    log = progress or Progress(False)
+    t_start = time.time()
+    limit_blas_threads(1)
+    model = load_model(policy)
+    p = model.params
+    idm_p = ex.idm_like(p)
+    rl, idm = model.acceleration, ex.idm_follower(idm_p)
+    if data_dir is not None and not Path(data_dir).is_dir():
+        raise ValueError(f"data directory {data_dir} does not exist")
+    root = Path(data_dir) if data_dir is not None else default_data_dir()
+    platoons, skipped = measured_leaders(root) if root.is_dir() else ([], [f"no data directory {root}"])
+    if crossval_json is not None and not Path(crossval_json).is_file():
+        raise ValueError(f"crossval file {crossval_json} does not exist")
+
+    out = Path(out)
+    stage = out.with_name(out.name + ".partial")
+    if stage.exists():
+        shutil.rmtree(stage)
+    stage.mkdir(parents=True)
+    try:
+        summary = _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles, crossval_json, log,
+                       t_start, ex, fg, Report, evaluate_gate, GateLimits, external_leader_run, external_leader, follow)  # fmt: skip
+        out.mkdir(parents=True, exist_ok=True)
+        for f in stage.iterdir():
+            f.replace(out / f.name)
+        stage.rmdir()
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    return summary
+
+
+def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles, crossval_json, log, t_start,
+         ex, fg, Report, evaluate_gate, GateLimits, external_leader_run, external_leader, follow) -> dict:
+    rep = Report(f"Validation of model '{model.name}' against section 5 of the paper")
+    fig = lambda name: stage / name
+    summary: dict = {"model": model.name, "params": p.to_dict(), "idm_params": idm_p.to_dict(), "quick": quick}
+    collisions: dict[str, int] = {}
+    rep.text(
+        f"Model `{model.name}` (T = {p.T} s, g_min = {p.g_min} m, v_des = {p.v_des} m/s, b_comf = {p.b_comf} m/s^2). "
+        f"IDM comparison: IDM with the same driver parameters {idm_p.to_dict()}, its acceleration clipped to "
+        f"[-9, a_max] m/s^2. All followers start in equilibrium behind their leader (speed v_l(0), gap g_min + T v_l(0), "
+        f"acceleration 0) and are simulated with the training kinematics (0.1 s steps). Statistics drop each run's first 2 s."
+        + (" QUICK MODE: reduced sizes, numbers not representative." if quick else "")
+    )
+    rep.text(f"Data: {root}. {ATTRIBUTION}")
+    if skipped:
+        rep.text("Files not used: " + "; ".join(skipped))
+
+    # ---- 5.1 external leader ---------------------------------------------------------------------------------
+    log("5.1 external leader profile")
+    rep.heading("5.1 Response to an external leading vehicle speed profile (paper Fig. manipulatedLeader)")
+    gate = evaluate_gate(rl, p, GateLimits(n_episodes=30 if quick else 300), check_free=True)
+    t, lv, ext = external_leader_run(rl, p.dt)
+    external_leader(t, lv, ext.speed[0], ext.gap[0], ext.accel[0], p, fig("fig_5_1_external_leader.png"),
+                    title=f"{model.name}: external leader (paper Fig. manipulatedLeader)")  # fmt: skip
+    rep.figure(fig("fig_5_1_external_leader.png"), "Follower behind the section 5.1 leader profile: speed, gap with g_min + vT, acceleration, jerk.")
+    f = gate.figures
+    rep.table(["quantity", "measured", "paper / target"], [
+        ["peak deceleration approaching the standing leader (m/s^2)", f["approach_peak_decel"], "~ b_comf = 2 (gate <= 2.5)"],
+        ["standstill gap (m)", f["standstill_gap_m"], "~ g_min = 2 (gate +- 1)"],
+        ["peak deceleration in the -9 m/s^2 emergency stop (m/s^2)", f["emergency_peak_decel"], "~ 5 (gate <= 6)"],
+        ["minimum gap (m)", f["external_min_gap_m"], "> 0"],
+        ["max |v - v_des| with the leader faster than v_des (m/s)", f["fast_leader_speed_err"], "0 (gate <= 0.3)"],
+        [f"collisions in {gate.limits['n_episodes']} training-like OU episodes", f["ou_collisions"], "0"],
+    ])  # fmt: skip
+    lim = GateLimits()
+    for k, name, detail in (
+        ("approach_comfortable", "approach of the standing leader comfortable", f"peak deceleration {f['approach_peak_decel']:.2f} m/s^2 (<= {lim.approach_decel_max})"),
+        ("standstill_gap", "standstill gap g_min +- 1 m", f"{f['standstill_gap_m']:.2f} m"),
+        ("emergency_stop", "emergency stop without collision, peak deceleration <= 6 m/s^2", f"min gap {f['external_min_gap_m']:.2f} m, peak deceleration {f['emergency_peak_decel']:.2f} m/s^2 (paper ~5)"),
+        ("v_des_when_leader_fast", "v_des kept when the leader is faster", f"max |v - v_des| {f['fast_leader_speed_err']:.3f} m/s (<= {lim.v_des_tol_mps})"),
+    ):  # fmt: skip
+        rep.check(f"5.1 {name}", gate.checks[k], detail, "Fig. manipulatedLeader")
+    collisions["5.1 external leader"] = int(f["external_min_gap_m"] <= 0)
+    collisions["OU gate episodes"] = int(f["ou_collisions"])
+    summary["external"] = f
+
+    # ---- leader sets ------------------------------------------------------------------------------------------
+    ou = ex.ou_leaders(10 if quick else 200, 300 if quick else 1200, seed=7)
+    ngsim = ex.ngsim_leaders(platoons)
+    oacc = ex.openacc_leaders(platoons, p.v_des, max_windows=4 if quick else None)
+    if quick:
+        ngsim = ex.LeaderSet(ngsim.name, ngsim.speed[:6], ngsim.valid[:6], ngsim.labels[:6], ngsim.measured_speed[:6], ngsim.shift_mps[:6])
+    sets = {"OU": ou}
+    for ls in (ngsim, oacc):
+        if ls.speed.shape[0]:
+            sets[ls.name] = ls
+    log(f"platoons of 5 RL and 5 IDM followers behind {', '.join(f'{len(s.labels)} {k}' for k, s in sets.items())} leaders")
+    runs = {(k, m): ex.run_platoon(fn, s, prm) for k, s in sets.items() for m, fn, prm in (("RL", rl, p), ("IDM", idm, idm_p))}
+    for (k, m), r in runs.items():
+        collisions[f"platoon {m} behind {k}"] = r.n_collisions
+    var = {key: ex.accel_variance(r) for key, r in runs.items()}
+    sstd = {key: ex.speed_std(r) for key, r in runs.items()}
+
+    # ---- 5.2 / 5.3 string stability ---------------------------------------------------------------------------
+    rep.heading("5.2 String stability behind OU leaders (paper Fig. AR1Kolonne, blue bars of Fig. VarAccComp)")
+    r0 = runs[("OU", "RL")]
+    fg.platoon_timeseries(r0.speeds()[:, 0], np.stack([tr.gap[0] for tr in r0.followers]), r0.accel()[:, 0], ou.valid[0],
+                          fig("fig_5_2_ou_platoon.png"), f"{model.name}: five RL followers behind an OU leader (paper Fig. AR1Kolonne)",
+                          accel_ylim=4.0)  # fmt: skip
+    rep.figure(fig("fig_5_2_ou_platoon.png"), "Five RL followers behind a training-like OU leader (sigma = 3.847 m/s^1.5, clipped to [0, 16.6] m/s).")
+    rep.heading("5.3 Response to real leader trajectories (paper Fig. PunzoKolonne, red bars of Fig. VarAccComp)", 2)
+    rep.text(
+        "Real leaders: NGSIM I-80 chains (the lead car of each six-car chain, 20-25 s, measured followers 2-6 beside the RL ones) "
+        "and the OpenACC AstaZero leaders cut into 120 s windows. The AstaZero leaders drive 16-28 m/s, above the model's "
+        f"v_des = {p.v_des} m/s, where a follower simply drives free at v_des and falls behind; each window is therefore shifted "
+        f"down by a constant speed so that its maximum is {ex.SHIFT_TO_FRACTION_OF_V_DES} v_des (speeds clipped at 0). The shift keeps the leader's "
+        "accelerations exactly, which is what string stability and TTC depend on; the measured followers are shifted alike."
+    )
+    if "NGSIM I-80" in sets:
+        nl = sets["NGSIM I-80"]
+        i = int(np.argmin([nl.speed[j][nl.valid[j]].min() for j in range(len(nl.labels))]))
+        r = runs[("NGSIM I-80", "RL")]
+        fg.platoon_timeseries(r.speeds()[:, i], np.stack([tr.gap[i] for tr in r.followers]), r.accel()[:, i], nl.valid[i],
+                              fig("fig_5_3_ngsim_platoon.png"), f"{model.name}: RL platoon behind NGSIM lead car {nl.labels[i]}\n(dashed: measured followers; paper Fig. PunzoKolonne)", measured_speed=nl.measured_speed[i])  # fmt: skip
+        rep.figure(fig("fig_5_3_ngsim_platoon.png"), f"Five RL followers behind the measured NGSIM lead car {nl.labels[i]} (the chain with the slowest leader); dashed: the first three measured followers.")
+    oname = next((k for k in sets if k.startswith("OpenACC")), None)
+    if oname:
+        ol = sets[oname]
+        i = int(np.argmax([np.std(ol.speed[j]) for j in range(len(ol.labels))]))
+        r = runs[(oname, "RL")]
+        fg.platoon_timeseries(r.speeds()[:, i], np.stack([tr.gap[i] for tr in r.followers]), r.accel()[:, i], ol.valid[i],
+                              fig("fig_5_3_openacc_platoon.png"), f"{model.name}: OpenACC leader {ol.labels[i]}, shifted by -{ol.shift_mps[i]:.1f} m/s\n(dashed: measured follower, shifted alike)",
+                              measured_speed=ol.measured_speed[i])  # fmt: skip
+        rep.figure(fig("fig_5_3_openacc_platoon.png"), f"Five RL followers behind the OpenACC window with the most speed variation ({ol.labels[i]}).")
+
+    groups = {f"RL behind {k}": np.nanmean(var[(k, "RL")], axis=1) for k in sets}
+    meas = {k: ex.measured_accel_variance(s) for k, s in sets.items() if s.measured_speed}
+    for k, mv in meas.items():
+        if mv:
+            n_pos = min(len(x) for x in mv)
+            groups[f"measured, {k}"] = np.mean([x[:n_pos] for x in mv], axis=0)
+    groups.update({f"IDM behind {k}": np.nanmean(var[(k, "IDM")], axis=1) for k in sets if k != "OU"})
+    fg.variance_bars(groups, fig("fig_5_2_var_acc_comp.png"))
+    rep.figure(fig("fig_5_2_var_acc_comp.png"), "Fig. VarAccComp: mean acceleration variance per platoon position (log scale). Measured: the real followers of the data (NGSIM: 5, OpenACC: 1).")
+    rows = []
+    for name, vals in groups.items():
+        rows.append([name] + [f"{v:.3g}" for v in vals] + [""] * (6 - len(vals)))
+    rep.table(["acceleration variance (m/s^2)^2", "leader", "F1", "F2", "F3", "F4", "F5"], rows)
+    for k in sets:
+        for m in ("RL", "IDM"):
+            dec = ex.strictly_decreasing(var[(k, m)])
+            summary.setdefault("variance_decreasing", {})[f"{m} {k}"] = [int(dec.sum()), int(dec.size)]
+            worst = np.nanmax(np.diff(var[(k, m)], axis=0) / var[(k, m)][:-1], axis=0)
+            j = int(np.argmax(worst))
+            detail = (f"{dec.sum()}/{dec.size} platoons strictly decreasing; worst relative change from one position to the next "
+                      f"{worst[j]:+.3f} ({sets[k].labels[j]})")
+            if m == "RL":
+                rep.check(f"acceleration variance strictly decreasing along every RL platoon behind {k}", bool(dec.all()), detail, "Fig. VarAccComp")
+            else:
+                rep.text(f"IDM, {k}: {detail}.")
+    for k, mv in meas.items():
+        if k == "OU" or not mv:
+            continue
+        m_first = np.array([x[1] for x in mv])
+        rl_first = var[(k, "RL")][1]
+        rep.text(f"{k}: first follower acceleration variance, RL {np.nanmean(rl_first):.3g} vs measured {m_first.mean():.3g} (m/s^2)^2 "
+                 f"(RL lower in {(rl_first < m_first).sum()}/{m_first.size} platoons); the paper: RL followers drive more comfortably than the real drivers.")
+        summary.setdefault("first_follower_variance", {})[k] = {"rl": float(np.nanmean(rl_first)), "measured": float(m_first.mean())}
+
+    # ---- beyond: ratios -----------------------------------------------------------------------------------------
+    rep.heading("Beyond the paper: string stability measured", 2)
+    acc_ratio = {f"{m} {k}": np.sqrt(var[(k, m)][1:] / var[(k, m)][:-1]) for k in sets for m in ("RL", "IDM")}
+    spd_ratio = {f"{m} {k}": sstd[(k, m)][1:] / sstd[(k, m)][:-1] for k in sets for m in ("RL", "IDM")}
+    fg.ratio_boxes(acc_ratio, fig("fig_beyond_accel_std_ratio.png"), "std(a) of follower k+1 / follower k")
+    fg.ratio_boxes(spd_ratio, fig("fig_beyond_speed_std_ratio.png"), "speed perturbation std, k+1 / k")
+    rep.figure(fig("fig_beyond_accel_std_ratio.png"), "Ratio of acceleration std of follower k+1 to follower k (k = 0: the leader), over all platoons; below 1: attenuated.")
+    rep.figure(fig("fig_beyond_speed_std_ratio.png"), "Ratio of the speed-perturbation amplitude (std of speed about its mean) of follower k+1 to follower k.")
+    rows = []
+    for name in acc_ratio:
+        a, s = acc_ratio[name], spd_ratio[name]
+        rows.append([name] + [f"{np.nanmedian(a[k]):.3f} / {np.nanmax(a[k]):.3f}" for k in range(a.shape[0])]
+                    + [f"{np.nanmax(s):.3f}"])  # fmt: skip
+    rep.table(["model, leaders", "F1/L median/max", "F2/F1", "F3/F2", "F4/F3", "F5/F4", "speed ratio max (all k)"], rows)
+    summary["accel_std_ratio_max"] = {n: float(np.nanmax(a)) for n, a in acc_ratio.items()}
+    summary["speed_std_ratio_max"] = {n: float(np.nanmax(s)) for n, s in spd_ratio.items()}
+    rl_spd = max(float(np.nanmax(s)) for n, s in spd_ratio.items() if n.startswith("RL"))
+    rep.check("(beyond) speed-perturbation amplitude ratio <= 1 for every k and every RL platoon", rl_spd <= 1.0,
+              f"max ratio {rl_spd:.3f}")  # fmt: skip
+
+    log("frequency response |G(f)|")
+    freqs = np.geomspace(0.01, 0.5, 5 if quick else 14)
+    fr = {"RL": ex.frequency_response(rl, p, freqs), "IDM": ex.frequency_response(idm, idm_p, freqs)}
+    fg.gain_plot(fr, fig("fig_beyond_gain.png"))
+    rep.figure(fig("fig_beyond_gain.png"), "|G(f)|: amplitude of the follower's speed over that of a sinusoidal leader speed v0 + 1 m/s sin(2 pi f t), after 60 s of transient.")
+    rep.table(["frequency (Hz)"] + [f"{x:.3g}" for x in freqs],
+              [[f"{m}, v0={v0:g}"] + [f"{g:.3f}" for g in r.gain[j]] for m, r in fr.items() for j, v0 in enumerate(r.base_speed_mps)])  # fmt: skip
+    for m, r in fr.items():
+        collisions[f"frequency response {m}"] = r.collisions
+    summary["gain_max"] = {m: float(r.gain.max()) for m, r in fr.items()}
+    rep.check("(beyond) RL |G(f)| <= 1 at every tested frequency (string stable)", float(fr["RL"].gain.max()) <= 1.0,
+              f"max |G| RL {fr['RL'].gain.max():.3f} at {freqs[np.argmax(fr['RL'].gain.max(axis=0))]:.3g} Hz; IDM {fr['IDM'].gain.max():.3f}")  # fmt: skip
+
+    # ---- 5.4 styles ---------------------------------------------------------------------------------------------
+    log("5.4 driver styles")
+    rep.heading("5.4 Response of different driver characteristics (paper Fig. differentT)", 2)
+    real = [k for k in sets if k != "OU"]
+    style_models = {}
+    reasons = []
+    for s in styles:
+        if s == "":
+            style_models[f"T{p.T:g} ({model.name})"] = model
+            continue
+        m, why = _load_style(s)
+        if m is None:
+            reasons.append(why)
+        else:
+            style_models[f"T{m.params.T:g} ({m.name})"] = m
+    if reasons or not real:
+        why = "; ".join(reasons) if reasons else "no real leader data"
+        rep.check("5.4 driver styles keep their T", None, f"skipped: {why}", "Fig. differentT")
+    else:
+        ls = sets[real[-1]]
+        i = int(np.argmax([np.std(ls.speed[j]) for j in range(len(ls.labels))]))
+        n_t = int(ls.valid[i].sum())
+        lx = np.concatenate([[0.0], np.cumsum(0.5 * (ls.speed[i, 1:n_t] + ls.speed[i, : n_t - 1]) * p.dt)])
+        curves, rows = {}, []
+        for name, m in style_models.items():
+            mp = m.params
+            tr = follow(m.acceleration, lx[None], ls.speed[i : i + 1, :n_t], ls.speed[i, :1], mp.g_min + mp.T * ls.speed[i, :1])
+            curves[name] = (tr.speed[0], tr.gap[0], tr.accel[0], ex.actual_time_gap(tr, 0, mp), mp.T)
+            pooled = {k: ex.pooled_time_gap(ex.run_platoon(m.acceleration, sets[k], mp, 1), mp) for k in real}
+            tg_all = np.nanmean(list(pooled.values()))
+            rows.append([name, mp.T] + [f"{v:.3f}" for v in pooled.values()] + [f"{np.var(tr.accel[0, 20:]):.3g}"])
+            rep.check(f"5.4 {name}: mean time gap behind real leaders within 20 % of T", abs(tg_all - mp.T) <= 0.2 * mp.T,
+                      f"{', '.join(f'{k} {v:.3f} s' for k, v in pooled.items())} (T = {mp.T} s)", "Fig. differentT")  # fmt: skip
+        fg.styles_plot(np.arange(n_t) * p.dt, ls.speed[i, :n_t], curves, fig("fig_5_4_styles.png"),
+                       f"driver styles behind {ls.labels[i]} (paper Fig. differentT)")  # fmt: skip
+        rep.figure(fig("fig_5_4_styles.png"), f"The three styles behind the same real leader ({ls.labels[i]}), each from its own equilibrium; bottom: actual time gap (g - g_min)/v.")
+        rep.table(["style", "T (s)"] + [f"mean (g-g_min)/v, {k}" for k in real] + ["accel. variance, this leader"], rows)
+        # platoons of the three styles in every order (the paper: accelerations decrease along the platoon)
+        ok, total = 0, 0
+        crashes = 0
+        for order in itertools.permutations(style_models.values()):
+            for k in real:
+                s = sets[k]
+                lxk = np.concatenate([np.zeros((s.speed.shape[0], 1)), np.cumsum(0.5 * (s.speed[:, 1:] + s.speed[:, :-1]) * p.dt, axis=1)], axis=1)
+                lvk, accs = s.speed, [np.diff(s.speed, axis=1) / p.dt]
+                v0 = s.speed[:, 0]
+                for m in order:
+                    tr = follow(m.acceleration, lxk, lvk, v0, m.params.g_min + m.params.T * v0)
+                    crashes += int((np.where(s.valid, tr.gap, np.inf) <= 0).any(axis=1).sum())
+                    accs.append(tr.accel[:, 1:])
+                    lxk, lvk = tr.pos, tr.speed
+                v = ex.masked_stat(np.stack(accs), s.valid[:, 1:])
+                dec = ex.strictly_decreasing(v)
+                ok, total = ok + int(dec.sum()), total + dec.size
+        collisions["style platoons (all orders)"] = crashes
+        rep.check("5.4 mixed-style platoons (all 6 orders): acceleration variance strictly decreasing", ok == total,
+                  f"{ok}/{total} platoons", "section 5.4 text")  # fmt: skip
+
+    # ---- 5.6 TTC ----------------------------------------------------------------------------------------------
+    log("5.6 time-to-collision")
+    rep.heading("5.6 Time-to-collision comparison with the IDM (paper Figs. DistributionTTC, TTC_CaseStudy)", 2)
+    if real:
+        ttc = {m: np.concatenate([runs[(k, m)].ttc(1).ravel() for k in real]) for m in ("RL", "IDM")}
+        n_leaders = sum(len(sets[k].labels) for k in real)
+        fg.ttc_histogram({f"{m} ({model.name if m == 'RL' else 'default-parameter IDM'})": x for m, x in ttc.items()}, fig("fig_5_6_ttc_distribution.png"))
+        rep.figure(fig("fig_5_6_ttc_distribution.png"), f"Distribution of TTC at every closing step of the first follower behind {n_leaders} real leaders (paper: 15 Napoli leaders).")
+        mins = {m: float(np.min(x)) for m, x in ttc.items()}
+        all_pos = {m: min(float(runs[(k, m)].ttc(j).min()) for k in real for j in range(1, 6)) for m in ("RL", "IDM")}
+        rep.table(["", "RL", "IDM", "paper RL / IDM"], [
+            ["min TTC, first follower (s)", mins["RL"], mins["IDM"], "1.99 / 2.04"],
+            ["min TTC, any of the 5 followers (s)", all_pos["RL"], all_pos["IDM"], ""],
+            ["share of closing steps with TTC < 4 s", float(np.mean(ttc["RL"][np.isfinite(ttc["RL"])] < 4)),
+             float(np.mean(ttc["IDM"][np.isfinite(ttc["IDM"])] < 4)), ""],
+        ])  # fmt: skip
+        rep.check(f"RL minimum TTC >= {TTC_TARGET_S} s on the real leaders", mins["RL"] >= TTC_TARGET_S,
+                  f"RL {mins['RL']:.2f} s, IDM {mins['IDM']:.2f} s over {n_leaders} leaders", "paper: 1.99 s")  # fmt: skip
+        summary["min_ttc_s"] = mins
+        # case study: the leader with the RL's lowest TTC
+        best = min((float(runs[(k, "RL")].ttc(1)[j].min()), k, j) for k in real for j in range(len(sets[k].labels)))
+        _, k, j = best
+        s = sets[k]
+        n_t = int(s.valid[j].sum())
+        case = {}
+        for m in ("RL", "IDM"):
+            tr = runs[(k, m)].followers[0]
+            case[f"{m}"] = (tr.speed[j, :n_t], tr.gap[j, :n_t], runs[(k, m)].ttc(1)[j, :n_t])
+        fg.ttc_case(np.arange(n_t) * p.dt, s.speed[j, :n_t], case, fig("fig_5_6_ttc_case.png"),
+                    f"lowest-TTC case of the RL follower: {s.labels[j]} (green: IDM TTC < 2.5 s)")  # fmt: skip
+        lead_dec = float(-np.min(np.diff(s.speed[j, :n_t])) / p.dt)
+        rep.figure(fig("fig_5_6_ttc_case.png"), f"Case study: the real leader with the RL follower's lowest TTC ({s.labels[j]}; leader's peak deceleration {lead_dec:.1f} m/s^2).")
+    else:
+        rep.check(f"RL minimum TTC >= {TTC_TARGET_S} s on the real leaders", None, f"skipped: no real leader data under {root}", "paper: 1.99 s")
+
+    # ---- 5.5 cross validation -----------------------------------------------------------------------------------
+    rep.heading("5.5 Cross validation with the IDM (paper Tables 4 and 5, Fig. IDMvsRL)", 2)
+    _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary)
+
+    # ---- totals -------------------------------------------------------------------------------------------------
+    rep.heading("Collisions in every experiment", 2)
+    rep.table(["experiment", "collisions"], [[k, v] for k, v in collisions.items()])
+    rl_coll = sum(v for k, v in collisions.items() if "IDM" not in k)
+    rep.check("crash-free everywhere (RL)", rl_coll == 0, f"{rl_coll} RL collisions in {len(collisions)} experiments (IDM rows listed for reference)")
+    summary["collisions"] = collisions
+    elapsed = time.time() - t_start
+    rep.check(f"whole validation within {RUNTIME_TARGET_S:.0f} s", elapsed <= RUNTIME_TARGET_S, f"{elapsed:.0f} s on this machine" + (" (quick mode)" if quick else ""))
+    summary["elapsed_s"] = elapsed
+    summary["checks"] = {c.name: c.mark for c in rep.checks}
+    rep.write(stage)
+    (stage / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    log(f"done in {elapsed:.0f} s")
+    return summary
+
+
+def _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary) -> None:
+    from sumo_rlcf.calibration import calibrate_idm
+
+    if crossval_json is not None:
+        cv = json.loads(Path(crossval_json).read_text())
+        from sumo_rlcf.crossval import report_crossval
+
+        report_crossval(rep, cv, Path(crossval_json).parent)
+        summary["crossval"] = cv
+        return
+    human = [pl for pl in platoons if pl.name in HUMAN_DRIVEN_OPENACC]
+    if not human:
+        rep.check("IDM calibration to the human-driven OpenACC follower", None, "skipped: human-driven OpenACC files absent")
+        return
+    pl = human[0].window(0.0, 200.0) if quick else human[0]
+    log(f"calibrating IDM to {pl.name} ({pl.time.size} steps)")
+    cal = calibrate_idm(pl, n_starts=1 if quick else 2, n_screen=16 if quick else 48, maxiter=5 if quick else 30, progress=log)
+    rep.text(f"IDM calibrated to the human-driven follower of {pl.name} ({pl.time.size} steps) by minimising "
+             f"SSE(ln g), L-BFGS-B from the {len(cal.starts)} best of a random screen"
+             + (" (quick mode: first 200 s only, 5 iterations)." if quick else "."))
+    rep.table(["parameter", "calibrated", "paper (Napoli)"], [
+        ["T (s)", cal.params.T, 0.83], ["g_min (m)", cal.params.g_min, 4.90], ["a_max (m/s^2)", cal.params.a_max, 4.32],
+        ["b_comf (m/s^2)", cal.params.b_comf, 2.34], ["v_des (m/s)", cal.params.v_des, 33.73], ["SSE(ln g)", cal.sse_ln_gap, 418.05]])  # fmt: skip
+    summary["idm_calibration"] = cal.to_dict()
+    rep.check("RL SSE(ln g) below IDM's and RL accumulated reward above IDM's (calibrated parameters)", None,
+              "not evaluated here: needs an RL agent trained with the calibrated parameters; run "
+              f"`python -m sumo_rlcf.crossval --data {pl.meta.get('source', pl.name)} --out runs/crossval` and pass "
+              "`--crossval runs/crossval/crossval.json`", "Table 5: 389.10 vs 418.05")  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.validate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", type=Path, help="measured data directory (default ../shared/data or $SUMO_RLCF_DATA)")
+    ap.add_argument("--out", type=Path, default=Path("validation"), help="output directory (default ./validation)")
+    ap.add_argument("--policy", default="default", help="shipped model name or model file (default 'default')")
+    ap.add_argument("--styles", default="T1.0,,T2.0", help="three models for the driver styles (empty: --policy); default 'T1.0,,T2.0'")
+    ap.add_argument("--crossval", type=Path, help="crossval.json written by python -m sumo_rlcf.crossval, shown in section 5.5")
+    ap.add_argument("--quick", action="store_true", help="reduced sizes (for tests): numbers not representative")
+    ap.add_argument("--quiet", action="store_true", help="no progress lines")
+    args = ap.parse_args(argv)
+    styles = tuple(args.styles.split(","))
+    try:
+        if len(styles) != 3:
+            raise ValueError(f"--styles needs three comma-separated models, got {args.styles!r}")
+        s = run_validation(args.policy, args.data, args.out, args.quick, styles, args.crossval, Progress(not args.quiet))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for name, mark in s["checks"].items():
+        print(f"{mark:7s} {name}")
+    print(f"wrote {args.out}/report.md, report.html, summary.json and figures")
+    return 0 if all(m != "FAIL" for m in s["checks"].values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,251 @@
+"""The section 5 experiments as pure functions of acceleration functions and leader arrays.
+
+Followers are simulated with ``sumo_rlcf.simulate`` (the training kinematics);
+IDM followers use ``sumo_rlcf.idm.idm_acceleration`` clipped to
+``[a_min, a_max] = [-9, a_max]`` m/s^2 (the same physical braking limit as the
+RL actor). Every platoon starts in equilibrium behind its leader: speed
+``v_l(0)``, gap ``g_min + T v_l(0)``, acceleration 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sumo_rlcf.dynamics import DT_S
+from sumo_rlcf.idm import IDMParams, idm_acceleration
+from sumo_rlcf.leader import OUParams, ou_speed_profile
+from sumo_rlcf.reward import RewardParams
+from sumo_rlcf.safety import time_to_collision
+from sumo_rlcf.simulate import AccelFn, Trajectory, platoon
+
+A_MIN = -9.0
+"""Physical braking limit of every simulated follower, m/s^2."""
+
+
+def idm_follower(params: IDMParams, a_min: float = A_MIN) -> AccelFn:
+    """An IDM follower as an ``AccelFn``: ``clip(idm_acceleration, a_min, a_max)``.
+
+    ``params`` may be an :class:`IDMParams` or any object with array-valued
+    fields of the same names (one parameter set per simulated follower), as the
+    batched calibration uses.
+    """
+
+    def fn(v, a, vl, g):
+        return np.clip(idm_acceleration(v, vl, g, params), a_min, params.a_max)
+
+    return fn
+
+
+def idm_like(p: RewardParams) -> IDMParams:
+    """The IDM with the driver parameters of an RL model (v_des, T, g_min, a_max, b_comf)."""
+    return IDMParams(v_des=p.v_des, T=p.T, g_min=p.g_min, a_max=p.a_max, b_comf=p.b_comf)
+
+
+# -- leaders ------------------------------------------------------------------------------------------------------
+@dataclass
+class LeaderSet:
+    """Leader speed profiles padded to one length; ``valid`` marks the measured steps."""
+
+    name: str
+    speed: np.ndarray
+    """(n, T) m/s; after a profile's end the leader holds its last speed."""
+    valid: np.ndarray
+    """(n, T) bool."""
+    labels: list[str]
+    measured_speed: list[np.ndarray] = field(default_factory=list)
+    """Per leader: (n_followers, len) m/s of the measured followers (shifted like the leader), possibly empty."""
+    shift_mps: np.ndarray | None = None
+    """Per leader: the speed subtracted from the measured profile (0 if none), m/s."""
+
+
+def _pad(profiles: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    n_t = max(p.size for p in profiles)
+    speed = np.empty((len(profiles), n_t))
+    valid = np.zeros((len(profiles), n_t), dtype=bool)
+    for i, p in enumerate(profiles):
+        speed[i, : p.size] = p
+        speed[i, p.size :] = p[-1]
+        valid[i, : p.size] = True
+    return speed, valid
+
+
+def ngsim_leaders(platoons: list) -> LeaderSet:
+    """NGSIM I-80 chains: vehicle 1 leads, vehicles 2-6 are the measured followers (speeds 0-16 m/s: used as measured)."""
+    pls = [p for p in platoons if p.meta.get("format") == "ngsim"]
+    speed, valid = _pad([p.speed[0] for p in pls]) if pls else (np.zeros((0, 2)), np.zeros((0, 2), bool))
+    return LeaderSet("NGSIM I-80", speed, valid, [p.name for p in pls], [p.speed[1:] for p in pls], np.zeros(len(pls)))
+
+
+SHIFT_TO_FRACTION_OF_V_DES = 0.8
+"""OpenACC windows are shifted so that the leader's maximum speed is this fraction of v_des (the following
+regime of ``gate.following_time_gap`` is a leader below 0.9 v_des)."""
+
+
+def openacc_leaders(platoons: list, v_des: float, window_s: float = 120.0, max_windows: int | None = None) -> LeaderSet:
+    """OpenACC leaders cut into ``window_s`` windows, each shifted down in speed so that its maximum is 0.8 v_des.
+
+    The AstaZero leaders drive 16-28 m/s, above the shipped models' v_des = 15 m/s, where an RL follower
+    just drives free at v_des and falls behind. Subtracting a constant speed per window keeps the leader's
+    accelerations exactly (what string stability and TTC depend on) and brings it into the car-following
+    range; speeds are then clipped at 0. Windows where the leader stands still most of the time are dropped.
+    """
+    profiles, labels, measured, shifts = [], [], [], []
+    for p in platoons:
+        if p.meta.get("format") != "openacc":
+            continue
+        n_w = round(window_s / p.dt)
+        for k in range(0, p.time.size - n_w + 1, n_w):
+            v = p.speed[0, k : k + n_w]
+            if np.mean(v > 1.0) < 0.8:
+                continue
+            shift = max(0.0, float(v.max()) - SHIFT_TO_FRACTION_OF_V_DES * v_des)
+            profiles.append(np.maximum(v - shift, 0.0))
+            measured.append(np.maximum(p.speed[1:, k : k + n_w] - shift, 0.0))
+            shifts.append(shift)
+            labels.append(f"{p.name} {p.time[k]:.0f}-{p.time[k] + window_s:.0f} s")
+    if max_windows is not None:
+        profiles, labels, measured, shifts = profiles[:max_windows], labels[:max_windows], measured[:max_windows], shifts[:max_windows]
+    if not profiles:
+        return LeaderSet("OpenACC AstaZero", np.zeros((0, 2)), np.zeros((0, 2), bool), [], [], np.zeros(0))
+    speed, valid = _pad(profiles)
+    return LeaderSet("OpenACC AstaZero (speed-shifted)", speed, valid, labels, measured, np.array(shifts))
+
+
+def ou_leaders(n: int, steps: int, seed: int, ou: OUParams | None = None, v_max0: float = 15.0) -> LeaderSet:
+    """Training-like OU leaders (paper eq. AR1, clipped to [0, 16.6] m/s), initial speeds U[0, v_max0]."""
+    rng = np.random.default_rng(seed)
+    speed = ou_speed_profile(rng, rng.uniform(0.0, v_max0, n), steps, ou or OUParams())
+    return LeaderSet("OU", speed, np.ones_like(speed, dtype=bool), [f"OU #{i}" for i in range(n)], [], np.zeros(n))
+
+
+# -- platoons -----------------------------------------------------------------------------------------------------
+@dataclass
+class PlatoonRun:
+    """A chain of identical followers behind each leader of a :class:`LeaderSet`."""
+
+    leaders: LeaderSet
+    followers: list[Trajectory]
+    params: RewardParams | IDMParams
+
+    @property
+    def n_collisions(self) -> int:
+        return int(sum((np.where(self.leaders.valid, tr.gap, np.inf) <= 0).any(axis=1).sum() for tr in self.followers))
+
+    def accel(self) -> np.ndarray:
+        """(n_positions, n_leaders, T-1) accelerations, leader first, m/s^2 (realized: speed differences)."""
+        lv = self.leaders.speed
+        out = [np.diff(lv, axis=1) / DT_S] + [tr.accel[:, 1:] for tr in self.followers]
+        return np.stack(out)
+
+    def speeds(self) -> np.ndarray:
+        """(n_positions, n_leaders, T) speeds, leader first, m/s."""
+        return np.stack([self.leaders.speed] + [tr.speed for tr in self.followers])
+
+    def ttc(self, position: int = 1) -> np.ndarray:
+        """(n_leaders, T) TTC of follower ``position`` (1 = first) to the vehicle ahead, s; inf where not closing."""
+        ahead = self.leaders.speed if position == 1 else self.followers[position - 2].speed
+        tr = self.followers[position - 1]
+        return np.where(self.leaders.valid, time_to_collision(tr.gap, tr.speed, ahead), np.inf)
+
+
+def run_platoon(accel_fn: AccelFn, leaders: LeaderSet, params, n_followers: int = 5) -> PlatoonRun:
+    """``n_followers`` followers behind every leader, starting in equilibrium (``v_l(0)``, ``g_min + T v_l(0)``)."""
+    v0 = leaders.speed[:, 0]
+    trs = platoon(accel_fn, leaders.speed, n_followers, v0, params.g_min + params.T * v0)
+    return PlatoonRun(leaders, trs, params)
+
+
+def masked_stat(x: np.ndarray, valid: np.ndarray, fn=np.var, skip: int = 20) -> np.ndarray:
+    """``fn`` over the valid steps of each row after dropping the first ``skip`` steps (start transient)."""
+    out = np.empty(x.shape[:-1])
+    for idx in np.ndindex(*x.shape[:-1]):
+        row, ok = x[idx], valid[idx[-1], : x.shape[-1]].copy()
+        ok[:skip] = False
+        out[idx] = fn(row[ok]) if ok.any() else np.nan
+    return out
+
+
+def accel_variance(run: PlatoonRun, skip: int = 20) -> np.ndarray:
+    """(n_positions, n_leaders) variance of the acceleration, (m/s^2)^2, leader at position 0."""
+    return masked_stat(run.accel(), run.leaders.valid[:, 1:], np.var, skip)
+
+
+def speed_std(run: PlatoonRun, skip: int = 20) -> np.ndarray:
+    """(n_positions, n_leaders) std of the speed about its mean (perturbation amplitude), m/s."""
+    return masked_stat(run.speeds(), run.leaders.valid, np.std, skip)
+
+
+def measured_accel_variance(leaders: LeaderSet, skip: int = 20) -> list[np.ndarray]:
+    """Per leader: variance of the leader's and its measured followers' accelerations (speed differences)."""
+    out = []
+    for i, m in enumerate(leaders.measured_speed):
+        n = m.shape[1]
+        rows = np.vstack([leaders.speed[i, :n][None], m])
+        out.append(np.var(np.diff(rows, axis=1)[:, skip:] / DT_S, axis=1))
+    return out
+
+
+def strictly_decreasing(values: np.ndarray) -> np.ndarray:
+    """Per column of ``(n_positions, n)``: is every position's value below the one ahead?"""
+    return np.all(np.diff(values, axis=0) < 0, axis=0)
+
+
+# -- frequency response -------------------------------------------------------------------------------------------
+@dataclass
+class FrequencyResponse:
+    freq_hz: np.ndarray
+    base_speed_mps: np.ndarray
+    gain: np.ndarray
+    """(n_base, n_freq) follower speed amplitude / leader speed amplitude."""
+    collisions: int
+
+
+def frequency_response(
+    accel_fn: AccelFn,
+    params,
+    freq_hz: np.ndarray,
+    base_speeds_mps: tuple[float, ...] = (5.0, 10.0),
+    amplitude_mps: float = 1.0,
+    settle_s: float = 60.0,
+    measure_s: float = 300.0,
+) -> FrequencyResponse:
+    """|G(w)| of one follower behind ``v_l = v0 + A sin(2 pi f t)``: amplitude of the follower's speed at f over A.
+
+    The amplitude is the least-squares fit of ``c + a sin + b cos`` over the whole periods in the last
+    ``measure_s`` seconds after ``settle_s`` of transient.
+    """
+    f = np.asarray(freq_hz, dtype=float)
+    t = np.arange(0.0, settle_s + measure_s + 0.5 * DT_S, DT_S)
+    base = np.repeat(np.asarray(base_speeds_mps, dtype=float), f.size)
+    ff = np.tile(f, len(base_speeds_mps))
+    lv = base[:, None] + amplitude_mps * np.sin(2 * np.pi * ff[:, None] * t[None])
+    (tr,) = platoon(accel_fn, lv, 1, base, params.g_min + params.T * base)
+    gain = np.empty(base.size)
+    for i in range(base.size):
+        period = 1.0 / ff[i]
+        span = np.floor(measure_s / period) * period
+        sel = t >= t[-1] - span - 1e-9
+        w = 2 * np.pi * ff[i] * t[sel]
+        basis = np.column_stack([np.ones(w.size), np.sin(w), np.cos(w)])
+        coef, *_ = np.linalg.lstsq(basis, tr.speed[i, sel], rcond=None)
+        gain[i] = np.hypot(coef[1], coef[2]) / amplitude_mps
+    return FrequencyResponse(f, np.asarray(base_speeds_mps, dtype=float), gain.reshape(len(base_speeds_mps), f.size), int(tr.collided.sum()))
+
+
+# -- time gap -----------------------------------------------------------------------------------------------------
+def actual_time_gap(tr: Trajectory, row: int, params, v_min_mps: float = 1.0) -> np.ndarray:
+    """The paper's actual time gap ``(g - g_min) / v`` over time, NaN where ``v <= v_min``; s."""
+    v = tr.speed[row]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(v > v_min_mps, (tr.gap[row] - params.g_min) / v, np.nan)
+
+
+def pooled_time_gap(run: PlatoonRun, params: RewardParams) -> float:
+    """Mean ``(g - g_min) / v`` of the first followers over the following regime (v > 5 m/s, leader below
+    0.9 v_des; as ``gate.following_time_gap``), valid steps only."""
+    from sumo_rlcf.gate import following_time_gap
+
+    lv = np.where(run.leaders.valid, run.leaders.speed, np.inf)
+    return following_time_gap(run.followers[0], lv, params)[0]
