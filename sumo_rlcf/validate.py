@@ -230,8 +230,8 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
     rep.figure(fig("fig_beyond_accel_std_ratio.png"), "Ratio of acceleration std of follower k+1 to follower k (k = 0: the leader), over all platoons; below 1: attenuated.")
     rep.figure(fig("fig_beyond_speed_std_ratio.png"), "Ratio of the speed-perturbation amplitude (std of speed about its mean) of follower k+1 to follower k.")
     rows = []
-    for name in acc_ratio:
-        a, s = acc_ratio[name], spd_ratio[name]
+    for name, a in acc_ratio.items():
+        s = spd_ratio[name]
         rows.append([name] + [f"{np.nanmedian(a[k]):.3f} / {np.nanmax(a[k]):.3f}" for k in range(a.shape[0])]
                     + [f"{np.nanmax(s):.3f}"])  # fmt: skip
     rep.table(["model, leaders", "F1/L median/max", "F2/F1", "F3/F2", "F4/F3", "F5/F4", "speed ratio max (all k)"], rows)
@@ -374,7 +374,7 @@ def _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary) 
         cv = json.loads(Path(crossval_json).read_text())
         from sumo_rlcf.crossval import report_crossval
 
-        report_crossval(rep, cv, Path(crossval_json).parent)
+        report_crossval(rep, cv, Path(crossval_json).parent, stage)
         summary["crossval"] = cv
         return
     human = [pl for pl in platoons if pl.name in HUMAN_DRIVEN_OPENACC]

@@ -1,0 +1,195 @@
+"""``python -m sumo_rlcf.crossval --data FILE.csv [--out DIR]``: the paper's section 5.5 (Tables 4 and 5).
+
+1. Calibrate the IDM (T, g_min, a_max, b_comf, v_des) to the measured first follower by minimising SSE(ln g)
+   (``sumo_rlcf.calibration``).
+2. Train an RL agent (free and car-following policies, the core trainer) whose reward uses the same five
+   parameters; the other reward parameters keep the paper's Table 3 values. The training leaders must cover
+   the data's speed range, which the paper's OU clip of 16.6 m/s does not (the AstaZero leaders drive up to
+   28 m/s): the OU mean ``mu`` is set to the data leader's mean speed while moving and the upper clip
+   ``v_max`` to 1.1 times its maximum speed (theta and sigma as in the paper). Or pass ``--policy`` to
+   evaluate an already trained calibrated model.
+3. Drive both followers behind the measured leader from the measured follower's initial speed and gap and
+   report both objective functions for both models: SSE(ln g) against the measured gap and the
+   accumulated reward (eq. rt2 summed over steps) with the calibrated parameters.
+
+Writes ``crossval.json`` (keys ``idm_params``, ``sse_ln_gap``, ``accumulated_reward``, each objective as
+``{rl, idm}``), ``fig_5_5_crossval.png`` and, when training, the runs under ``DIR/train``. Training takes
+``--steps`` environment steps per policy (default: the shipped configs' 500k/300k, about 10-20 CPU minutes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+TRAINING_DIR = Path(__file__).resolve().parents[1] / "training"
+
+
+def training_configs(cal_params, leader_speed: np.ndarray, steps_follow: int | None, steps_free: int | None, free_path: Path):
+    """The shipped default free/follow configs with the calibrated reward parameters and a data-covering OU leader."""
+    from sumo_rlcf.config import config_from_dict
+
+    reward = {k: float(getattr(cal_params, k)) for k in ("T", "g_min", "a_max", "b_comf", "v_des")}
+    moving = leader_speed[leader_speed > 1.0]
+    leader = {"mu": float(moving.mean() if moving.size else leader_speed.mean()), "v_max": float(1.1 * leader_speed.max())}
+    cfgs = {}
+    for kind, steps in (("free", steps_free), ("follow", steps_follow)):
+        data = tomllib.loads((TRAINING_DIR / f"default_{kind}.toml").read_text())
+        data["reward"] = {**data.get("reward", {}), **reward}
+        data["reward"]["T_lim"] = max(15.0, 2.0 * reward["T"])
+        data["leader"] = {**data.get("leader", {}), **leader}
+        if steps:
+            data["total_steps"] = int(steps)
+            data["eval_every"] = min(int(data.get("eval_every", 10_000)), max(int(steps) // 2, 1000))
+            data["learning_starts"] = min(int(data.get("learning_starts", 5000)), max(int(steps) // 4, 500))
+        if kind == "follow":
+            data["free_policy"] = str(free_path)
+        cfgs[kind] = config_from_dict(data, f"crossval {kind} config")
+    return cfgs
+
+
+def train_calibrated(cal_params, leader_speed, out: Path, steps_follow=None, steps_free=None, progress=print) -> Path:
+    """Train free and follow policies with the calibrated parameters and pack them into ``out/rl_calibrated.safetensors``."""
+    from sumo_rlcf.training import pack, run_training
+
+    free_dir, follow_dir = out / "train" / "free", out / "train" / "follow"
+    cfgs = training_configs(cal_params, leader_speed, steps_follow, steps_free, free_dir / "policy.safetensors")
+    for kind, d in (("free", free_dir), ("follow", follow_dir)):
+        progress(f"training the {kind} policy ({cfgs[kind].total_steps} steps) into {d}")
+        run_training(cfgs[kind], d, progress=False)
+    path = out / "rl_calibrated.safetensors"
+    _, gate = pack(free_dir / "policy.safetensors", follow_dir / "policy.safetensors", "rl_calibrated", path)
+    progress(gate.summary())
+    return path
+
+
+def evaluate(model_fn, idm_params, reward_params, platoon) -> dict:
+    """Both objective functions for the RL (``model_fn``) and IDM followers behind the measured leader."""
+    from sumo_rlcf.calibration import sse_ln_gap
+    from sumo_rlcf.gate import episode_return
+    from sumo_rlcf.simulate import follow
+    from sumo_rlcf.validation.experiments import idm_follower
+
+    lx, lv = platoon.leader_pos[None], platoon.leader_speed[None]
+    v0, g0 = platoon.speed[1, :1], platoon.gap[0, :1]
+    trs = {"rl": follow(model_fn, lx, lv, v0, g0), "idm": follow(idm_follower(idm_params), lx, lv, v0, g0)}
+    return {
+        "sse_ln_gap": {k: float(sse_ln_gap(tr.gap[0], platoon.gap[0])) for k, tr in trs.items()},
+        "accumulated_reward": {k: float(episode_return(tr, lv, reward_params)[0]) for k, tr in trs.items()},
+        "collisions": {k: int(tr.collided[0]) for k, tr in trs.items()},
+        "_trajectories": trs,
+    }
+
+
+def run_crossval(data: Path, out: Path, policy: str | None = None, steps_follow: int | None = None,
+                 steps_free: int | None = None, n_starts: int = 3, progress=print) -> dict:
+    from sumo_rlcf import load_model
+    from sumo_rlcf.calibration import calibrate_idm
+    from sumo_rlcf.data import load_any
+    from sumo_rlcf.policy import limit_blas_threads
+    from sumo_rlcf.reward import RewardParams
+    from sumo_rlcf.validation import figures as fg
+
+    limit_blas_threads(1)
+    t0 = time.time()
+    pl = load_any(data)
+    if pl.speed.shape[0] < 2:
+        raise ValueError(f"{data}: needs a measured follower (speed_1 and gap_1)")
+    out.mkdir(parents=True, exist_ok=True)
+    progress(f"calibrating IDM to {pl.name} ({pl.time.size} steps)")
+    cal = calibrate_idm(pl, n_starts=n_starts, progress=progress)
+    progress(f"calibrated: {cal.params.to_dict()} SSE(ln g) {cal.sse_ln_gap:.2f}")
+    if policy is None:
+        policy = str(train_calibrated(cal.params, pl.leader_speed, out, steps_follow, steps_free, progress))
+    model = load_model(policy)
+    rp = model.params
+    cal_d = {k: getattr(cal.params, k) for k in ("T", "g_min", "a_max", "b_comf", "v_des")}
+    mismatch = {k: (getattr(rp, k), v) for k, v in cal_d.items() if abs(getattr(rp, k) - v) > 1e-3 * max(abs(v), 1)}
+    # both models are scored with the calibrated parameters in the reward
+    scoring = RewardParams(**{**RewardParams().to_dict(), **cal_d, "T_lim": max(15.0, 2 * cal_d["T"])})
+    res = evaluate(model.acceleration, cal.params, scoring, pl)
+    trs = res.pop("_trajectories")
+    result = {
+        "data": str(data),
+        "idm_params": cal.params.to_dict(),
+        "calibration": cal.to_dict(),
+        "rl_model": policy,
+        "rl_params": rp.to_dict(),
+        "rl_params_mismatch": {k: {"rl": a, "calibrated": b} for k, (a, b) in mismatch.items()},
+        **res,
+        "wall_s": time.time() - t0,
+    }
+    t = pl.time - pl.time[0]
+    fg.crossval_plot(t, pl.leader_speed, pl.speed[1], pl.gap[0],
+                     {"RL (calibrated parameters)": (trs["rl"].speed[0], trs["rl"].gap[0]), "IDM (calibrated)": (trs["idm"].speed[0], trs["idm"].gap[0])},
+                     out / "fig_5_5_crossval.png", f"{pl.name}: RL and IDM with the calibrated parameters vs the measured follower (paper Fig. IDMvsRL)")  # fmt: skip
+    tmp = out / "crossval.json.tmp"
+    tmp.write_text(json.dumps(result, indent=2))
+    tmp.replace(out / "crossval.json")
+    return result
+
+
+def table(cv: dict) -> str:
+    rows = [("SSE(ln g)", "sse_ln_gap", "389.10", "418.05"), ("accumulated reward", "accumulated_reward", "6.86e3", "6.73e3")]
+    lines = [f"{'':22s} {'RL agent':>12s} {'IDM':>12s}   paper RL / IDM"]
+    for label, key, pr, pi in rows:
+        lines.append(f"{label:22s} {cv[key]['rl']:12.2f} {cv[key]['idm']:12.2f}   {pr} / {pi}")
+    return "\n".join(lines)
+
+
+def report_crossval(rep, cv: dict, cv_dir: Path, stage: Path) -> None:
+    """Add Tables 4 and 5 and Fig. IDMvsRL from a crossval result to a validation report."""
+    import shutil
+
+    p = cv["idm_params"]
+    rep.text(f"From `{cv_dir / 'crossval.json'}`: data {cv['data']}, RL model {cv['rl_model']}.")
+    rep.table(["parameter (Table 4)", "calibrated", "paper (Napoli)"], [
+        ["T (s)", p["T"], 0.83], ["g_min (m)", p["g_min"], 4.90], ["a_max (m/s^2)", p["a_max"], 4.32],
+        ["b_comf (m/s^2)", p["b_comf"], 2.34], ["v_des (m/s)", p["v_des"], 33.73]])  # fmt: skip
+    rep.table(["Table 5", "RL agent", "IDM", "paper RL / IDM"], [
+        ["SSE(ln g)", cv["sse_ln_gap"]["rl"], cv["sse_ln_gap"]["idm"], "389.10 / 418.05"],
+        ["accumulated reward", cv["accumulated_reward"]["rl"], cv["accumulated_reward"]["idm"], "6.86e3 / 6.73e3"]])  # fmt: skip
+    if cv.get("rl_params_mismatch"):
+        rep.text(f"Warning: the RL model's parameters differ from the calibrated ones: {cv['rl_params_mismatch']}")
+    fig = cv_dir / "fig_5_5_crossval.png"
+    if fig.is_file():
+        shutil.copy(fig, stage / fig.name)
+        rep.figure(stage / fig.name, "Fig. IDMvsRL: measured follower, RL and IDM with the calibrated parameters.")
+    rep.check("RL SSE(ln g) below IDM's (calibrated parameters)", cv["sse_ln_gap"]["rl"] < cv["sse_ln_gap"]["idm"],
+              f"RL {cv['sse_ln_gap']['rl']:.2f}, IDM {cv['sse_ln_gap']['idm']:.2f}", "Table 5: 389.10 vs 418.05")  # fmt: skip
+    rep.check("RL accumulated reward above IDM's (calibrated parameters)",
+              cv["accumulated_reward"]["rl"] > cv["accumulated_reward"]["idm"],
+              f"RL {cv['accumulated_reward']['rl']:.1f}, IDM {cv['accumulated_reward']['idm']:.1f}", "Table 5: 6.86e3 vs 6.73e3")  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.crossval", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", required=True, type=Path, help="measured leader-follower file (canonical CSV, OpenACC, NGSIM chain)")
+    ap.add_argument("--out", type=Path, default=Path("crossval"), help="output directory (default ./crossval)")
+    ap.add_argument("--policy", help="evaluate this calibrated model instead of training one")
+    ap.add_argument("--steps", type=int, help="environment steps of the follow training (default: the config's)")
+    ap.add_argument("--free-steps", type=int, help="environment steps of the free training (default: the config's)")
+    ap.add_argument("--starts", type=int, default=3, help="L-BFGS-B starts of the calibration (default 3)")
+    args = ap.parse_args(argv)
+    log = lambda m: print(m, file=sys.stderr, flush=True)
+    try:
+        if not args.data.is_file():
+            raise ValueError(f"data file {args.data} does not exist")
+        cv = run_crossval(args.data, args.out, args.policy, args.steps, args.free_steps, args.starts, log)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print("IDM parameters: " + ", ".join(f"{k}={v:.3f}" for k, v in cv["idm_params"].items()))
+    print(table(cv))
+    print(f"wrote {args.out}/crossval.json and fig_5_5_crossval.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,156 @@
+"""The validate, crossval and stress commands (issue 4): quick runs, bad input, real data where present."""
+
+from __future__ import annotations
+
+import base64
+import json
+
+import numpy as np
+import pytest
+from sumo_helpers import save_linear_model
+
+from sumo_rlcf import crossval, stress, validate
+from sumo_rlcf.data import default_data_dir, write_canonical
+
+DATA = default_data_dir()
+HAS_DATA = (DATA / "openacc_astazero").is_dir() and (DATA / "ngsim_i80").is_dir()
+needs_data = pytest.mark.skipif(not HAS_DATA, reason=f"measured data not found under {DATA} (see ../shared/data/README.md)")
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory):
+    return str(save_linear_model(tmp_path_factory.mktemp("m") / "linear.safetensors"))
+
+
+def test_validate_quick_without_data_writes_a_self_contained_report(tmp_path, model_path):
+    empty = tmp_path / "no_data"
+    empty.mkdir()
+    out = tmp_path / "val"
+    rc = validate.main(["--policy", model_path, "--data", str(empty), "--out", str(out), "--quick", "--styles", ",,", "--quiet"])
+    assert rc in (0, 1)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["checks"]["crash-free everywhere (RL)"] == "PASS"
+    assert summary["checks"]["RL minimum TTC >= 1.5 s on the real leaders"] == "SKIPPED"
+    html = (out / "report.html").read_text()
+    pngs = sorted(out.glob("*.png"))
+    assert len(pngs) >= 5 and html.count("data:image/png;base64,") == len(pngs)
+    first = html.split("data:image/png;base64,")[1].split("'")[0]
+    assert base64.b64decode(first)[:8] == b"\x89PNG\r\n\x1a\n"
+    md = (out / "report.md").read_text()
+    assert "Fig. VarAccComp" in md and "Fig. manipulatedLeader" in md
+    assert not (tmp_path / "val.partial").exists()
+
+
+@needs_data
+def test_validate_quick_on_real_data(tmp_path, model_path):
+    out = tmp_path / "val"
+    validate.main(["--policy", model_path, "--out", str(out), "--quick", "--styles", ",,", "--quiet"])
+    s = json.loads((out / "summary.json").read_text())
+    assert s["min_ttc_s"]["RL"] > 0 and s["min_ttc_s"]["IDM"] > 0
+    assert "idm_calibration" in s
+    for key in ("RL NGSIM I-80", "RL OpenACC AstaZero (speed-shifted)"):
+        assert key in s["variance_decreasing"]
+    assert (out / "fig_5_6_ttc_case.png").is_file() and (out / "fig_5_3_ngsim_platoon.png").is_file()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--policy", "no-such-model"], "unknown policy"),
+    (["--data", "/nonexistent/dir"], "does not exist"),
+    (["--styles", "a,b"], "three comma-separated"),
+])  # fmt: skip
+def test_validate_bad_input_one_line_error_no_output(tmp_path, capsys, model_path, args, message):
+    out = tmp_path / "val"
+    base = ["--policy", model_path, "--out", str(out), "--quick", "--quiet"]
+    rc = validate.main(base + args)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and message in err and len(err.splitlines()) == 1
+    assert not out.exists() and not (tmp_path / "val.partial").exists()
+
+
+def _small_platoon_csv(tmp_path, seconds=60.0):
+    from sumo_rlcf.data import Platoon
+    from sumo_rlcf.gate import smooth_leaders
+    from sumo_rlcf.idm import IDMParams
+    from sumo_rlcf.validation.experiments import LeaderSet, idm_follower, run_platoon
+
+    lv = smooth_leaders(n=1, duration_s=seconds, seed=5)
+    run = run_platoon(idm_follower(IDMParams(T=1.0)), LeaderSet("s", lv, np.ones_like(lv, bool), ["s"]), IDMParams(T=1.0), 1)
+    pl = Platoon("synthetic", np.arange(lv.shape[1]) * 0.1, np.vstack([lv[0], run.followers[0].speed[0]]), run.followers[0].gap)
+    path = tmp_path / "synthetic.csv"
+    write_canonical(pl, path)
+    return path
+
+
+def test_crossval_with_given_policy_writes_json(tmp_path, model_path, capsys):
+    data = _small_platoon_csv(tmp_path)
+    out = tmp_path / "cv"
+    rc = crossval.main(["--data", str(data), "--out", str(out), "--policy", model_path, "--starts", "1"])
+    assert rc == 0
+    cv = json.loads((out / "crossval.json").read_text())
+    for key in ("idm_params", "sse_ln_gap", "accumulated_reward"):
+        assert key in cv
+    assert set(cv["sse_ln_gap"]) == {"rl", "idm"} and set(cv["accumulated_reward"]) == {"rl", "idm"}
+    assert cv["sse_ln_gap"]["idm"] < 1.0  # the data was made by an IDM: calibration fits it
+    assert "SSE(ln g)" in capsys.readouterr().out
+    assert (out / "fig_5_5_crossval.png").is_file()
+
+
+def test_crossval_bad_data(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,speed_0,speed_1,gap_1\n0.0,10,10,20\n0.1,10,,20\n0.2,10,10,20\n")
+    rc = crossval.main(["--data", str(bad), "--out", str(tmp_path / "cv")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "NaN" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "cv").exists()
+    assert crossval.main(["--data", str(tmp_path / "missing.csv")]) == 2
+
+
+def test_crossval_training_configs_cover_the_data_speed_range():
+    from sumo_rlcf.idm import IDMParams
+
+    cal = IDMParams(v_des=30.0, T=1.1, g_min=3.0, a_max=1.2, b_comf=1.5)
+    lv = np.linspace(0.0, 27.0, 100)
+    cfgs = crossval.training_configs(cal, lv, 2000, 1000, "free.safetensors")
+    for kind in ("free", "follow"):
+        c = cfgs[kind]
+        assert (c.reward.v_des, c.reward.T, c.reward.g_min, c.reward.a_max, c.reward.b_comf) == (30.0, 1.1, 3.0, 1.2, 1.5)
+        assert c.leader.v_max >= 27.0 and c.leader.mu > 7.5
+    assert cfgs["follow"].free_policy == "free.safetensors" and cfgs["follow"].total_steps == 2000
+
+
+def test_stress_oracle_and_families(model_path):
+    from sumo_rlcf import load_model
+
+    res = stress.run_stress(load_model(model_path), quick=True)
+    fams = {r.family for r in res}
+    assert {"emergency", "cut_in", "standing", "ou_sigma_x3"} <= fams
+    by = {(r.family, r.model): r for r in res}
+    # equal speeds and at least 0.5 x the equilibrium gap: braking at -9 one step late always suffices
+    assert by[("emergency", "RL")].avoidable == by[("emergency", "RL")].n
+    # a standing leader 10 m ahead of a follower at 1.2 v_des (stopping distance 18 m) is unavoidable
+    st = by[("standing", "RL")]
+    assert st.avoidable < st.n
+    for r in res:
+        assert r.collisions_avoidable <= r.collisions <= r.n
+
+
+def test_stress_cli(tmp_path, model_path, capsys):
+    rc = stress.main(["--policy", model_path, "--quick", "--out", str(tmp_path)])
+    s = json.loads((tmp_path / "stress.json").read_text())
+    bad = sum(r["collisions_avoidable"] for r in s["results"] if r["model"] == "RL")
+    assert rc == (0 if bad == 0 else 1)
+    assert "avoidable collisions" in capsys.readouterr().out
+    assert stress.main(["--policy", "no-such-model"]) == 2
+
+
+@pytest.mark.parametrize("family", ["emergency", "ou_sigma_x1.5", "ou_sigma_x2", "ou_sigma_x3"])
+def test_shipped_default_has_no_avoidable_collision(family):
+    from sumo_rlcf import load_model
+    from sumo_rlcf.policy import shipped_models
+
+    if "default" not in shipped_models():
+        pytest.skip("no shipped 'default' model yet")
+    m = load_model("default")
+    fam = next(f for f in stress.scenario_families(m.params, quick=False) if f.name == family)
+    r = stress.evaluate_family(fam, "RL", m.acceleration)
+    assert r.collisions_avoidable == 0, r.worst

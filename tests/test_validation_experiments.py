@@ -1,0 +1,76 @@
+"""Validation experiments (issue 4): pure functions on synthetic leaders, no data needed."""
+
+import numpy as np
+import pytest
+
+from sumo_rlcf.calibration import calibrate_idm, simulate_idm, sse_ln_gap
+from sumo_rlcf.data import Platoon
+from sumo_rlcf.gate import smooth_leaders
+from sumo_rlcf.idm import IDMParams
+from sumo_rlcf.validation import experiments as ex
+
+
+def test_idm_follower_clips_to_braking_limit_and_a_max():
+    fn = ex.idm_follower(IDMParams())
+    a = fn(np.array([15.0, 0.0]), np.zeros(2), np.array([0.0, 0.0]), np.array([0.5, 200.0]))
+    assert a[0] == -9.0 and 0 < a[1] <= IDMParams().a_max
+
+
+def test_openacc_windows_are_shifted_below_v_des_keeping_accelerations():
+    t = np.arange(0, 240.0, 0.1)
+    lead = 22.0 + 3.0 * np.sin(t / 10.0)
+    pl = Platoon("x", t, np.vstack([lead, lead - 0.5]), np.full((1, t.size), 30.0), {"format": "openacc"})
+    ls = ex.openacc_leaders([pl], v_des=15.0, window_s=120.0)
+    assert len(ls.labels) == 2
+    assert ls.speed.max() <= ex.SHIFT_TO_FRACTION_OF_V_DES * 15.0 + 1e-9
+    np.testing.assert_allclose(np.diff(ls.speed[0]), np.diff(lead[:1200]), atol=1e-12)
+    np.testing.assert_allclose(ls.measured_speed[0][0], ls.speed[0] - 0.5, atol=1e-12)
+
+
+def test_strictly_decreasing_is_strict():
+    v = np.array([[3.0, 3.0], [2.0, 3.0], [1.0, 1.0]])
+    assert ex.strictly_decreasing(v).tolist() == [True, False]
+
+
+def test_idm_platoon_attenuates_smooth_leader_and_variance_decreases():
+    ls = ex.LeaderSet("smooth", smooth_leaders(n=4, duration_s=60.0), np.ones((4, 601), bool), list("abcd"))
+    run = ex.run_platoon(ex.idm_follower(IDMParams()), ls, IDMParams(), n_followers=3)
+    var = ex.accel_variance(run)
+    assert var.shape == (4, 4)
+    assert run.n_collisions == 0
+    assert ex.strictly_decreasing(var).all()
+
+
+def test_padded_steps_are_ignored():
+    speed, valid = ex._pad([np.full(10, 5.0), np.arange(30.0)])
+    assert speed.shape == (2, 30) and valid.sum() == 40 and speed[0, -1] == 5.0
+    x = np.tile(np.arange(30.0), (1, 2, 1))
+    got = ex.masked_stat(x, valid, np.max, skip=0)
+    assert got[0].tolist() == [9.0, 29.0]
+
+
+def test_frequency_response_low_pass():
+    fr = ex.frequency_response(ex.idm_follower(IDMParams()), IDMParams(), np.array([0.005, 0.5]), (10.0,), settle_s=60, measure_s=200)
+    assert fr.collisions == 0
+    assert fr.gain[0, 0] == pytest.approx(1.0, abs=0.05)
+    assert fr.gain[0, 1] < 0.5
+
+
+def test_calibration_recovers_idm_parameters_from_its_own_trajectory():
+    truth = IDMParams(v_des=20.0, T=1.2, g_min=3.0, a_max=1.5, b_comf=2.0)
+    lv = smooth_leaders(n=1, duration_s=150.0, seed=3)[0]
+    lx = np.concatenate([[0.0], np.cumsum(0.5 * (lv[1:] + lv[:-1]) * 0.1)])
+    x = np.array([[truth.T, truth.g_min, truth.a_max, truth.b_comf, truth.v_des]])
+    tr = simulate_idm(x, lx, lv, lv[0], 3.0 + 1.2 * lv[0])
+    assert sse_ln_gap(tr.gap, tr.gap[0])[0] == 0.0
+    pl = Platoon("synthetic", np.arange(lv.size) * 0.1, np.vstack([lv, tr.speed[0]]), tr.gap, {"format": "canonical"})
+    cal = calibrate_idm(pl, n_starts=1, n_screen=24, maxiter=60, seed=1)
+    assert cal.sse_ln_gap < 0.5
+    assert cal.params.T == pytest.approx(1.2, rel=0.1)
+    assert cal.params.g_min == pytest.approx(3.0, rel=0.15)
+
+
+def test_calibration_rejects_platoon_without_follower():
+    pl = Platoon("lead-only", np.arange(10) * 0.1, np.ones((1, 10)), np.zeros((0, 10)))
+    with pytest.raises(ValueError, match="measured first follower"):
+        calibrate_idm(pl)
