@@ -11,7 +11,8 @@ Families of scenarios, each a batch of leader speed profiles with the follower's
 
 A collision is *physically avoidable* when an oracle follower braking at -9 m/s^2 from the first step at which
 the danger is visible (step 0, or step 1 for the emergency stops) does not collide. Reported per family:
-collisions (all, and among avoidable scenarios), minimum gap and minimum TTC, for the RL model and, for
+collisions (all, among avoidable scenarios, and among clearly avoidable ones where the oracle keeps
+at least 1 m), minimum gap and minimum TTC, for the RL model and, for
 reference, the IDM with the same parameters.
 """
 
@@ -32,6 +33,8 @@ from sumo_rlcf.safety import time_to_collision
 from sumo_rlcf.simulate import AccelFn, follow_speed_profile
 
 A_BRAKE = -9.0
+CLEAR_MARGIN_M = 1.0
+"""A scenario is *clearly* avoidable when the oracle stops at least this far behind the leader, m."""
 
 
 @dataclass
@@ -102,6 +105,8 @@ class FamilyResult:
     collisions: int
     avoidable: int
     collisions_avoidable: int
+    collisions_clear: int
+    """Collisions where the oracle keeps at least ``CLEAR_MARGIN_M``."""
     min_gap_m: float
     min_ttc_s: float
     worst: str
@@ -117,7 +122,8 @@ def evaluate_family(fam: Family, name: str, accel_fn: AccelFn) -> FamilyResult:
     min_gap = tr.gap.min(axis=1)
     worst = int(np.argmin(np.where(avoidable, min_gap, np.inf))) if avoidable.any() else int(np.argmin(min_gap))
     return FamilyResult(fam.name, name, int(crashed.size), int(crashed.sum()), int(avoidable.sum()),
-                        int((crashed & avoidable).sum()), float(min_gap[avoidable].min()) if avoidable.any() else float("nan"),
+                        int((crashed & avoidable).sum()), int((crashed & (oracle.gap.min(axis=1) >= CLEAR_MARGIN_M)).sum()),
+                        float(min_gap[avoidable].min()) if avoidable.any() else float("nan"),
                         float(np.where(alive, ttc, np.inf)[avoidable].min()) if avoidable.any() else float("nan"),
                         f"{fam.labels[worst]} (min gap {min_gap[worst]:.2f} m)")  # fmt: skip
 
@@ -152,9 +158,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     res = run_stress(model, args.quick)
-    print(f"{'family':14s} {'model':5s} {'n':>6s} {'coll.':>6s} {'avoid.':>7s} {'coll.avoid.':>11s} {'min gap':>8s} {'min TTC':>8s}  worst avoidable case")
+    print(f"{'family':14s} {'model':5s} {'n':>6s} {'coll.':>6s} {'avoid.':>7s} {'coll.avoid.':>11s} {'coll.clear':>10s} {'min gap':>8s} {'min TTC':>8s}  worst avoidable case")
     for r in res:
-        print(f"{r.family:14s} {r.model:5s} {r.n:6d} {r.collisions:6d} {r.avoidable:7d} {r.collisions_avoidable:11d} "
+        print(f"{r.family:14s} {r.model:5s} {r.n:6d} {r.collisions:6d} {r.avoidable:7d} {r.collisions_avoidable:11d} {r.collisions_clear:10d} "
               f"{r.min_gap_m:8.2f} {r.min_ttc_s:8.2f}  {r.worst}")  # fmt: skip
     rl = [r for r in res if r.model == "RL"]
     total = sum(r.n for r in rl)

@@ -351,6 +351,26 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
     rep.heading("5.5 Cross validation with the IDM (paper Tables 4 and 5, Fig. IDMvsRL)", 2)
     _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary)
 
+    # ---- stress suite ---------------------------------------------------------------------------------------------
+    log("safety stress suite")
+    from sumo_rlcf.stress import CLEAR_MARGIN_M, run_stress
+
+    rep.heading("Beyond the paper: safety stress suite (`python -m sumo_rlcf.stress`)", 2)
+    rep.text("Adversarial leaders: emergency stops at -9 m/s^2 from every speed and 0.25-1.5 x the equilibrium gap, cut-ins "
+             "1-20 m ahead at 0-100 % of the follower's speed (holding speed or braking at -3 m/s^2), a standing leader "
+             "approached at v_des and 1.2 v_des, OU leaders with 1.5-3 x the training sigma. Avoidable: an oracle braking at "
+             f"-9 m/s^2 from the first step the danger is visible does not collide; clearly avoidable: it keeps >= {CLEAR_MARGIN_M:g} m.")
+    st = run_stress(model, quick)
+    rep.table(["family", "model", "scenarios", "collisions", "avoidable", "coll. avoidable", "coll. clearly avoidable",
+               "min gap (m, avoidable)", "min TTC (s, avoidable)", "worst avoidable case"],
+              [[r.family, r.model, r.n, r.collisions, r.avoidable, r.collisions_avoidable, r.collisions_clear, r.min_gap_m,
+                r.min_ttc_s, r.worst] for r in st])  # fmt: skip
+    n_rl = sum(r.n for r in st if r.model == "RL")
+    bad = sum(r.collisions_avoidable for r in st if r.model == "RL")
+    rep.check("(stress) no RL collision where -9 m/s^2 braking avoids it", bad == 0, f"{bad} avoidable collisions in {n_rl} scenarios "
+              f"({sum(r.collisions_clear for r in st if r.model == 'RL')} clearly avoidable)")  # fmt: skip
+    summary["stress"] = [vars(r) for r in st]
+
     # ---- totals -------------------------------------------------------------------------------------------------
     rep.heading("Collisions in every experiment", 2)
     rep.table(["experiment", "collisions"], [[k, v] for k, v in collisions.items()])
@@ -377,7 +397,7 @@ def _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary) 
         report_crossval(rep, cv, Path(crossval_json).parent, stage)
         summary["crossval"] = cv
         return
-    human = [pl for pl in platoons if pl.name in HUMAN_DRIVEN_OPENACC]
+    human = sorted((pl for pl in platoons if pl.name in HUMAN_DRIVEN_OPENACC), key=lambda pl: HUMAN_DRIVEN_OPENACC.index(pl.name))
     if not human:
         rep.check("IDM calibration to the human-driven OpenACC follower", None, "skipped: human-driven OpenACC files absent")
         return
