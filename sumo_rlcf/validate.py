@@ -254,6 +254,23 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
     rep.check("(beyond) RL |G(f)| <= 1 at every tested frequency (string stable)", float(fr["RL"].gain.max()) <= 1.0,
               f"max |G| RL {fr['RL'].gain.max():.3f} at {freqs[np.argmax(fr['RL'].gain.max(axis=0))]:.3g} Hz; IDM {fr['IDM'].gain.max():.3f}")  # fmt: skip
 
+    log("steady following behind constant-speed leaders")
+    speeds = np.arange(1.0, 0.95 * p.v_des, 1.0 if not quick else 4.0)
+    ss = {"RL": ex.steady_following(rl, p, speeds), "IDM": ex.steady_following(idm, idm_p, speeds)}
+    rep.text("Steady following: one follower behind a leader at constant speed, started at g_min + T v; after 60 s the "
+             "acceleration should be constant (std 0) and the gap at the model's equilibrium. A non-zero std is a "
+             "self-sustained oscillation (limit cycle), which no leader causes.")
+    rep.table(["leader speed (m/s)"] + [f"{v:g}" for v in speeds],
+              [[f"{m} accel. std (m/s^2)"] + [f"{x:.3f}" for x in r.accel_std] for m, r in ss.items()]
+              + [[f"{m} mean gap (m)"] + [f"{x:.1f}" for x in r.mean_gap_m] for m, r in ss.items()])  # fmt: skip
+    for m, r in ss.items():
+        collisions[f"steady following {m}"] = r.collisions
+    osc = ss["RL"].accel_std > 0.05
+    rep.check("(beyond) RL settles behind every constant-speed leader (accel. std < 0.05 m/s^2 after 60 s)", not osc.any(),
+              (f"self-sustained oscillation at {', '.join(f'{v:g}' for v in speeds[osc])} m/s (accel. std up to "
+               f"{ss['RL'].accel_std.max():.2f} m/s^2)") if osc.any() else f"max accel. std {ss['RL'].accel_std.max():.3f} m/s^2")  # fmt: skip
+    summary["steady_accel_std_max"] = {m: float(r.accel_std.max()) for m, r in ss.items()}
+
     # ---- 5.4 styles ---------------------------------------------------------------------------------------------
     log("5.4 driver styles")
     rep.heading("5.4 Response of different driver characteristics (paper Fig. differentT)", 2)

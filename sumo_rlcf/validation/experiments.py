@@ -249,3 +249,23 @@ def pooled_time_gap(run: PlatoonRun, params: RewardParams) -> float:
 
     lv = np.where(run.leaders.valid, run.leaders.speed, np.inf)
     return following_time_gap(run.followers[0], lv, params)[0]
+
+
+# -- steady following ---------------------------------------------------------------------------------------------
+@dataclass
+class SteadyState:
+    speed_mps: np.ndarray
+    accel_std: np.ndarray
+    """Std of the follower's acceleration after the transient, m/s^2 (0 for a settled follower)."""
+    speed_std: np.ndarray
+    mean_gap_m: np.ndarray
+    collisions: int
+
+
+def steady_following(accel_fn: AccelFn, params, speeds_mps: np.ndarray, settle_s: float = 60.0, measure_s: float = 120.0) -> SteadyState:
+    """One follower behind a leader at constant speed, from equilibrium: does it settle, or keep oscillating?"""
+    v = np.asarray(speeds_mps, dtype=float)
+    n_t = round((settle_s + measure_s) / DT_S) + 1
+    (tr,) = platoon(accel_fn, np.repeat(v[:, None], n_t, axis=1), 1, v, params.g_min + params.T * v)
+    k = round(settle_s / DT_S)
+    return SteadyState(v, tr.accel[:, k:].std(axis=1), tr.speed[:, k:].std(axis=1), tr.gap[:, k:].mean(axis=1), int(tr.collided.sum()))
