@@ -392,7 +392,7 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
     rep.heading("Collisions in every experiment", 2)
     rep.table(["experiment", "collisions"], [[k, v] for k, v in collisions.items()])
     rl_coll = sum(v for k, v in collisions.items() if "IDM" not in k)
-    rep.check("crash-free everywhere (RL)", rl_coll == 0, f"{rl_coll} RL collisions in {len(collisions)} experiments (IDM rows listed for reference)")
+    rep.check("crash-free everywhere (RL)", rl_coll == 0, f"{rl_coll} RL collisions in the {len(collisions)} experiments above (IDM rows for reference; the stress suite has its own target)")
     summary["collisions"] = collisions
     elapsed = time.time() - t_start
     rep.check(f"whole validation within {RUNTIME_TARGET_S:.0f} s", elapsed <= RUNTIME_TARGET_S, f"{elapsed:.0f} s on this machine" + (" (quick mode)" if quick else ""))
