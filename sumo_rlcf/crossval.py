@@ -121,6 +121,7 @@ def run_crossval(data: Path, out: Path, policy: str | None = None, steps_follow:
         "calibration": cal.to_dict(),
         "rl_model": policy,
         "rl_params": rp.to_dict(),
+        "rl_gate": {k: model.meta.get("gate", {}).get(k) for k in ("passed", "checks")},
         "rl_params_mismatch": {k: {"rl": a, "calibrated": b} for k, (a, b) in mismatch.items()},
         **res,
         "wall_s": time.time() - t0,
@@ -155,6 +156,10 @@ def report_crossval(rep, cv: dict, cv_dir: Path, stage: Path) -> None:
     rep.table(["Table 5", "RL agent", "IDM", "paper RL / IDM"], [
         ["SSE(ln g)", cv["sse_ln_gap"]["rl"], cv["sse_ln_gap"]["idm"], "389.10 / 418.05"],
         ["accumulated reward", cv["accumulated_reward"]["rl"], cv["accumulated_reward"]["idm"], "6.86e3 / 6.73e3"]])  # fmt: skip
+    gate = cv.get("rl_gate") or {}
+    if gate.get("passed") is not None:
+        rep.text(f"Quality gate of the calibrated RL model (sumo_rlcf.gate, with the calibrated parameters): "
+                 f"{'passed' if gate['passed'] else 'FAILED'}; checks {gate.get('checks')}.")
     if cv.get("rl_params_mismatch"):
         rep.text(f"Warning: the RL model's parameters differ from the calibrated ones: {cv['rl_params_mismatch']}")
     fig = cv_dir / "fig_5_5_crossval.png"
