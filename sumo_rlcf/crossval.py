@@ -31,7 +31,8 @@ import numpy as np
 TRAINING_DIR = Path(__file__).resolve().parents[1] / "training"
 
 
-def training_configs(cal_params, leader_speed: np.ndarray, steps_follow: int | None, steps_free: int | None, free_path: Path):
+def training_configs(cal_params, leader_speed: np.ndarray, steps_follow: int | None, steps_free: int | None, free_path: Path,
+                     seed: int | None = None):
     """The shipped default free/follow configs with the calibrated reward parameters and a data-covering OU leader."""
     from sumo_rlcf.config import config_from_dict
 
@@ -50,21 +51,28 @@ def training_configs(cal_params, leader_speed: np.ndarray, steps_follow: int | N
             data["learning_starts"] = min(int(data.get("learning_starts", 5000)), max(int(steps) // 4, 500))
         if kind == "follow":
             data["free_policy"] = str(free_path)
+        if seed is not None:
+            data["seed"] = int(seed)
         cfgs[kind] = config_from_dict(data, f"crossval {kind} config")
     return cfgs
 
 
-def train_calibrated(cal_params, leader_speed, out: Path, steps_follow=None, steps_free=None, progress=print) -> Path:
-    """Train free and follow policies with the calibrated parameters and pack them into ``out/rl_calibrated.safetensors``."""
+def train_calibrated(cal_params, leader_speed, out: Path, steps_follow=None, steps_free=None, progress=print,
+                     free_policy: Path | None = None, seed: int | None = None) -> Path:
+    """Train free and follow policies with the calibrated parameters and pack them into ``out/rl_calibrated.safetensors``.
+
+    ``free_policy``: reuse a free policy already trained with these parameters instead of training one."""
     from sumo_rlcf.training import pack, run_training
 
     free_dir, follow_dir = out / "train" / "free", out / "train" / "follow"
-    cfgs = training_configs(cal_params, leader_speed, steps_follow, steps_free, free_dir / "policy.safetensors")
-    for kind, d in (("free", free_dir), ("follow", follow_dir)):
+    free_file = Path(free_policy) if free_policy else free_dir / "policy.safetensors"
+    cfgs = training_configs(cal_params, leader_speed, steps_follow, steps_free, free_file, seed)
+    jobs = [("follow", follow_dir)] if free_policy else [("free", free_dir), ("follow", follow_dir)]
+    for kind, d in jobs:
         progress(f"training the {kind} policy ({cfgs[kind].total_steps} steps) into {d}")
         run_training(cfgs[kind], d, progress=False)
     path = out / "rl_calibrated.safetensors"
-    _, gate = pack(free_dir / "policy.safetensors", follow_dir / "policy.safetensors", "rl_calibrated", path)
+    _, gate = pack(free_file, follow_dir / "policy.safetensors", "rl_calibrated", path)
     progress(gate.summary())
     return path
 
@@ -88,7 +96,8 @@ def evaluate(model_fn, idm_params, reward_params, platoon) -> dict:
 
 
 def run_crossval(data: Path, out: Path, policy: str | None = None, steps_follow: int | None = None,
-                 steps_free: int | None = None, n_starts: int = 3, progress=print) -> dict:
+                 steps_free: int | None = None, n_starts: int = 3, progress=print, free_policy: Path | None = None,
+                 seed: int | None = None) -> dict:
     from sumo_rlcf import load_model
     from sumo_rlcf.calibration import calibrate_idm
     from sumo_rlcf.data import load_any
@@ -106,7 +115,7 @@ def run_crossval(data: Path, out: Path, policy: str | None = None, steps_follow:
     cal = calibrate_idm(pl, n_starts=n_starts, progress=progress)
     progress(f"calibrated: {cal.params.to_dict()} SSE(ln g) {cal.sse_ln_gap:.2f}")
     if policy is None:
-        policy = str(train_calibrated(cal.params, pl.leader_speed, out, steps_follow, steps_free, progress))
+        policy = str(train_calibrated(cal.params, pl.leader_speed, out, steps_follow, steps_free, progress, free_policy, seed))
     model = load_model(policy)
     rp = model.params
     cal_d = {k: getattr(cal.params, k) for k in ("T", "g_min", "a_max", "b_comf", "v_des")}
@@ -181,12 +190,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, help="environment steps of the follow training (default: the config's)")
     ap.add_argument("--free-steps", type=int, help="environment steps of the free training (default: the config's)")
     ap.add_argument("--starts", type=int, default=3, help="L-BFGS-B starts of the calibration (default 3)")
+    ap.add_argument("--free-policy", type=Path, help="reuse this free policy (trained with the same parameters) instead of training one")
+    ap.add_argument("--seed", type=int, help="override the training configs' seeds")
     args = ap.parse_args(argv)
     log = lambda m: print(m, file=sys.stderr, flush=True)
     try:
         if not args.data.is_file():
             raise ValueError(f"data file {args.data} does not exist")
-        cv = run_crossval(args.data, args.out, args.policy, args.steps, args.free_steps, args.starts, log)
+        if args.free_policy is not None and not args.free_policy.is_file():
+            raise ValueError(f"free policy {args.free_policy} does not exist")
+        cv = run_crossval(args.data, args.out, args.policy, args.steps, args.free_steps, args.starts, log, args.free_policy, args.seed)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
