@@ -24,7 +24,7 @@ action        as above
 reward        eq. (rt1) on the state after the step
 termination   none
 truncation    ``episode_steps`` steps, or speed above ``max_speed_factor * v_des`` if set;
-              reset: speed ``U[0, v_des]``, acceleration 0
+              reset: speed ``U[0, v_des]``, acceleration 0 (or ``U[init_accel_min, init_accel_max]``)
 ============  ==============================================================
 
 The acceleration in the observation and in the jerk term is the *realized*
@@ -67,6 +67,15 @@ class EnvConfig:
     Above v_des every r_speed is 0, so a policy that overshoots early in training
     fills the buffer with ever faster, reward-free states; cutting such
     episodes short keeps the data where the reward is informative."""
+    init_accel_min: float = 0.0
+    """Initial (previous) acceleration drawn ``U[init_accel_min, init_accel_max]``, m/s^2 (paper: 0).
+
+    In the arbitrated model each policy observes the acceleration the *other*
+    one may have chosen: a free policy that only ever saw its own gentle
+    accelerations answers a car-following emergency brake (a_prev = -5 at low
+    speed) with arbitrary, often harder braking, which the min then applies."""
+    init_accel_max: float = 0.0
+    """Upper bound of the initial acceleration, m/s^2."""
     collision_penalty: float = -50.0
     """Reward of the step on which a collision (gap <= 0) ends the episode.
 
@@ -198,7 +207,8 @@ class FreeEnv:
         idx = np.arange(self.n) if mask is None else np.flatnonzero(mask)
         if idx.size:
             self.v[idx] = self.rng.uniform(0.0, self.params.v_des, idx.size)
-            self.a[idx] = 0.0
+            c = self.config
+            self.a[idx] = self.rng.uniform(c.init_accel_min, c.init_accel_max, idx.size) if c.init_accel_max > c.init_accel_min else 0.0
             self.x[idx] = 0.0
             self.t[idx] = 0
         return self.observe()

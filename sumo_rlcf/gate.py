@@ -208,7 +208,8 @@ class FreeGateLimits:
 def evaluate_free_gate(
     accel_fn, params: RewardParams, limits: FreeGateLimits = FreeGateLimits(), seed: int = 12345
 ) -> GateResult:
-    """Free driving from speeds in [0, 1.2 v_des]: within ``v_des_tol`` of v_des after ``settle_s``.
+    """Free driving from speeds in [0, 1.2 v_des] and accelerations in [a_min, a_max]: within ``v_des_tol``
+    of v_des after ``settle_s``.
 
     ``accel_fn(speed, accel) -> accel``. The score is the mean accumulated free reward
     of episodes started as in training.
@@ -219,7 +220,9 @@ def evaluate_free_gate(
     rng = np.random.default_rng(seed)
     n = limits.n_episodes
     v = np.concatenate([np.linspace(0.0, 1.2 * params.v_des, 13), rng.uniform(0.0, params.v_des, n)])
-    a = np.zeros_like(v)
+    # the 13 grid starts from rest-acceleration; the random ones inherit any acceleration, as in the
+    # arbitrated model, where the car-following policy may just have braked hard
+    a = np.concatenate([np.zeros(13), rng.uniform(params.a_min, params.a_max, n)])
     x = np.zeros_like(v)
     steps = EnvConfig().episode_steps
     ret = np.zeros_like(v)

@@ -14,7 +14,8 @@ from pathlib import Path
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.pack", description=__doc__)
     ap.add_argument("--free", required=True, help="free policy file (or a model file / shipped name to take its free half)")
-    ap.add_argument("--follow", required=True, type=Path, help="car-following policy file")
+    ap.add_argument("--follow", required=True, type=Path,
+                    help="car-following policy file, or a training run directory: its best checkpoint under this free policy")
     ap.add_argument("--name", required=True, help="model name recorded in the metadata")
     ap.add_argument("--out", required=True, type=Path, help="model file to write")
     args = ap.parse_args(argv)

@@ -56,15 +56,42 @@ def run_training(cfg: TrainConfig, out: Path, progress: bool = True):
     return result
 
 
+def reselect(run_dir: str | Path, free: Policy, limits: GateLimits = GateLimits()) -> tuple[Policy, GateResult, int]:
+    """Choose a follow run's best checkpoint again, gated with the given free policy.
+
+    The follow policy trains without the free one; only the gate arbitrates
+    them, so the final choice is made with the free policy it will ship with.
+    Key as in training: passed, then checks passed, then OU return.
+    """
+    files = sorted((Path(run_dir) / "checkpoints").glob("step_*.safetensors"))
+    if not files:
+        raise ValueError(f"{run_dir} has no checkpoints/step_*.safetensors to choose from")
+    best = None
+    for f in files:
+        pol = load_policy(f)
+        g = evaluate_gate(arbitrated(free, pol), pol.params, limits, check_free=True)
+        key = (g.passed, sum(g.checks.values()), g.figures.get("score", 0.0))
+        if best is None or key > best[0]:
+            best = (key, pol, g, int(f.stem.split("_")[1]))
+    return best[1], best[2], best[3]
+
+
 def model_gate(model: Model, limits: GateLimits = GateLimits()) -> GateResult:
     """The synthetic gate on a full arbitrated model."""
     return evaluate_gate(model.acceleration, model.params, limits, check_free=True)
 
 
 def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | Path) -> tuple[Model, GateResult]:
-    """Combine a free and a follow policy into a model file, with the gate's verdict in its metadata."""
+    """Combine a free and a follow policy into a model file, with the gate's verdict in its metadata.
+
+    ``follow_path`` may be a training run directory: its best checkpoint under
+    this free policy is chosen (:func:`reselect`).
+    """
     free = load_free_policy(free_path)
-    follow = load_policy(follow_path)
+    if Path(follow_path).is_dir():
+        follow, _, _ = reselect(follow_path, free)
+    else:
+        follow = load_policy(follow_path)
     if follow.kind != "follow":
         raise ValueError(f"{follow_path} holds a {follow.kind} policy, not a car-following one")
     model = Model(free, follow, name=name)

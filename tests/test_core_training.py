@@ -82,3 +82,24 @@ def test_short_training_improves_return():
     r = np.array(res.episode_returns)
     first, last = r[:40].mean(), r[-40:].mean()
     assert last > first + 100, (first, last)
+
+
+def test_run_is_saved_with_checkpoints_and_can_be_reselected(tmp_path):
+    from sumo_rlcf.agents.td3 import save_run
+    from sumo_rlcf.policy import load_policy
+    from sumo_rlcf.training import reselect
+
+    cfg = TrainConfig(kind="follow", seed=1, total_steps=1600, n_envs=8, learning_starts=800, eval_every=400,
+                      eval_episodes=20, algo=AlgoConfig(critic_hidden=[16, 16]))  # fmt: skip
+    res = train(cfg, make_gate(cfg), progress=False, log=None)
+    save_run(res, tmp_path)
+    assert (tmp_path / "policy.safetensors").is_file() and (tmp_path / "learning_curve.png").is_file()
+    steps = sorted(p.name for p in (tmp_path / "checkpoints").iterdir())
+    assert steps == [f"step_{s:08d}.safetensors" for s in (400, 800, 1200, 1600)]
+    free = TD3(TrainConfig(kind="free", algo=AlgoConfig(actor_hidden=[16]))).actor.to_policy(
+        "free", {"reward_params": cfg.reward.to_dict()}
+    )
+    pol, gate, step = reselect(tmp_path, free)
+    assert step in (400, 800, 1200, 1600)
+    np.testing.assert_array_equal(pol.weights[0][0], load_policy(tmp_path / "checkpoints" / f"step_{step:08d}.safetensors").weights[0][0])
+    assert "standstill_start" in gate.checks

@@ -230,6 +230,8 @@ class TrainResult:
     first_pass_wall_s: float | None
     episode_returns: list[float] = field(default_factory=list)
     evals: list[dict] = field(default_factory=list)
+    checkpoints: list[tuple[int, Policy]] = field(default_factory=list)
+    """Every evaluated actor, so the choice can be redone with another gate (``training.reselect``)."""
     steps: int = 0
     wall_s: float = 0.0
     env_steps_per_s: float = 0.0
@@ -378,6 +380,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainR
             next_eval += cfg.eval_every
             policy = agent.actor.to_policy(cfg.kind, agent.policy_meta(step))
             g = gate_fn(policy)
+            result.checkpoints.append((step, policy))
             wall = time.perf_counter() - t0
             rec = {"step": step, "wall_s": wall, "passed": g.passed, **{f"check_{k}": v for k, v in g.checks.items()}, **g.figures}
             result.evals.append(rec)
@@ -414,6 +417,8 @@ def save_run(result: TrainResult, out: Path) -> None:
     if result.best is not None:
         result.best.meta["gate"] = result.best_gate
         result.best.save(out / "policy.safetensors")
+    for step, pol in result.checkpoints:
+        pol.save(out / "checkpoints" / f"step_{step:08d}.safetensors")
     (out / "train_log.json").write_text(
         json.dumps(
             {
