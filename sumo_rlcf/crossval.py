@@ -66,6 +66,18 @@ def train_calibrated(cal_params, leader_speed, out: Path, steps_follow=None, ste
 
     free_dir, follow_dir = out / "train" / "free", out / "train" / "follow"
     free_file = Path(free_policy) if free_policy else free_dir / "policy.safetensors"
+    if free_policy:
+        # the model needs free and follow to agree exactly on v_des and a_max: take the free policy's values,
+        # which must match this calibration (a rerun of the calibration can differ in the last digits)
+        from dataclasses import replace
+
+        from sumo_rlcf.training import load_free_policy
+
+        fp = load_free_policy(free_file).params
+        for k in ("v_des", "a_max"):
+            if abs(getattr(fp, k) - getattr(cal_params, k)) > 0.01 * getattr(cal_params, k):
+                raise ValueError(f"free policy {free_file} has {k}={getattr(fp, k)}, the calibration {getattr(cal_params, k)}")
+        cal_params = replace(cal_params, v_des=fp.v_des, a_max=fp.a_max)
     cfgs = training_configs(cal_params, leader_speed, steps_follow, steps_free, free_file, seed)
     jobs = [("follow", follow_dir)] if free_policy else [("free", free_dir), ("follow", follow_dir)]
     for kind, d in jobs:
