@@ -309,6 +309,10 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
         rep.figure(fig("fig_5_4_styles.png"), f"The three styles behind the same real leader ({ls.labels[i]}), each from its own equilibrium; bottom: actual time gap (g - g_min)/v.")
         rep.table(["style", "T (s)"] + [f"mean (g-g_min)/v, {k}" for k in real] + ["accel. variance, this leader"], rows)
         # platoons of the three styles in every order (the paper: accelerations decrease along the platoon)
+        if len(style_models) < 3:
+            rep.check("5.4 mixed-style platoons (all 6 orders): acceleration variance strictly decreasing", None,
+                      f"skipped: only {len(style_models)} distinct style model(s)", "section 5.4 text")  # fmt: skip
+            style_models = {}
         ok, total = 0, 0
         crashes = 0
         for order in itertools.permutations(style_models.values()):
@@ -325,9 +329,10 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
                 v = ex.masked_stat(np.stack(accs), s.valid[:, 1:])
                 dec = ex.strictly_decreasing(v)
                 ok, total = ok + int(dec.sum()), total + dec.size
-        collisions["style platoons (all orders)"] = crashes
-        rep.check("5.4 mixed-style platoons (all 6 orders): acceleration variance strictly decreasing", ok == total,
-                  f"{ok}/{total} platoons", "section 5.4 text")  # fmt: skip
+        if style_models:
+            collisions["style platoons (all orders)"] = crashes
+            rep.check("5.4 mixed-style platoons (all 6 orders): acceleration variance strictly decreasing", ok == total,
+                      f"{ok}/{total} platoons", "section 5.4 text")  # fmt: skip
 
     # ---- 5.6 TTC ----------------------------------------------------------------------------------------------
     log("5.6 time-to-collision")
