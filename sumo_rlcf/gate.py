@@ -7,9 +7,9 @@
   v_des +- 0.3 m/s when the leader is faster;
 * the mean time gap ``(g - g_min) / v`` in the following regime (v > 5 m/s,
   leader slower than 0.9 v_des) within 20 % of T;
-* beyond the issue: from rest behind a standing leader 3-100 m ahead, the
-  follower closes up to g_min +- 1 m within 40 s (else an all-RL queue or ring
-  started from rest never moves).
+* beyond the issue, reported as an *advisory* (not gating): from rest behind a
+  standing leader 3-100 m ahead, the follower closes up to g_min +- 1 m within
+  40 s (else an all-RL queue or ring started from rest never moves).
 
 The gate is a pure function of an acceleration function, so it runs on the
 numpy model, on a policy during training, or on anything else.
@@ -66,12 +66,21 @@ class GateLimits:
 @dataclass
 class GateResult:
     passed: bool
+    """All ``checks`` passed (``advisories`` are reported, not gating)."""
     checks: dict[str, bool]
     figures: dict[str, float]
     limits: dict = field(default_factory=dict)
+    advisories: dict[str, bool] = field(default_factory=dict)
+    """Checks beyond the issue's gate, reported and preferred when choosing checkpoints."""
+
+    def key(self) -> tuple:
+        """Ordering of checkpoints: passed, checks passed, advisories passed, score."""
+        return (self.passed, sum(self.checks.values()), sum(self.advisories.values()), self.figures.get("score", 0.0))
 
     def summary(self) -> str:
         marks = ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in self.checks.items())
+        if self.advisories:
+            marks += " | advisory: " + ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in self.advisories.items())
         figs = ", ".join(f"{k}={v:.3g}" for k, v in self.figures.items())
         return f"gate {'PASSED' if self.passed else 'failed'}: {marks} | {figs}"
 
@@ -135,6 +144,7 @@ def evaluate_gate(
     """
     figures: dict[str, float] = {}
     checks: dict[str, bool] = {}
+    advisories: dict[str, bool] = {}
     prof, v0, g0 = ou_episodes(limits.n_episodes, params, seed)
     tr = follow_speed_profile(accel_fn, prof, v0, g0, 0.0, params.dt)
     figures["ou_collisions"] = float(tr.collided.sum())
@@ -163,7 +173,7 @@ def evaluate_gate(
     st = follow_speed_profile(accel_fn, np.zeros((g0.size, steps + 1)), np.zeros(g0.size), g0, 0.0, params.dt)
     end_gap = st.gap[:, -1]
     figures["standstill_start_worst_gap_m"] = float(np.max(np.abs(end_gap - params.g_min)) + params.g_min)
-    checks["standstill_start"] = bool(
+    advisories["standstill_start"] = bool(
         np.all(np.abs(end_gap - params.g_min) <= limits.standstill_gap_tol_m) and not st.collided.any()
     )
 
@@ -174,7 +184,7 @@ def evaluate_gate(
     figures["smooth_time_gap_s"] = tg
     checks["time_gap"] = bool(np.isfinite(tg) and abs(tg - params.T) <= limits.time_gap_rel_tol * params.T)
     checks["time_gap_no_collision"] = not tg_tr.collided.any()
-    return GateResult(all(checks.values()), checks, figures, asdict(limits))
+    return GateResult(all(checks.values()), checks, figures, asdict(limits), advisories)
 
 
 def measured_time_gap(accel_fn: AccelFn, platoons: list, params: RewardParams) -> tuple[float, int, int]:

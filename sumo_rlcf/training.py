@@ -61,7 +61,7 @@ def reselect(run_dir: str | Path, free: Policy, limits: GateLimits = GateLimits(
 
     The follow policy trains without the free one; only the gate arbitrates
     them, so the final choice is made with the free policy it will ship with.
-    Key as in training: passed, then checks passed, then OU return.
+    Key as in training (GateResult.key).
     """
     files = sorted((Path(run_dir) / "checkpoints").glob("step_*.safetensors"))
     if not files:
@@ -70,7 +70,7 @@ def reselect(run_dir: str | Path, free: Policy, limits: GateLimits = GateLimits(
     for f in files:
         pol = load_policy(f)
         g = evaluate_gate(arbitrated(free, pol), pol.params, limits, check_free=True)
-        key = (g.passed, sum(g.checks.values()), g.figures.get("score", 0.0))
+        key = g.key()
         if best is None or key > best[0]:
             best = (key, pol, g, int(f.stem.split("_")[1]))
     return best[1], best[2], best[3]

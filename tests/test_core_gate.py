@@ -32,7 +32,7 @@ def test_idm_passes_the_gate():
 
 def test_a_controller_that_never_moves_fails():
     g = evaluate_gate(lambda v, a, vl, gap: np.full_like(v, -1.0), P, LIM)
-    assert not g.checks["standstill_start"] and not g.checks["standstill_gap"] and not g.passed
+    assert not g.advisories["standstill_start"] and not g.checks["standstill_gap"] and not g.passed
 
 
 def test_a_reckless_controller_crashes():

@@ -102,4 +102,4 @@ def test_run_is_saved_with_checkpoints_and_can_be_reselected(tmp_path):
     pol, gate, step = reselect(tmp_path, free)
     assert step in (400, 800, 1200, 1600)
     np.testing.assert_array_equal(pol.weights[0][0], load_policy(tmp_path / "checkpoints" / f"step_{step:08d}.safetensors").weights[0][0])
-    assert "standstill_start" in gate.checks
+    assert "standstill_start" in gate.advisories

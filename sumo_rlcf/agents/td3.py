@@ -384,7 +384,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainR
             wall = time.perf_counter() - t0
             rec = {"step": step, "wall_s": wall, "passed": g.passed, **{f"check_{k}": v for k, v in g.checks.items()}, **g.figures}
             result.evals.append(rec)
-            key = (g.passed, sum(g.checks.values()), g.figures.get("score", 0.0))
+            key = g.key()
             if best_key is None or key > best_key:
                 best_key = key
                 result.best, result.best_gate = policy, g.to_dict()
