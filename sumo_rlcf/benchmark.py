@@ -37,8 +37,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from sumo_rlcf.agents.td3 import save_run, train
 
-    print(f"benchmark: {cfg.kind} policy from {args.config}, seed {cfg.seed}, torch {torch.__version__}, "
-          f"{torch.get_num_threads()} intra-op threads requested 1")
+    print(f"benchmark: {cfg.kind} policy from {args.config}, seed {cfg.seed}, torch {torch.__version__} "
+          f"(one intra-op thread), gate every {cfg.eval_every} steps")
     res = train(cfg, make_gate(cfg, free), progress=True)
     if args.out:
         save_run(res, args.out)
