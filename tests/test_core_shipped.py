@@ -18,7 +18,7 @@ def test_styles_are_shipped():
     assert set(STYLES) <= set(shipped_models())
 
 
-@pytest.mark.xfail(strict=True, reason="T1.0 not shipped yet: no trained checkpoint passed the gate (time gap ~1.8 s)")
+@pytest.mark.xfail(strict=True, reason="T1.0 not shipped yet: no checkpoint of seeds 1-4 passed the gate (time gap 1.6-1.8 s, or no start from 200 m)")
 def test_t1_0_is_shipped():
     assert "T1.0" in shipped_models()
 
