@@ -201,9 +201,10 @@ def measured_time_gap(accel_fn: AccelFn, platoons: list, params: RewardParams) -
         lv = pl.leader_speed[None]
         v0 = lv[:, 0]
         tr = follow(accel_fn, pl.leader_pos[None], lv, v0, params.g_min + params.T * v0, 0.0, params.dt)
-        sel = (tr.speed > 5.0) & (lv < 0.9 * params.v_des)
-        num += float(((tr.gap[sel] - params.g_min) / tr.speed[sel]).sum())
-        count += int(sel.sum())
+        tg, n = following_time_gap(tr, lv, params)
+        if n:
+            num += tg * n
+            count += n
         crashes += int(tr.collided.sum())
     return (num / count if count else float("nan")), count, crashes
 
