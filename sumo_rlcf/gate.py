@@ -9,7 +9,12 @@
   leader slower than 0.9 v_des) within 20 % of T;
 * beyond the issue, reported as an *advisory* (not gating): from rest behind a
   standing leader 3-100 m ahead, the follower closes up to g_min +- 1 m within
-  40 s (else an all-RL queue or ring started from rest never moves).
+  40 s (else an all-RL queue or ring started from rest never moves);
+* advisories for string stability (sections 5.2-5.3): behind leaders at
+  constant speed the follower settles (acceleration std below 0.05 m/s^2
+  after 60 s, no self-sustained oscillation), and in a platoon of five behind
+  smooth leaders the acceleration variance decreases from each vehicle to the
+  next (mean over leaders).
 
 The gate is a pure function of an acceleration function, so it runs on the
 numpy model, on a policy during training, or on anything else.
@@ -61,6 +66,9 @@ class GateLimits:
     v_des_tol_mps: float = 0.3
     time_gap_rel_tol: float = 0.2
     standstill_start_s: float = 40.0
+    steady_speeds_mps: tuple[float, ...] = (2.0, 4.0, 7.0, 10.0, 13.0)
+    steady_accel_std_max: float = 0.05
+    platoon_followers: int = 5
 
 
 @dataclass
@@ -177,10 +185,22 @@ def evaluate_gate(
         np.all(np.abs(end_gap - params.g_min) <= limits.standstill_gap_tol_m) and not st.collided.any()
     )
 
-    # time gap behind smooth synthetic leaders (the measured-leader check is in the tests and the validation)
+    # time gap behind smooth synthetic leaders (the measured-leader check is in the tests and the validation),
+    # the first follower of a platoon whose variance along the chain is the string-stability advisory
+    from sumo_rlcf.validation.experiments import LeaderSet, accel_variance, run_platoon, steady_following
+
     lv_s = smooth_leaders(params.dt, seed + 1)
-    tg_tr = follow_speed_profile(accel_fn, lv_s, lv_s[:, 0], params.g_min + params.T * lv_s[:, 0], 0.0, params.dt)
+    leaders = LeaderSet("smooth", lv_s, np.ones_like(lv_s, dtype=bool), [""] * len(lv_s), [], np.zeros(len(lv_s)))
+    chain = run_platoon(accel_fn, leaders, params, limits.platoon_followers)
+    tg_tr = chain.followers[0]
     tg, _ = following_time_gap(tg_tr, lv_s, params)
+    var = np.nanmean(accel_variance(chain), axis=1)
+    figures["platoon_accel_var_first"] = float(var[1])
+    figures["platoon_accel_var_last"] = float(var[-1])
+    advisories["platoon_variance_decreasing"] = bool(np.all(np.diff(var) < 0) and chain.n_collisions == 0)
+    steady = steady_following(accel_fn, params, np.array([v for v in limits.steady_speeds_mps if v < params.v_des]))
+    figures["steady_accel_std_max"] = float(steady.accel_std.max())
+    advisories["steady_following"] = bool(figures["steady_accel_std_max"] <= limits.steady_accel_std_max and steady.collisions == 0)
     figures["smooth_time_gap_s"] = tg
     checks["time_gap"] = bool(np.isfinite(tg) and abs(tg - params.T) <= limits.time_gap_rel_tol * params.T)
     checks["time_gap_no_collision"] = not tg_tr.collided.any()

@@ -2,6 +2,16 @@
 
 ``dv = theta (mu - v) dt + sigma dW``, Euler-Maruyama with ``dW ~ N(0, dt)``;
 the whole profile is generated first and then clipped to ``[v_min, v_max]``.
+
+Beyond the paper (off by default): a share ``smooth_frac`` of the profiles is
+passed through a first-order lag of time constant ``smooth_s``,
+``v_f += (v - v_f) dt / smooth_s``. The paper's process changes speed by
+``sigma sqrt(dt)`` = 1.2 m/s per 0.1 s step (accelerations of order
+10 m/s^2 every step), which no car does; behind such leaders the safest gap
+is far above ``g_opt`` and the short time gaps of measured traffic are never
+rewarded. The lagged profiles stay inside ``[v_min, v_max]`` (a convex
+combination of clipped speeds) and have accelerations of about
+``sigma / sqrt(2 smooth_s)`` m/s^2 rms, like real lead cars.
 """
 
 from __future__ import annotations
@@ -27,10 +37,16 @@ class OUParams:
     """Lower clip of the generated profile, m/s."""
     v_max: float = 16.6
     """Upper clip of the generated profile, m/s."""
+    smooth_frac: float = 0.0
+    """Share of profiles lagged by ``smooth_s`` (0 = the paper's process only)."""
+    smooth_s: float = 2.0
+    """Time constant of the lag of the smoothed profiles, s."""
 
     def __post_init__(self) -> None:
         if not (self.theta >= 0 and self.sigma >= 0 and self.v_max > self.v_min >= 0):
             raise ValueError(f"invalid OU parameters {self}: need theta, sigma >= 0 and v_max > v_min >= 0")
+        if not (0.0 <= self.smooth_frac <= 1.0 and self.smooth_s > 0):
+            raise ValueError(f"invalid OU parameters {self}: need smooth_frac in [0, 1] and smooth_s > 0")
 
 
 def ou_speed_profile(
@@ -51,4 +67,19 @@ def ou_speed_profile(
     v[:, 0] = v0
     for k in range(n_steps):
         v[:, k + 1] = v[:, k] + params.theta * (params.mu - v[:, k]) * dt_s + params.sigma * dw[:, k]
-    return np.clip(v, params.v_min, params.v_max)
+    v = np.clip(v, params.v_min, params.v_max)
+    if params.smooth_frac > 0:
+        rows = rng.random(n) < params.smooth_frac
+        v[rows] = first_order_lag(v[rows], params.smooth_s, dt_s)
+    return v
+
+
+def first_order_lag(speed_mps: np.ndarray, tau_s: float, dt_s: float = DT_S) -> np.ndarray:
+    """``y_0 = x_0``, ``y_{k+1} = y_k + (x_{k+1} - y_k) dt / tau`` along the last axis (``dt <= tau``)."""
+    x = np.asarray(speed_mps, dtype=float)
+    alpha = min(dt_s / tau_s, 1.0)
+    y = np.empty_like(x)
+    y[..., 0] = x[..., 0]
+    for k in range(1, x.shape[-1]):
+        y[..., k] = y[..., k - 1] + alpha * (x[..., k] - y[..., k - 1])
+    return y

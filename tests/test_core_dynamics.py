@@ -1,6 +1,7 @@
 """Kinematics properties (hypothesis) and the OU leader."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -59,3 +60,21 @@ def test_ou_profile_is_seeded():
     a = ou_speed_profile(np.random.default_rng(5), np.array([3.0, 9.0]), 100)
     b = ou_speed_profile(np.random.default_rng(5), np.array([3.0, 9.0]), 100)
     np.testing.assert_array_equal(a, b)
+
+
+def test_smoothed_leaders_are_lagged_paper_profiles():
+    rng_a, rng_b = np.random.default_rng(9), np.random.default_rng(9)
+    raw = ou_speed_profile(rng_a, np.full(400, 7.5), 500, OUParams())
+    mixed = ou_speed_profile(rng_b, np.full(400, 7.5), 500, OUParams(smooth_frac=0.5, smooth_s=2.0))
+    same = np.all(raw == mixed, axis=1)
+    assert 150 < same.sum() < 250  # about half the profiles untouched, drawn from the same noise
+    lagged = mixed[~same]
+    assert lagged.min() >= 0.0 and lagged.max() <= 16.6
+    acc_raw = np.diff(raw[~same], axis=1) / 0.1
+    acc = np.diff(lagged, axis=1) / 0.1
+    assert acc.std() < 2.0 < 5.0 < acc_raw.std()  # ~1.4 m/s^2 rms against ~12 for the paper's process
+    # y_{k+1} = y_k + (x_{k+1} - y_k) dt / tau, by hand on the first two steps of one profile
+    x, y = raw[~same][0], lagged[0]
+    assert y[0] == x[0] and np.isclose(y[1], x[0] + 0.05 * (x[1] - x[0]))
+    with pytest.raises(ValueError, match="smooth_frac"):
+        OUParams(smooth_frac=1.5)

@@ -81,3 +81,16 @@ def test_loaders_and_their_errors(tmp_path):
     ng.write_text("t1,ID1,Y1,v1,a1,ID2,Y2,v2,a2\n0.0,1,15,5,0,2,10,5,0\n0.1,1,15.5,5,0,2,10.5,5,0\n")
     with pytest.raises(ValueError, match="implausible gap 0.50 m"):
         load_ngsim_chain(ng)
+
+
+def test_string_stability_advisories():
+    # IDM is string-stable and settles behind constant leaders
+    g = evaluate_gate(idm, P, LIM)
+    assert g.advisories["steady_following"] and g.advisories["platoon_variance_decreasing"], g.summary()
+
+    # a follower that never settles: IDM plus a self-sustained 1 m/s^2 square wave in its own acceleration
+    def hunting(v, a, vl, gap):
+        return np.clip(idm(v, a, vl, gap) + np.where(a >= 0, -1.0, 1.0), -9.0, 2.0)
+
+    h = evaluate_gate(hunting, P, LIM)
+    assert not h.advisories["steady_following"] and h.figures["steady_accel_std_max"] > 0.05
