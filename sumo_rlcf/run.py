@@ -40,6 +40,11 @@ def parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--trajectory-period", type=float, default=0.1, metavar="S",
                     help="seconds between trajectories.csv rows; 0 writes none (default 0.1: every step)")  # fmt: skip
+    ap.add_argument("--rl-share", type=float, metavar="PERCENT",
+                    help="the policy drives only this percentage of the selected vehicles (a stable draw per vehicle "
+                    "and --seed); the others keep their vType's SUMO model (default: all)")  # fmt: skip
+    ap.add_argument("--scale", type=float, metavar="FACTOR",
+                    help="SUMO's --scale: multiply the demand by FACTOR (default: as the route files say)")  # fmt: skip
     ap.add_argument("--gui", action="store_true", help="run in sumo-gui (through traci) instead of libsumo")
     return ap
 
@@ -55,6 +60,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.trajectory_period < 0:
         print("error: --trajectory-period must be >= 0", file=sys.stderr)
         return 2
+    if args.rl_share is not None and not 0.0 <= args.rl_share <= 100.0:
+        print(f"error: --rl-share must be a percentage in [0, 100], got {args.rl_share:g}", file=sys.stderr)
+        return 2
+    if args.scale is not None and not args.scale > 0.0:
+        print(f"error: --scale must be a positive factor, got {args.scale:g}", file=sys.stderr)
+        return 2
     options = RunOptions(
         policy=args.policy,
         control=tuple(args.control),
@@ -62,6 +73,8 @@ def main(argv: list[str] | None = None) -> int:
         seed=args.seed,
         trajectory_period_s=args.trajectory_period,
         gui=args.gui,
+        rl_share_pct=args.rl_share,
+        scale=args.scale,
     )
     try:
         reports = run_scenarios(args.scenarios, options, args.out, args.compare_idm, 1 if args.gui else args.jobs)

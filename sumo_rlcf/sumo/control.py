@@ -12,6 +12,7 @@ No SUMO calls here: the command is a pure function of arrays.
 
 from __future__ import annotations
 
+import hashlib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,6 +60,21 @@ class Selection:
             for member in scenario.member_types(t):
                 out.setdefault(member, pol)
         return out
+
+
+def in_rl_share(vehicle: str, share_pct: float, seed: int) -> bool:
+    """Whether a selected vehicle is among the ``share_pct`` % that the policy drives (``--rl-share``).
+
+    A stable draw per vehicle id and seed, the same in the RL and the IDM run
+    and on every machine; the other selected vehicles keep their vType's own
+    SUMO model.
+    """
+    if share_pct >= 100.0:
+        return True
+    if share_pct <= 0.0:
+        return False
+    digest = hashlib.blake2b(f"{seed}:{vehicle}".encode(), digest_size=8).digest()
+    return int.from_bytes(digest, "big") / 2.0**64 < share_pct / 100.0
 
 
 def resolve_policy(value: str, base_dir: Path) -> str:

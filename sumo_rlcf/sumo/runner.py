@@ -30,7 +30,15 @@ from sumo_rlcf.dynamics import DT_S
 from sumo_rlcf.policy import Model
 from sumo_rlcf.safety import time_to_collision
 from sumo_rlcf.sumo.adapter import SPEED_MODE_ALL_CHECKS_OFF, Simulation
-from sumo_rlcf.sumo.control import IDM_SUFFIX, Selection, idm_vtypes_xml, load_policies, next_speeds, resolve_policy
+from sumo_rlcf.sumo.control import (
+    IDM_SUFFIX,
+    Selection,
+    idm_vtypes_xml,
+    in_rl_share,
+    load_policies,
+    next_speeds,
+    resolve_policy,
+)
 from sumo_rlcf.sumo.control import select as select_vehicles
 from sumo_rlcf.sumo.metrics import LoopCounter, VehicleStats, section_flows
 from sumo_rlcf.sumo.profiles import DEFAULT_OU_DURATION_S, CsvProfile, Profile, ProfileError, parse_profile
@@ -74,6 +82,10 @@ class RunOptions:
     """Run in sumo-gui through traci instead of libsumo."""
     progress: bool = True
     """Show a progress bar (on a terminal)."""
+    rl_share_pct: float | None = None
+    """Percent of the selected vehicles the policy drives (a stable draw per vehicle and seed); ``None``: all."""
+    scale: float | None = None
+    """SUMO's ``--scale``: demand multiplied by this factor; ``None``: as the routes say."""
 
 
 @dataclass
@@ -134,6 +146,8 @@ def sumo_args(sc: Scenario, options: RunOptions, extra_additional: list[Path] = 
     ]
     if options.end_s is not None:
         args += ["--end", str(options.end_s)]
+    if options.scale is not None:
+        args += ["--scale", repr(options.scale)]
     if extra_additional:
         files = [*map(str, sc.additional_files), *map(str, extra_additional)]
         args += ["--additional-files", ",".join(files)]
@@ -191,6 +205,8 @@ class Controller:
         self._colliding: set[tuple[str, str]] = set()
         self.teleports = 0
         self.steps = 0
+        self.share_candidates = 0
+        """Selected vehicles that departed, before the ``--rl-share`` draw."""
         self.dead_ends = sim.dead_end_lanes() if mode == "rl" else {}
         self.loops = {d: LoopCounter(self.begin_s) for d in sim.loops()}
         self._loop_where = {d: (sim.loop_lane(d), sim.loop_position_m(d)) for d in self.loops}
@@ -268,6 +284,10 @@ class Controller:
         vtype = sim.vehicle_type(vid)
         self._vtype_of[vid] = vtype
         policy = self.prep.selection.policy_for(vid, vtype)
+        if policy is not None and self.opt.rl_share_pct is not None:
+            self.share_candidates += 1
+            if not in_rl_share(vid, self.opt.rl_share_pct, self.opt.seed):
+                policy = None
         spec = sim.vehicle_param(vid, PROFILE_KEY) or sim.type_param(vtype, PROFILE_KEY)
         if policy is None and not spec:
             return
@@ -545,6 +565,17 @@ class Controller:
             "collision_events": self.collision_events[:1000],
             "teleports": self.teleports,
             "controlled_vehicles": sum(1 for m in per_vehicle.values() if m["policy"] is not None),
+            "rl_share": None
+            if self.opt.rl_share_pct is None
+            else {
+                "target_pct": self.opt.rl_share_pct,
+                "candidates": self.share_candidates,
+                "realized_pct": 100.0 * sum(1 for m in per_vehicle.values() if m["policy"] is not None)
+                / self.share_candidates
+                if self.share_candidates
+                else None,
+            },
+            "scale": self.opt.scale,
             "min_gap": min(gaps)[0] if gaps else None,
             "min_gap_vehicle": min(gaps)[1] if gaps else None,
             "min_ttc": min(ttcs)[0] if ttcs else None,
