@@ -1,6 +1,6 @@
 """Writers of the SUMO scenario files in ``scenarios/`` (one folder per scenario).
 
-``python -m sumo_rlcf.scenarios`` rewrites the shipped scenarios 1, 2, 4 and 5
+``python -m sumo_rlcf.scenarios`` rewrites the shipped scenarios 1, 2, 4, 5 and 6
 (route files, configs, the section 5.1 leader profile); the files are plain
 SUMO XML, committed, and may be edited by hand afterwards.
 ``python -m sumo_rlcf.scenarios real-leader [--data DIR] [--source FILE]``
@@ -131,13 +131,29 @@ def external_leader() -> dict[str, str]:
     }
 
 
-def string_stability(n_followers: int = 5, v0: float = 7.5, seed: int = 3, end_s: float = 300.0) -> dict[str, str]:
-    """Scenario 2 (section 5.2): an OU leader (fixed seed) and five RL followers at the desired gap."""
+def string_stability(
+    n_followers: int = 5, v0: float = 7.5, seed: int | None = 3, end_s: float = 300.0, name: str | None = None
+) -> dict[str, str]:
+    """Scenario 2 (section 5.2): an OU leader (fixed seed) and five RL followers at the desired gap.
+
+    ``seed=None``: the leader's OU seed derives from the run's ``--seed``, so
+    that a sweep's seeds vary the leader; ``name`` names the files (default
+    ``routes.rou.xml``, ``string_stability.sumocfg``).
+    """
     g = equilibrium_gap(v0)
+    profile = "ou" if seed is None else f"ou:seed={seed}"
+    rou, cfg = (
+        ("routes.rou.xml", "string_stability.sumocfg") if name is None else (f"{name}.rou.xml", f"{name}.sumocfg")
+    )
     return {
-        "routes.rou.xml": platoon_routes(f"ou:seed={seed}", v0, [v0] * n_followers, [g] * n_followers, 400.0),
-        "string_stability.sumocfg": sumocfg("straight", ["routes.rou.xml"], end_s),
+        rou: platoon_routes(profile, v0, [v0] * n_followers, [g] * n_followers, 400.0),
+        cfg: sumocfg("straight", [rou], end_s),
     }
+
+
+def sweep_scenarios() -> dict[str, str]:
+    """Scenario 6, the example sweeps' own: scenario 2's platoon behind an OU leader drawn from the run's seed."""
+    return string_stability(seed=None, name="platoon_ou")
 
 
 HUMAN_RING = (
@@ -236,6 +252,7 @@ SHIPPED = {
     "2_string_stability": string_stability,
     "4_ring": rings,
     "5_bottleneck": bottleneck,
+    "6_sweeps": sweep_scenarios,
 }
 
 
@@ -291,7 +308,7 @@ def real_leader(source: Path, n_followers: int = 5) -> tuple[dict[str, str], flo
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.scenarios", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd")
-    sub.add_parser("build", help="rewrite the shipped scenarios 1, 2, 4, 5 (default)")
+    sub.add_parser("build", help="rewrite the shipped scenarios 1, 2, 4, 5, 6 (default)")
     rl = sub.add_parser("real-leader", help="convert a measured recording into scenario 3's input")
     rl.add_argument("--data", type=Path, default=DATA, help=f"measured data folder (default {DATA})")
     rl.add_argument(

@@ -46,7 +46,9 @@ def test_rl_share_and_scale_in_a_run(flow_scenario, tmp_path):
     assert share["realized_pct"] == pytest.approx(100 * rl["controlled_vehicles"] / 12)
     assert 0 < rl["controlled_vehicles"] < 12
     # the IDM run switches exactly the vehicles the RL run drove
-    assert {v for v, m in rl["vehicles"].items() if m["policy"]} == {v for v, m in idm["vehicles"].items() if m["policy"]}
+    assert {v for v, m in rl["vehicles"].items() if m["policy"]} == {
+        v for v, m in idm["vehicles"].items() if m["policy"]
+    }
     assert rl["scale"] is None
     out2 = tmp_path / "double"
     assert main([*args, "--scale", "2", "--out", str(out2)]) == 0

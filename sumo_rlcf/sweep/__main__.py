@@ -1,0 +1,182 @@
+"""``python -m sumo_rlcf.sweep SWEEP.toml [--out DIR] [--workers N] [--ray auto|local|ADDRESS] [--resume]``.
+
+Crosses the sweep file's axes into cells, runs each cell (one
+``python -m sumo_rlcf.run`` or ``python -m sumo_rlcf.train``) in its own
+process on a local pool of ``--workers`` or as Ray tasks, and writes into
+``--out``: ``results.csv`` (and ``results.parquet`` with pyarrow), one row
+per cell and mode; ``plots/``; ``cells/CELL/`` (each run's own outputs);
+``logs/``; ``cells.jsonl`` (the journal ``--resume`` continues from); for
+training sweeps ``best/`` (the best passing run per group of seeds).
+``--benchmark`` runs the sweep on 1 and on ``--workers`` workers and reports
+the speed-up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from sumo_rlcf.sweep import plots
+from sumo_rlcf.sweep.engine import Interrupted, check_out, make_pool, run_sweep
+from sumo_rlcf.sweep.spec import Sweep, SweepError, check_runs, load_sweep
+from sumo_rlcf.sweep.table import WALL_COLUMNS, atomic_write
+
+DEFAULT_OUT = Path("runs/sweeps")
+BENCHMARK_TARGET = 1.8
+"""Speed-up of 2 workers over 1 the issue asks for."""
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.sweep", description=__doc__.split("\n")[0])
+    ap.add_argument("sweep", type=Path, metavar="SWEEP.toml", help="the sweep file (see scenarios/6_sweeps/)")
+    ap.add_argument("--out", type=Path, help=f"output folder (default {DEFAULT_OUT}/NAME)")
+    ap.add_argument("--workers", type=int, metavar="N",
+                    help="cells run at once (default: this machine's CPUs; with --ray: the cluster's)")  # fmt: skip
+    ap.add_argument("--ray", metavar="auto|local|ADDRESS",
+                    help="run the cells as Ray tasks: 'auto' joins the running cluster, 'local' starts Ray here, "
+                    "or a cluster address (needs pip install 'sumo_rlcf[cluster]')")  # fmt: skip
+    ap.add_argument("--resume", action="store_true", help="continue the sweep in --out: run only the cells not done")
+    ap.add_argument("--retries", type=int, metavar="N", help="reruns of a failed cell (default: the file's, else 1)")
+    ap.add_argument("--timeout", type=float, metavar="S", help="limit per attempt, s (default: the file's timeout_s)")
+    ap.add_argument("--dry-run", action="store_true", help="check the sweep and list its cells; run nothing")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--benchmark", action="store_true",
+                    help="run the whole sweep on 1 worker, then on --workers (default 2), and report the speed-up")  # fmt: skip
+    return ap
+
+
+def _sigterm(signum, frame) -> None:
+    raise KeyboardInterrupt  # like Ctrl-C: end the running cells, keep what finished
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _sigterm)
+    try:
+        if args.retries is not None and args.retries < 0:
+            raise SweepError(f"--retries must be >= 0, got {args.retries}")
+        if args.timeout is not None and not args.timeout > 0:
+            raise SweepError(f"--timeout must be a positive number of seconds, got {args.timeout:g}")
+        if args.workers is not None and args.workers < 1:
+            raise SweepError(f"--workers must be at least 1, got {args.workers}")
+        sweep = load_sweep(args.sweep)
+        check_runs(sweep)
+        out = (
+            args.out if args.out is not None else DEFAULT_OUT / (sweep.name + ("-benchmark" if args.benchmark else ""))
+        )
+        if args.dry_run:
+            _list(sweep)
+            return 0
+        if args.benchmark:
+            return _benchmark(sweep, out, args)
+        check_out(out, args.resume)
+        pool = make_pool(args.workers, args.ray)
+        res = _run(sweep, out, pool, args)
+    except SweepError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except Interrupted as exc:
+        print(f"{exc}; the table has them. Continue with: --resume", file=sys.stderr)
+        return 130
+    return _report(sweep, out, res, pool.name)
+
+
+def _run(sweep: Sweep, out: Path, pool, args, progress: bool | None = None):
+    return run_sweep(
+        sweep,
+        out,
+        pool,
+        resume=args.resume,
+        retries=args.retries,
+        timeout_s=args.timeout,
+        progress=False if args.no_progress else progress,
+    )
+
+
+def _list(sweep: Sweep) -> None:
+    cells = sweep.cells()
+    print(
+        f"{sweep.name}: {len(cells)} {sweep.kind} cells, retries {sweep.retries}, timeout {sweep.timeout_s or 'none'}"
+    )
+    for c in cells:
+        print(f"  {c.index:4d}  {c.slug}")
+
+
+def _report(sweep: Sweep, out: Path, res, backend: str) -> int:
+    paths, notes = plots.draw(sweep, res.rows, out)
+    for w in res.warnings + notes:
+        print(f"warning: {w}", file=sys.stderr)
+    n = len(res.cells)
+    failed = res.failed
+    print(
+        f"{sweep.name}: {n} cells, {n - len(failed)} ok, {len(failed)} failed; "
+        f"{res.ran} run here ({backend}), {res.reused} from an earlier run; {res.wall_s:.1f} s"
+    )
+    for r in failed:
+        print(f"  FAILED {r.cell} after {r.attempts} attempt(s): {r.error}")
+    parquet = out / "results.parquet"
+    print(f"table: {out / 'results.csv'}" + (f", {parquet}" if parquet.is_file() else " (no pyarrow: no Parquet)"))
+    for p in paths:
+        print(f"plot: {p}")
+    if sweep.kind == "train":
+        best = [r for r in res.rows if r.get("best")]
+        for r in best:
+            print(f"best: {r['cell']} (seed {r.get('seed', '?')}, gate score {r.get('gate.score')}) -> {out / 'best'}")
+        if not best:
+            print("best: no run passed the gate; nothing kept")
+    return 1 if failed else 0
+
+
+def _benchmark(sweep: Sweep, out: Path, args) -> int:
+    """The same cells on 1 worker and on N (default 2); wall times, speed-up, and whether the tables agree."""
+    n_workers = args.workers or 2
+    if out.exists():
+        if not (out / "benchmark.json").is_file():
+            check_out(out, resume=False)
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    args.resume = False
+    runs = {}
+    for w in (1, n_workers):
+        pool = make_pool(w, args.ray)
+        load = os.getloadavg()
+        t0 = time.perf_counter()
+        res = _run(sweep, out / f"{w}-worker{'s' if w > 1 else ''}", pool, args)
+        wall = time.perf_counter() - t0
+        runs[w] = {"workers": w, "wall_s": round(wall, 2), "load_before": [round(x, 2) for x in load],
+                   "load_after": [round(x, 2) for x in os.getloadavg()], "failed": len(res.failed),
+                   "rows": [{k: v for k, v in r.items() if k not in WALL_COLUMNS} for r in res.rows]}  # fmt: skip
+        print(f"{len(res.cells)} cells on {w} worker(s): {wall:.1f} s (load average before {load[0]:.2f})")
+    ratio = runs[1]["wall_s"] / runs[n_workers]["wall_s"]
+    same = runs[1]["rows"] == runs[n_workers]["rows"]
+    result = {
+        "sweep": str(sweep.path),
+        "cells": len(sweep.cells()),
+        "backend": "ray" if args.ray else "local",
+        "cpus": os.cpu_count(),
+        "runs": [{k: v for k, v in r.items() if k != "rows"} for r in runs.values()],
+        "speedup": round(ratio, 3),
+        "target": BENCHMARK_TARGET,
+        "target_met": ratio >= BENCHMARK_TARGET,
+        "tables_equal_except_wall_times": same,
+        "when": time.strftime("%Y-%m-%d %H:%M:%S"),
+    }
+    atomic_write(out / "benchmark.json", (json.dumps(result, indent=1) + "\n").encode())
+    verdict = "met" if result["target_met"] else "MISSED"
+    print(
+        f"speed-up {n_workers} workers over 1: {ratio:.2f}x (target >= {BENCHMARK_TARGET}x: {verdict}); "
+        f"tables equal except wall times: {'yes' if same else 'NO'}; {os.cpu_count()} CPUs -> {out / 'benchmark.json'}"
+    )
+    return 0 if same and not any(r["failed"] for r in runs.values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
