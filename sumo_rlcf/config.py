@@ -13,6 +13,7 @@ from pathlib import Path
 
 from sumo_rlcf.env import EnvConfig
 from sumo_rlcf.leader import OUParams
+from sumo_rlcf.observation import StyleRanges
 from sumo_rlcf.reward import RewardParams
 
 
@@ -94,6 +95,9 @@ class TrainConfig:
     reward: RewardParams = field(default_factory=RewardParams)
     leader: OUParams = field(default_factory=OUParams)
     env: EnvConfig = field(default_factory=EnvConfig)
+    style: StyleRanges = field(default_factory=StyleRanges)
+    """Style conditioning (``[style]``, see ``sumo_rlcf.styled``): the driver parameters drawn per episode
+    and given to actor and critic; empty (the default) trains one driver with ``reward``'s parameters."""
 
     def __post_init__(self) -> None:
         if self.kind not in ("free", "follow"):
@@ -102,6 +106,8 @@ class TrainConfig:
             raise ValueError(f"algo.algorithm must be 'td3' or 'ddpg', got {self.algo.algorithm!r}")
         if self.algo.exploration not in ("ou", "gaussian"):
             raise ValueError(f"algo.exploration must be 'ou' or 'gaussian', got {self.algo.exploration!r}")
+        if self.style and self.algo.reward_features:
+            raise ValueError("algo.reward_features is not supported with [style] conditioning")
         for name in ("total_steps", "n_envs", "eval_every", "eval_episodes"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
@@ -131,6 +137,7 @@ def config_from_dict(data: dict, where: str = "config") -> TrainConfig:
         "reward": RewardParams(**_build(RewardParams, data.pop("reward", {}), f"{where} [reward]")),
         "leader": OUParams(**_build(OUParams, data.pop("leader", {}), f"{where} [leader]")),
         "env": EnvConfig(**_build(EnvConfig, data.pop("env", {}), f"{where} [env]")),
+        "style": StyleRanges.from_dict(_build(StyleRanges, data.pop("style", {}), f"{where} [style]")),
     }
     _build(TrainConfig, data, where)
     try:

@@ -84,6 +84,11 @@ class EnvConfig:
     is worth at least about -20, so -50 keeps crashing the worst choice."""
 
 
+def _rows(value, idx: np.ndarray):
+    """A reward parameter for the environments ``idx``: a scalar as is, a per-environment array indexed."""
+    return value if np.ndim(value) == 0 else np.asarray(value)[idx]
+
+
 def leader_positions(speed_mps: np.ndarray, x0_m: np.ndarray, dt_s: float) -> np.ndarray:
     """Positions of leaders driving speed profiles ``(n, T+1)`` (ballistic, trapezoidal), m."""
     disp = 0.5 * (speed_mps[:, 1:] + speed_mps[:, :-1]) * dt_s
@@ -139,9 +144,10 @@ class FollowEnv:
         if idx.size:
             k = idx.size
             p = self.params
-            self.v[idx] = self.rng.uniform(0.0, p.v_des, k)
-            vl0 = self.rng.uniform(0.0, p.v_des, k)
-            prof = ou_speed_profile(self.rng, vl0, self.config.episode_steps, self.ou, p.dt)
+            v_des = _rows(p.v_des, idx)
+            self.v[idx] = self.rng.uniform(0.0, v_des, k)
+            vl0 = self.rng.uniform(0.0, v_des, k)
+            prof = self._leader_profiles(idx, vl0)
             self.leader_v[idx] = prof
             c = self.config
             gap0 = (
@@ -154,6 +160,10 @@ class FollowEnv:
             self.a[idx] = 0.0
             self.t[idx] = 0
         return self.observe()
+
+    def _leader_profiles(self, idx: np.ndarray, vl0_mps: np.ndarray) -> np.ndarray:
+        """Leader speed profiles ``(len(idx), T+1)`` for the environments ``idx`` starting at ``vl0``."""
+        return ou_speed_profile(self.rng, vl0_mps, self.config.episode_steps, self.ou, self.params.dt)
 
     def step_accel(self, accel_mps2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Apply accelerations (m/s^2); return ``(obs, reward, terminated, truncated)``.
@@ -206,7 +216,7 @@ class FreeEnv:
     def reset(self, mask: np.ndarray | None = None) -> np.ndarray:
         idx = np.arange(self.n) if mask is None else np.flatnonzero(mask)
         if idx.size:
-            self.v[idx] = self.rng.uniform(0.0, self.params.v_des, idx.size)
+            self.v[idx] = self.rng.uniform(0.0, _rows(self.params.v_des, idx), idx.size)
             c = self.config
             self.a[idx] = self.rng.uniform(c.init_accel_min, c.init_accel_max, idx.size) if c.init_accel_max > c.init_accel_min else 0.0
             self.x[idx] = 0.0

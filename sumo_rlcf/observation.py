@@ -5,6 +5,9 @@ Shared by the training environment, the numpy policy and the SUMO controller.
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from sumo_rlcf.reward import RewardParams
@@ -52,3 +55,68 @@ def follow_observation(
 def action_to_accel(action: np.ndarray, params: RewardParams) -> np.ndarray:
     """Map the actor's tanh output in ``[-1, 1]`` to ``min(|a_min| * a, a_max)``, m/s^2."""
     return np.minimum(-params.a_min * np.asarray(action, dtype=float), params.a_max)
+
+
+STYLE_FIELDS = ("T", "g_min", "b_comf", "v_des", "a_max")
+"""Driver parameters a style-conditioned policy can take as inputs, in input order (``RewardParams`` names)."""
+
+
+@dataclass(frozen=True)
+class StyleRanges:
+    """The driver parameters a style-conditioned policy observes, and the range each was trained on.
+
+    Each field is ``[low, high]`` (units of ``RewardParams``: s, m, m/s^2, m/s, m/s^2) or empty (not an
+    input: the policy uses its base parameter). The inputs are appended to the observation, in
+    ``STYLE_FIELDS`` order, normalised to ``2 (x - low) / (high - low) - 1`` in ``[-1, 1]``.
+    """
+
+    T: list[float] = field(default_factory=list)
+    """Desired time gap range, s."""
+    g_min: list[float] = field(default_factory=list)
+    """Standstill gap range, m."""
+    b_comf: list[float] = field(default_factory=list)
+    """Comfortable deceleration range, m/s^2."""
+    v_des: list[float] = field(default_factory=list)
+    """Desired speed range, m/s."""
+    a_max: list[float] = field(default_factory=list)
+    """Maximum acceleration range, m/s^2."""
+
+    def __post_init__(self) -> None:
+        for name in STYLE_FIELDS:
+            r = getattr(self, name)
+            if len(r) not in (0, 2) or (len(r) == 2 and not (np.all(np.isfinite(r)) and 0 < r[0] < r[1])):
+                raise ValueError(f"style range {name}={list(r)} must be empty or [low, high] with 0 < low < high")
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The conditioned parameters, in input order."""
+        return tuple(n for n in STYLE_FIELDS if len(getattr(self, n)) == 2)
+
+    def __bool__(self) -> bool:
+        return bool(self.names)
+
+    def bounds(self, name: str) -> tuple[float, float]:
+        lo, hi = getattr(self, name)
+        return float(lo), float(hi)
+
+    def normalize(self, params) -> np.ndarray:
+        """Style inputs ``(n, k)`` from parameters given as a ``RewardParams`` (fields scalars or ``(n,)``)."""
+        cols = [np.asarray(getattr(params, n), dtype=float) for n in self.names]
+        cols = np.broadcast_arrays(*cols) if cols else []
+        return np.stack([2.0 * (c - lo) / (hi - lo) - 1.0 for c, (lo, hi) in zip(cols, map(self.bounds, self.names))], axis=-1)
+
+    def denormalize(self, x, name: str):
+        """Parameter ``name`` from its normalised input ``x`` (numpy or torch)."""
+        lo, hi = self.bounds(name)
+        return lo + 0.5 * (x + 1.0) * (hi - lo)
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {n: [float(v) for v in getattr(self, n)] for n in self.names}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StyleRanges":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown style parameters {sorted(unknown)}; known: {sorted(known)}")
+        return cls(**{k: [float(x) for x in v] for k, v in d.items()})

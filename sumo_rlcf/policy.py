@@ -16,7 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from sumo_rlcf.observation import FOLLOW_OBS_DIM, FREE_OBS_DIM, action_to_accel, follow_observation, free_observation
+from sumo_rlcf.observation import (
+    FOLLOW_OBS_DIM,
+    FREE_OBS_DIM,
+    StyleRanges,
+    action_to_accel,
+    follow_observation,
+    free_observation,
+)
 from sumo_rlcf.reward import RewardParams
 
 META_KEY = "sumo_rlcf"
@@ -38,7 +45,9 @@ class Policy:
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"policy kind {self.kind!r} is not one of {KINDS}")
-        dim = OBS_DIM[self.kind]
+        self.style = StyleRanges.from_dict(self.meta.get("style", {}))
+        """Style inputs appended to the observation (empty: a policy for one driver, ``params``)."""
+        dim = OBS_DIM[self.kind] + len(self.style.names)
         for i, (w, b) in enumerate(self.weights):
             if w.ndim != 2 or b.shape != (w.shape[0],) or w.shape[1] != dim:
                 raise ValueError(
@@ -64,6 +73,19 @@ class Policy:
     def accel(self, obs: np.ndarray) -> np.ndarray:
         """Acceleration in m/s^2 for observations ``(n, obs_dim)``."""
         return action_to_accel(self.action(obs), self.params)
+
+    def drive(self, speed, accel, leader_speed=None, gap=None, params: RewardParams | None = None) -> np.ndarray:
+        """Acceleration (m/s^2) of drivers with ``params`` (default: the trained ones; fields scalars or
+        ``(n,)``): the observation, the style inputs if the policy takes them, the action mapping with
+        each driver's a_max. Inputs as ``Model.acceleration``."""
+        p = self.params if params is None else params
+        if self.kind == "free":
+            obs = free_observation(speed, accel, p)
+        else:
+            obs = follow_observation(speed, accel, leader_speed, gap, p)
+        if self.style:
+            obs = np.concatenate([obs, self.style.normalize(p).reshape(-1, len(self.style.names)) * np.ones((obs.shape[0], 1))], axis=1)
+        return action_to_accel(self.action(obs), p)
 
     # -- files -------------------------------------------------------------------------------------------------
     def tensors(self, prefix: str = "") -> dict[str, np.ndarray]:
@@ -253,4 +275,9 @@ def load_model(name_or_path: str | Path = "default") -> Model:
     free = Policy.from_tensors("free", tensors, meta["free"], prefix="free.")
     follow = Policy.from_tensors("follow", tensors, meta["follow"], prefix="follow.")
     extra = {k: v for k, v in meta.items() if k not in ("free", "follow", "format", "name")}
-    return Model(free, follow, name=meta.get("name", path.stem), meta=extra)
+    cls = Model
+    if follow.style:  # a style-conditioned pair: acceleration() takes the style per vehicle
+        from sumo_rlcf.styled import StyledModel
+
+        cls = StyledModel
+    return cls(free, follow, name=meta.get("name", path.stem), meta=extra)

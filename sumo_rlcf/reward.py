@@ -46,15 +46,18 @@ class RewardParams:
     """Time step over which jerk is computed, s."""
 
     def __post_init__(self) -> None:
+        # every field may also be an array (one driver per row, e.g. the style-conditioned training's
+        # per-episode styles); the formulas below broadcast, and every element must be valid
         problems = []
         for name in ("v_des", "T", "b_comf", "j_comf", "T_lim", "g_max", "a_max", "dt"):
-            if not np.isfinite(getattr(self, name)) or getattr(self, name) <= 0:
+            val = np.asarray(getattr(self, name), dtype=float)
+            if not np.all(np.isfinite(val)) or np.any(val <= 0):
                 problems.append(f"{name}={getattr(self, name)} must be positive")
-        if not self.g_min > 0:
+        if not np.all(np.asarray(self.g_min) > 0):
             problems.append(f"g_min={self.g_min} must be positive")
-        if not self.a_min < 0:
+        if not np.all(np.asarray(self.a_min) < 0):
             problems.append(f"a_min={self.a_min} must be negative")
-        if self.T_lim < 2 * self.T:
+        if np.any(np.asarray(self.T_lim) < 2 * np.asarray(self.T)):
             problems.append(f"T_lim={self.T_lim} must be at least 2*T={2 * self.T} for r_gap's tangent point to exist")
         if problems:
             raise ValueError("invalid RewardParams: " + "; ".join(problems))

@@ -39,7 +39,12 @@ def arbitrated(free: Policy | None, follow: Policy):
 
 
 def make_gate(cfg: TrainConfig, free: Policy | None = None):
-    """The gate evaluated during training: free policies settle at v_des; follow policies pass ``evaluate_gate``."""
+    """The gate evaluated during training: free policies settle at v_des; follow policies pass ``evaluate_gate``
+    (style-conditioned ones: ``sumo_rlcf.styled.make_styled_gate``)."""
+    if cfg.style:
+        from sumo_rlcf.styled import make_styled_gate
+
+        return make_styled_gate(cfg, free)
     if cfg.kind == "free":
         return lambda pol: evaluate_free_gate(lambda v, a: pol.accel(free_observation(v, a, pol.params)), cfg.reward)
     limits = GateLimits(n_episodes=cfg.eval_episodes)
@@ -69,7 +74,12 @@ def reselect(run_dir: str | Path, free: Policy, limits: GateLimits = GateLimits(
     best = None
     for f in files:
         pol = load_policy(f)
-        g = evaluate_gate(arbitrated(free, pol), pol.params, limits, check_free=True)
+        if pol.style:
+            from sumo_rlcf.styled import styled_follow_gate
+
+            g = styled_follow_gate(pol, free, pol.params, limits.n_episodes)
+        else:
+            g = evaluate_gate(arbitrated(free, pol), pol.params, limits, check_free=True)
         key = g.key()
         if best is None or key > best[0]:
             best = (key, pol, g, int(f.stem.split("_")[1]))
@@ -77,7 +87,11 @@ def reselect(run_dir: str | Path, free: Policy, limits: GateLimits = GateLimits(
 
 
 def model_gate(model: Model, limits: GateLimits = GateLimits()) -> GateResult:
-    """The synthetic gate on a full arbitrated model."""
+    """The synthetic gate on a full arbitrated model (a style-conditioned one: ``styled_follow_gate``)."""
+    if model.follow.style:
+        from sumo_rlcf.styled import styled_follow_gate
+
+        return styled_follow_gate(model.follow, model.free, model.params, limits.n_episodes)
     return evaluate_gate(model.acceleration, model.params, limits, check_free=True)
 
 
@@ -94,7 +108,12 @@ def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | P
         follow = load_policy(follow_path)
     if follow.kind != "follow":
         raise ValueError(f"{follow_path} holds a {follow.kind} policy, not a car-following one")
-    model = Model(free, follow, name=name)
+    if follow.style:
+        from sumo_rlcf.styled import StyledModel
+
+        model = StyledModel(free, follow, name=name)
+    else:
+        model = Model(free, follow, name=name)
     g = model_gate(model)
     model.meta["gate"] = g.to_dict()
     model.save(out)

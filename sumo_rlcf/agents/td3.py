@@ -32,6 +32,7 @@ from sumo_rlcf.config import TrainConfig
 from sumo_rlcf.env import ENVS
 from sumo_rlcf.policy import Policy, limit_blas_threads
 from sumo_rlcf.reward import RewardParams, r_gap, r_jerk, r_safe, r_speed
+from sumo_rlcf.styled import make_env
 
 
 def mlp(sizes: list[int], out_act: nn.Module | None = None) -> nn.Sequential:
@@ -56,13 +57,17 @@ class Actor(nn.Module):
         """Raw tanh output ``u`` in [-1, 1], shape (n, 1)."""
         return torch.tanh(self.net(obs))
 
-    def floor(self, obs: torch.Tensor, v_des: float, dt: float, a_min: float) -> torch.Tensor:
-        """Lowest realized scaled action: ``-v / (dt |a_min|)`` (the vehicle stops within the step)."""
+    def floor(self, obs: torch.Tensor, v_des, dt: float, a_min: float) -> torch.Tensor:
+        """Lowest realized scaled action: ``-v / (dt |a_min|)`` (the vehicle stops within the step).
+
+        ``v_des`` a float, or a tensor ``(n, 1)`` per row (style-conditioned training)."""
         return -obs[:, :1] * v_des / (dt * -a_min)
 
-    def realized(self, u: torch.Tensor, floor: torch.Tensor) -> torch.Tensor:
-        """Realized acceleration / |a_min| with straight-through gradients at both cuts."""
-        cut = torch.maximum(torch.minimum(u, self.kink), floor)
+    def realized(self, u: torch.Tensor, floor: torch.Tensor, kink=None) -> torch.Tensor:
+        """Realized acceleration / |a_min| with straight-through gradients at both cuts (``kink``: per row, or
+        the stored one)."""
+        kink = self.kink if kink is None else kink
+        cut = torch.maximum(torch.minimum(u, kink), floor)
         return u + (cut - u).detach()
 
     def to_policy(self, kind: str, meta: dict) -> Policy:
@@ -242,8 +247,7 @@ class TD3:
         self.cfg = cfg
         a = cfg.algo
         torch.manual_seed(cfg.seed)
-        env_cls = ENVS[cfg.kind]
-        self.obs_dim = env_cls.obs_dim
+        self.obs_dim = ENVS[cfg.kind].obs_dim + len(cfg.style.names)
         self.actor = Actor(self.obs_dim, a.actor_hidden, cfg.reward.a_min, cfg.reward.a_max)
         feats = reward_features(cfg.kind, cfg.reward) if a.reward_features else None
         self.critic = Critics(self.obs_dim, a.critic_hidden, a.n_critics, feats)
@@ -257,16 +261,30 @@ class TD3:
         self.n_updates = 0
         self.floor_args = (cfg.reward.v_des, cfg.reward.dt, cfg.reward.a_min)
 
+    def cuts(self, obs: torch.Tensor, actor: Actor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(floor, kink)`` of the realized scaled action per row: from the stored constants, or, for a
+        style-conditioned policy, from the v_des and a_max style inputs of each row."""
+        p, style = self.cfg.reward, self.cfg.style
+        base = ENVS[self.cfg.kind].obs_dim
+        v_des, kink = p.v_des, actor.kink
+        if "v_des" in style.names:
+            col = base + style.names.index("v_des")
+            v_des = style.denormalize(obs[:, col : col + 1], "v_des")
+        if "a_max" in style.names:
+            col = base + style.names.index("a_max")
+            kink = style.denormalize(obs[:, col : col + 1], "a_max") / -p.a_min
+        return actor.floor(obs, v_des, p.dt, p.a_min), kink
+
     def update(self, buf: ReplayBuffer) -> None:
         a = self.cfg.algo
         obs, act, rew, nobs, term = buf.sample(a.batch_size)
         with torch.no_grad():
-            nfloor = self.actor_t.floor(nobs, *self.floor_args)
+            nfloor, nkink = self.cuts(nobs, self.actor_t)
             nact = self.actor_t(nobs)
             if a.target_noise > 0:
                 eps = torch.randn(nact.shape, generator=self.gen) * a.target_noise
                 nact = nact + eps.clamp(-a.target_noise_clip, a.target_noise_clip)
-            nact = torch.maximum(torch.minimum(nact, self.actor_t.kink), nfloor)
+            nact = torch.maximum(torch.minimum(nact, nkink), nfloor)
             q_next = torch.min(torch.cat(self.critic_t(nobs, nact), dim=1), dim=1, keepdim=True).values
             y = rew + term * q_next  # 'term' holds the bootstrap discount gamma^k (0 after a collision)
         qs = self.critic(obs, act)
@@ -277,9 +295,9 @@ class TD3:
         self.n_updates += 1
         if self.n_updates % a.policy_delay == 0:
             u = self.actor(obs)
-            floor = self.actor.floor(obs, *self.floor_args)
-            q = self.critic.qs[0](self.critic.inputs(obs, self.actor.realized(u, floor)))
-            sat = (u - self.actor.kink).clamp(min=0.0) + (floor - u).clamp(min=0.0)
+            floor, kink = self.cuts(obs, self.actor)
+            q = self.critic.qs[0](self.critic.inputs(obs, self.actor.realized(u, floor, kink)))
+            sat = (u - kink).clamp(min=0.0) + (floor - u).clamp(min=0.0)
             actor_loss = -q.mean() + a.saturation_penalty * (sat**2).mean()
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
@@ -293,7 +311,9 @@ class TD3:
 
     def policy_meta(self, steps: int) -> dict:
         cfg = self.cfg
+        style = {"style": cfg.style.to_dict()} if cfg.style else {}
         return {
+            **style,
             "reward_params": cfg.reward.to_dict(),
             "algorithm": cfg.algo.algorithm,
             "train_config": cfg.to_dict(),
@@ -322,7 +342,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainR
     limit_blas_threads(1)
     agent = TD3(cfg)
     rng = np.random.default_rng(cfg.seed)
-    env = ENVS[cfg.kind](cfg.n_envs, cfg.reward, cfg.leader, cfg.env, seed=int(rng.integers(2**31)))
+    env = make_env(cfg, seed=int(rng.integers(2**31)))
     a = cfg.algo
     noise_rng = np.random.default_rng(int(rng.integers(2**31)))
     noise = (
@@ -332,7 +352,6 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainR
     )
     buf = ReplayBuffer(a.buffer_size, agent.obs_dim, agent.gen)
     collector = NStepCollector(cfg.n_envs, a.n_step, agent.obs_dim, a.gamma, buf)
-    kink = cfg.reward.a_max / -cfg.reward.a_min
     obs = env.reset()
     ep_ret = np.zeros(cfg.n_envs)
     result = TrainResult(None, None, None, None)
@@ -352,6 +371,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainR
             # noise on the *realized* action: outside [floor, kink] it would have no effect
             floor = np.maximum(-env.v / (cfg.reward.dt * -cfg.reward.a_min), -1.0)
             scale = 1.0 - (1.0 - a.noise_final_frac) * decay_progress(step, cfg)
+            kink = env.params.a_max / -cfg.reward.a_min  # per environment when the style draws a_max
             u = np.clip(np.clip(agent.act(obs), floor, kink) + scale * noise(), -1.0, kink)
         nobs, rew, term, trunc = env.step(u)
         collector.add(obs, env.a / -cfg.reward.a_min, rew, nobs, term, trunc)

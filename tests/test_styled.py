@@ -1,0 +1,200 @@
+"""Style-conditioned policies (issue 5): array rewards, styled environments, training, the model API, calibration."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from sumo_helpers import linear_model
+
+from sumo_rlcf.env import EnvConfig
+from sumo_rlcf.leader import OUParams
+from sumo_rlcf.observation import StyleRanges
+from sumo_rlcf.policy import Policy, load_model
+from sumo_rlcf.reward import RewardParams, follow_reward, free_reward
+from sumo_rlcf.styled import StyledFollowEnv, StyledFreeEnv, StyledModel, scaled_ou
+
+FOLLOW_STYLE = StyleRanges(T=[0.6, 2.5], g_min=[1.0, 5.0], b_comf=[1.0, 3.5], v_des=[10.0, 35.0], a_max=[1.0, 4.0])
+FREE_STYLE = StyleRanges(v_des=[10.0, 35.0], a_max=[1.0, 4.0])
+
+
+def styled_linear_model(k_free: float = 3.0) -> StyledModel:
+    """``sumo_helpers.linear_model`` with zero-weight style inputs: the style still acts, through each
+    driver's own v_des (observation ``v / v_des``) and a_max (action mapping)."""
+    base = linear_model(k_free=k_free)
+
+    def pad(pol: Policy, style: StyleRanges) -> Policy:
+        (w0, b0), *rest = pol.weights
+        w0 = np.concatenate([w0, np.zeros((w0.shape[0], len(style.names)))], axis=1)
+        return Policy(pol.kind, [(w0, b0), *rest], {**pol.meta, "style": style.to_dict()})
+
+    return StyledModel(pad(base.free, FREE_STYLE), pad(base.follow, FOLLOW_STYLE), name="styled-linear")
+
+
+def test_rewards_broadcast_over_per_driver_parameters():
+    rng = np.random.default_rng(0)
+    n = 7
+    g, v, vl = rng.uniform(1, 80, n), rng.uniform(0, 30, n), rng.uniform(0, 30, n)
+    a, ap = rng.uniform(-3, 2, n), rng.uniform(-3, 2, n)
+    T, gm, b, vd = rng.uniform(0.6, 2.5, n), rng.uniform(1, 5, n), rng.uniform(1, 3.5, n), rng.uniform(10, 35, n)
+    arr = RewardParams(T=T, g_min=gm, b_comf=b, v_des=vd)
+    want = [follow_reward(g[i : i + 1], v[i : i + 1], vl[i : i + 1], a[i : i + 1], ap[i : i + 1],
+                          RewardParams(T=T[i], g_min=gm[i], b_comf=b[i], v_des=vd[i]))[0] for i in range(n)]  # fmt: skip
+    np.testing.assert_allclose(follow_reward(g, v, vl, a, ap, arr), want, rtol=1e-12)
+    np.testing.assert_allclose(
+        free_reward(v, a, ap, arr)[:2], [free_reward(v[i], a[i], ap[i], RewardParams(v_des=vd[i])) for i in range(2)]
+    )
+    with pytest.raises(ValueError, match="T_lim"):
+        RewardParams(T=np.array([1.0, 8.0]))
+    with pytest.raises(ValueError, match="v_des"):
+        RewardParams(v_des=np.array([10.0, np.nan]))
+
+
+def test_style_ranges_normalise_and_reject_bad_ranges():
+    p = RewardParams(T=np.array([0.6, 2.5]), v_des=np.array([22.5, 10.0]))
+    x = FOLLOW_STYLE.normalize(p)
+    assert x.shape == (2, 5)
+    np.testing.assert_allclose(x[:, 0], [-1, 1])
+    np.testing.assert_allclose(FOLLOW_STYLE.denormalize(x[:, 3], "v_des"), [22.5, 10.0])
+    assert StyleRanges.from_dict(FOLLOW_STYLE.to_dict()) == FOLLOW_STYLE
+    with pytest.raises(ValueError, match="low < high"):
+        StyleRanges(T=[2.0, 1.0])
+    with pytest.raises(ValueError, match="unknown style"):
+        StyleRanges.from_dict({"tau": [1, 2]})
+
+
+def test_styled_follow_env_draws_styles_and_scales_leaders():
+    env = StyledFollowEnv(64, RewardParams(), OUParams(), EnvConfig(), seed=1, style=FOLLOW_STYLE)
+    obs = env.reset()
+    assert obs.shape == (64, 9) and env.obs_dim == 9
+    assert np.all(np.abs(obs[:, 4:]) <= 1)
+    for k in FOLLOW_STYLE.names:
+        lo, hi = FOLLOW_STYLE.bounds(k)
+        vals = np.asarray(getattr(env.params, k))
+        assert vals.shape == (64,) and vals.min() >= lo and vals.max() <= hi and vals.std() > 0
+    # each leader stays inside its own scaled OU clip; fast drivers meet fast leaders
+    vmax = 16.6 * env.params.v_des / 15.0
+    assert np.all(env.leader_v.max(axis=1) <= vmax + 1e-9)
+    assert env.leader_v.max() > 20.0
+    assert scaled_ou(OUParams(), 30.0).v_max == pytest.approx(33.2) and scaled_ou(OUParams(), 30.0).mu == pytest.approx(
+        15.0
+    )
+    before = np.array(env.params.T)
+    obs, r, _, _ = env.step(np.zeros(64))
+    assert obs.shape == (64, 9) and np.isfinite(r).all()
+    env.reset(np.arange(64) < 8)  # only the reset environments get a new style
+    assert np.all(env.params.T[8:] == before[8:]) and np.any(env.params.T[:8] != before[:8])
+
+
+def test_styled_free_env_uses_each_drivers_a_max():
+    env = StyledFreeEnv(16, RewardParams(), seed=2, style=FREE_STYLE)
+    env.reset()
+    env.v[:] = 5.0
+    env.step(np.ones(16))  # full throttle: each car accelerates at its own a_max
+    np.testing.assert_allclose(env.a, env.params.a_max)
+    with pytest.raises(ValueError, match="free policy"):
+        from sumo_rlcf.config import TrainConfig
+        from sumo_rlcf.styled import make_env
+
+        make_env(TrainConfig(kind="free", style=FOLLOW_STYLE), 0)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A few thousand steps of styled follow training: enough to exercise the whole path, not to drive well."""
+    from sumo_rlcf.agents.td3 import save_run, train
+    from sumo_rlcf.config import load_config
+    from sumo_rlcf.training import make_gate
+
+    out = tmp_path_factory.mktemp("styled")
+    cfg = load_config("training/styled_follow.toml", total_steps=1600, eval_every=1600, learning_starts=800, free_policy="",
+                      eval_episodes=20)  # fmt: skip
+    res = train(cfg, make_gate(cfg), progress=False, log=None)
+    save_run(res, out)
+    return out
+
+
+def test_styled_training_records_style_and_round_trips(trained):
+    from sumo_rlcf.policy import load_policy
+
+    pol = load_policy(trained / "policy.safetensors")
+    assert pol.style == FOLLOW_STYLE and pol.weights[0][0].shape[1] == 9
+    meta = json.loads(json.dumps(pol.meta))
+    assert meta["style"]["T"] == [0.6, 2.5]
+    assert set(meta["gate"]["checks"]) >= {"ou_no_collision", "external_no_collision", "time_gap_T1.5_v15"}
+    v = np.array([10.0, 20.0])
+    p = replace(RewardParams(), T=np.array([1.0, 2.0]), a_max=np.array([1.0, 3.0]))
+    acc = pol.drive(v, np.zeros(2), v, np.array([30.0, 60.0]), params=p)
+    assert np.all(acc <= p.a_max + 1e-12)
+
+
+def test_styled_model_api_and_errors(tmp_path):
+    m = styled_linear_model()
+    path = tmp_path / "m.safetensors"
+    m.save(path)
+    m2 = load_model(path)
+    assert isinstance(m2, StyledModel)
+    v = np.array([5.0, 12.0, 30.0])
+    args = (v, np.zeros(3), v - 1, np.array([20.0, np.inf, 50.0]))
+    a1 = m2.acceleration(*args, T=np.array([0.8, 1.5, 2.4]), v_des=30.0)
+    np.testing.assert_array_equal(a1, m2.acceleration(*args, style={"T": [0.8, 1.5, 2.4], "v_des": 30.0}))
+    np.testing.assert_allclose(
+        a1, m.acceleration(*args, T=[0.8, 1.5, 2.4], v_des=30.0), rtol=1e-6
+    )  # weights stored as float32
+    # defaults are Table 3: equals the same linear model without style inputs (zero style weights)
+    np.testing.assert_allclose(m2.acceleration(*args), linear_model().acceleration(*args), rtol=1e-6)
+    # a_max per vehicle caps the acceleration, v_des per vehicle sets the free target
+    acc = m2.acceleration(
+        np.zeros(2),
+        np.zeros(2),
+        np.zeros(2),
+        np.full(2, np.inf),
+        a_max=np.array([1.0, 3.0]),
+        v_des=np.array([10.0, 30.0]),
+    )
+    np.testing.assert_allclose(acc, [1.0, 3.0])
+    with pytest.raises(ValueError, match=r"trained range \[0.6, 2.5\] s"):
+        m2.acceleration(*args, T=3.0)
+    with pytest.raises(ValueError, match="shape"):
+        m2.acceleration(*args, T=np.ones(2))
+    with pytest.raises(ValueError, match="NaN"):
+        m2.acceleration(*args, g_min=np.array([2.0, np.nan, 2.0]))
+    with pytest.raises(ValueError, match="unknown style"):
+        m2.acceleration(*args, style={"tau": 1.0})
+    with pytest.raises(ValueError, match="given twice"):
+        m2.acceleration(*args, T=1.0, style={"T": 1.2})
+    fn = m2.with_style(T=1.0, g_min=3.0)
+    np.testing.assert_array_equal(fn(*args), m2.acceleration(*args, T=1.0, g_min=3.0))
+
+
+def test_calibrate_styled_fits_its_own_trajectory(tmp_path):
+    """A follower driven by the styled model with a known v_des: the calibration recovers a fit at least as good."""
+    from sumo_rlcf.calibrate import calibrate_styled, vtype_snippet
+    from sumo_rlcf.data import Platoon
+    from sumo_rlcf.simulate import follow_speed_profile
+
+    m = styled_linear_model()
+    t = np.arange(0, 60.0, 0.1)
+    lv = 12.0 + 4.0 * np.sin(2 * np.pi * t / 30.0)
+    true = {"v_des": 20.0}
+    tr = follow_speed_profile(m.with_style(**true), lv[None], np.array([12.0]), np.array([30.0]))
+    pl = Platoon("synthetic", t, np.vstack([lv, tr.speed[0]]), tr.gap[:1], {})
+    res = calibrate_styled(pl, m, n_starts=1, n_screen=8, maxiter=5)
+    assert res["sse_ln_gap"] < 1.0 and not res["collision"]
+    assert set(res["params"]) == set(FOLLOW_STYLE.names)
+    xml = vtype_snippet(res["params"])
+    assert 'tau="' in xml and 'minGap="' in xml and 'decel="' in xml and 'maxSpeed="' in xml and 'accel="' in xml
+    assert '<param key="rlcf.policy" value="styled"' in xml
+
+
+def test_calibrate_cli_bad_input(tmp_path, capsys):
+    from sumo_rlcf.calibrate import main
+
+    assert main(["--data", str(tmp_path / "missing.csv"), "--out", str(tmp_path / "o")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,speed_0\n0,1\n0.1,x\n")
+    assert main(["--data", str(bad), "--model", "idm", "--out", str(tmp_path / "o")]) == 2
+    assert not (tmp_path / "o" / "calibration.json").exists()
