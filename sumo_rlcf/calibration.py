@@ -79,21 +79,52 @@ def calibrate_idm(
 
     ``n_screen`` random points are simulated in one batch; L-BFGS-B runs from the ``n_starts`` best.
     """
-    from scipy.optimize import minimize
+    data_gap = measured_gap(platoon)
+    lx, lv = platoon.leader_pos, platoon.leader_speed
+    v0, g0 = float(platoon.speed[1, 0]), float(data_gap[0])
 
+    def simulate_rows(x: np.ndarray) -> np.ndarray:
+        return simulate_idm(x, lx, lv, v0, g0, platoon.dt).gap
+
+    best, sse, results = minimise_sse_ln_gap(simulate_rows, data_gap, PARAM_NAMES, bounds, n_starts, n_screen, maxiter, seed, progress)
+    return Calibration(IDMParams(**best), sse, results, int(data_gap.size))
+
+
+def measured_gap(platoon) -> np.ndarray:
+    """The measured first follower's gap, m; raises ``ValueError`` when it cannot be calibrated to."""
     if platoon.speed.shape[0] < 2 or not np.all(np.isfinite(platoon.gap[0])):
         raise ValueError(f"{platoon.name}: calibration needs a measured first follower with a gap at every step")
     data_gap = platoon.gap[0]
     if (data_gap <= 0).any():
         raise ValueError(f"{platoon.name}: measured gap is not positive everywhere (min {data_gap.min():.2f} m)")
-    lx, lv = platoon.leader_pos, platoon.leader_speed
-    v0, g0 = float(platoon.speed[1, 0]), float(data_gap[0])
-    lo = np.array([bounds[k][0] for k in PARAM_NAMES])
-    hi = np.array([bounds[k][1] for k in PARAM_NAMES])
+    return data_gap
+
+
+def minimise_sse_ln_gap(
+    simulate_rows,
+    data_gap: np.ndarray,
+    names: tuple[str, ...],
+    bounds: dict[str, tuple[float, float]],
+    n_starts: int = 3,
+    n_screen: int = 48,
+    maxiter: int = 40,
+    seed: int = 0,
+    progress=None,
+) -> tuple[dict[str, float], float, list[dict]]:
+    """Minimise SSE(ln g) over the parameters ``names`` inside ``bounds`` for any car-following model.
+
+    ``simulate_rows(x)`` drives one follower per parameter row of ``x`` (n, len(names)) behind the
+    measured leader and returns the simulated gaps (n, T+1). ``n_screen`` random points are simulated in
+    one batch; bounded L-BFGS-B (forward differences, one batched simulation per gradient) runs from the
+    ``n_starts`` best. Returns ``(best parameters, its SSE(ln g), per-start records)``.
+    """
+    from scipy.optimize import minimize
+
+    lo = np.array([bounds[k][0] for k in names])
+    hi = np.array([bounds[k][1] for k in names])
 
     def objective_rows(u: np.ndarray) -> np.ndarray:
-        tr = simulate_idm(lo + np.atleast_2d(u) * (hi - lo), lx, lv, v0, g0, platoon.dt)
-        return sse_ln_gap(tr.gap, data_gap)
+        return sse_ln_gap(simulate_rows(lo + np.atleast_2d(u) * (hi - lo)), data_gap)
 
     h = 1e-4
 
@@ -105,18 +136,20 @@ def calibrate_idm(
         return float(f[0]), (f[1:] - f[0]) / steps
 
     rng = np.random.default_rng(seed)
-    screen = rng.uniform(0.0, 1.0, (n_screen, len(PARAM_NAMES)))
+    screen = rng.uniform(0.0, 1.0, (n_screen, len(names)))
     f_screen = objective_rows(screen)
     starts = screen[np.argsort(f_screen)[:n_starts]]
     results = []
     for i, u0 in enumerate(starts):
-        res = minimize(fun_and_grad, u0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(PARAM_NAMES),
+        res = minimize(fun_and_grad, u0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(names),
                        options={"maxiter": maxiter})  # fmt: skip
         x = lo + res.x * (hi - lo)
-        results.append({"start": dict(zip(PARAM_NAMES, (lo + u0 * (hi - lo)).round(4).tolist())),
-                        "params": dict(zip(PARAM_NAMES, x.round(4).tolist())), "sse_ln_gap": float(res.fun),
+        results.append({"start": dict(zip(names, (lo + u0 * (hi - lo)).round(4).tolist())),
+                        "params": dict(zip(names, x.round(4).tolist())), "sse_ln_gap": float(res.fun),
                         "iterations": int(res.nit)})  # fmt: skip
         if progress:
             progress(f"calibration start {i + 1}/{len(starts)}: SSE(ln g) {res.fun:.2f} after {res.nit} iterations")
     best = min(results, key=lambda r: r["sse_ln_gap"])
-    return Calibration(IDMParams(**best["params"]), best["sse_ln_gap"], results, int(data_gap.size))
+    # the rounded parameters are what is reported and used: score them exactly
+    sse = float(objective_rows((np.array([best["params"][k] for k in names]) - lo) / (hi - lo))[0])
+    return best["params"], sse, results

@@ -1,0 +1,176 @@
+"""``python -m sumo_rlcf.calibrate --data FILE.csv [--model styled|idm|both] [--out DIR]``: calibration without retraining.
+
+Fits the style parameters (T, g_min, b_comf, v_des, a_max) of the style-conditioned RL model
+(``load_model("styled")``, or ``--styled-model``) to the measured first follower by minimising
+SSE(ln g), exactly as the IDM is calibrated (paper section 5.5, ``sumo_rlcf.calibration``): the
+simulated follower starts at the measured follower's speed and gap and drives behind the measured
+leader; the same batched multi-start L-BFGS-B searches each model's admissible box (IDM:
+``calibration.DEFAULT_BOUNDS``; the RL model: the ranges it was trained on, the only ones where it
+is defined). No training: the fitted RL driver is the shipped policy with other inputs.
+
+Prints and writes ``DIR/calibration.json`` (per model: fitted parameters, SSE(ln g), collisions,
+per-start records) and, for the RL model, ``DIR/vtype_styled.add.xml``: a SUMO vType whose tau,
+minGap, decel, maxSpeed and accel are the fitted style (``rlcf.policy="styled"``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+MODELS = ("styled", "idm", "both")
+VTYPE_ATTRS = {"T": "tau", "g_min": "minGap", "b_comf": "decel", "v_des": "maxSpeed", "a_max": "accel"}
+"""Style parameter -> SUMO vType attribute (the mapping ``sumo_rlcf.sumo.control`` reads back)."""
+
+
+def calibrate_styled(
+    platoon, model, n_starts: int = 3, n_screen: int = 48, maxiter: int = 40, seed: int = 0, progress=None
+) -> dict:
+    """Fit the style of a ``StyledModel`` to the measured first follower of ``platoon``: SSE(ln g)."""
+    from sumo_rlcf.calibration import measured_gap, minimise_sse_ln_gap
+    from sumo_rlcf.simulate import follow
+
+    data_gap = measured_gap(platoon)
+    names = model.style.names
+    bounds = {k: model.style.bounds(k) for k in names}
+    lx, lv = platoon.leader_pos, platoon.leader_speed
+    v0, g0 = float(platoon.speed[1, 0]), float(data_gap[0])
+
+    def simulate_rows(x: np.ndarray) -> np.ndarray:
+        n = x.shape[0]
+        # L-BFGS-B stays in the box; clip the last ulp so the model's range check never trips
+        style = {k: np.clip(x[:, i], *bounds[k]) for i, k in enumerate(names)}
+        fn = lambda v, a, vl, g: model.acceleration(v, a, vl, g, style=style)
+        return follow(fn, np.tile(lx, (n, 1)), np.tile(lv, (n, 1)), np.full(n, v0), np.full(n, g0), 0.0, platoon.dt).gap
+
+    best, sse, starts = minimise_sse_ln_gap(
+        simulate_rows, data_gap, names, bounds, n_starts, n_screen, maxiter, seed, progress
+    )
+    best = {k: float(np.clip(v, *bounds[k])) for k, v in best.items()}
+    crashed = bool((simulate_rows(np.array([[best[k] for k in names]]))[0] <= 0).any())
+    return {
+        "params": best,
+        "sse_ln_gap": sse,
+        "collision": crashed,
+        "bounds": bounds,
+        "starts": starts,
+        "n_steps": int(data_gap.size),
+    }
+
+
+def vtype_snippet(style: dict[str, float], vtype_id: str = "rlcf_calibrated", policy: str = "styled") -> str:
+    """A SUMO ``<vType>`` that drives with the styled policy and the given style."""
+    attrib = {"id": vtype_id, **{VTYPE_ATTRS[k]: f"{v:.4g}" for k, v in style.items() if k in VTYPE_ATTRS}}
+    el = ET.Element("vType", attrib)
+    ET.SubElement(el, "param", {"key": "rlcf.policy", "value": policy})
+    root = ET.Element("additional")
+    root.append(el)
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def run_calibration(data: Path, out: Path, which: str = "both", styled_model: str = "styled", n_starts: int = 3,
+                    maxiter: int = 40, progress=print) -> dict:  # fmt: skip
+    """Calibrate the chosen models to ``data``; write ``calibration.json`` (and the vType) into ``out``."""
+    from sumo_rlcf import load_model
+    from sumo_rlcf.calibration import calibrate_idm, simulate_idm
+    from sumo_rlcf.data import load_any
+    from sumo_rlcf.policy import limit_blas_threads
+
+    if which not in MODELS:
+        raise ValueError(f"--model must be one of {MODELS}, got {which!r}")
+    limit_blas_threads(1)
+    pl = load_any(data)
+    result: dict = {"data": str(data), "platoon": pl.name, "steps": int(pl.time.size), "models": {}}
+    model = None
+    if which in ("styled", "both"):
+        model = load_model(styled_model)
+        if not getattr(model, "style", None):
+            raise ValueError(f"{styled_model} is not a style-conditioned model (load_model('styled'))")
+    if which in ("idm", "both"):
+        t0 = time.time()
+        progress(f"calibrating IDM to {pl.name} ({pl.time.size} steps)")
+        cal = calibrate_idm(pl, n_starts=n_starts, maxiter=maxiter, progress=progress)
+        x = np.array([[getattr(cal.params, k) for k in ("T", "g_min", "a_max", "b_comf", "v_des")]])
+        crashed = bool(
+            (
+                simulate_idm(x, pl.leader_pos, pl.leader_speed, float(pl.speed[1, 0]), float(pl.gap[0, 0]), pl.dt).gap
+                <= 0
+            ).any()
+        )
+        result["models"]["idm"] = {"params": cal.params.to_dict(), "sse_ln_gap": cal.sse_ln_gap, "collision": crashed,
+                                   "starts": cal.starts, "wall_s": time.time() - t0}  # fmt: skip
+    if model is not None:
+        t0 = time.time()
+        progress(
+            f"calibrating the styled RL model {styled_model!r} to {pl.name} (trained range: {model.trained_range()})"
+        )
+        res = calibrate_styled(pl, model, n_starts=n_starts, maxiter=maxiter, progress=progress)
+        result["models"]["styled"] = {**res, "model": styled_model, "wall_s": time.time() - t0}
+    out.mkdir(parents=True, exist_ok=True)
+    if "styled" in result["models"]:
+        snippet = vtype_snippet(result["models"]["styled"]["params"], policy=styled_model)
+        _atomic_write(out / "vtype_styled.add.xml", snippet)
+        result["models"]["styled"]["vtype_file"] = str(out / "vtype_styled.add.xml")
+    _atomic_write(out / "calibration.json", json.dumps(result, indent=2))
+    return result
+
+
+def table(result: dict) -> str:
+    lines = [
+        f"calibrated to {result['platoon']} ({result['steps']} steps)",
+        f"{'model':8s} {'SSE(ln g)':>10s}  parameters",
+    ]
+    for name, r in result["models"].items():
+        pars = ", ".join(f"{k}={v:.3f}" for k, v in r["params"].items())
+        lines.append(f"{name:8s} {r['sse_ln_gap']:10.2f}  {pars}{'  (collides)' if r['collision'] else ''}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m sumo_rlcf.calibrate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--data", required=True, type=Path, help="measured leader-follower file (canonical CSV, OpenACC, NGSIM chain)"
+    )
+    ap.add_argument("--model", default="both", choices=MODELS, help="which model to calibrate (default both)")
+    ap.add_argument("--out", type=Path, default=Path("calibration"), help="output directory (default ./calibration)")
+    ap.add_argument(
+        "--styled-model", default="styled", help="the style-conditioned model (shipped name or path; default styled)"
+    )
+    ap.add_argument("--starts", type=int, default=3, help="L-BFGS-B starts per model (default 3)")
+    ap.add_argument("--maxiter", type=int, default=40, help="L-BFGS-B iterations per start (default 40)")
+    args = ap.parse_args(argv)
+    log = lambda m: print(m, file=sys.stderr, flush=True)
+    try:
+        if not args.data.is_file():
+            raise ValueError(f"data file {args.data} does not exist")
+        if args.starts <= 0 or args.maxiter <= 0:
+            raise ValueError("--starts and --maxiter must be positive")
+        res = run_calibration(args.data, args.out, args.model, args.styled_model, args.starts, args.maxiter, log)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(table(res))
+    print(
+        f"wrote {args.out / 'calibration.json'}"
+        + (f" and {args.out / 'vtype_styled.add.xml'}" if "styled" in res["models"] else "")
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
