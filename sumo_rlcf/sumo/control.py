@@ -7,6 +7,14 @@ plus every vType, vTypeDistribution, vehicle or flow named with
 ``--control``. ``--policy`` overrides the model of every selected vehicle;
 without it, ``--control`` selections get ``default``.
 
+A style-conditioned model (``rlcf.policy="styled"``) takes each vehicle's driver
+style from its vType, the SUMO way (:func:`vtype_style`): ``tau`` -> T,
+``minGap`` -> g_min, ``decel`` -> b_comf, ``desiredMaxSpeed`` (else ``maxSpeed``)
+-> v_des, ``accel`` -> a_max; a ``<param key="rlcf.T" .../>`` (``rlcf.g_min``,
+``rlcf.b_comf``, ``rlcf.v_des``, ``rlcf.a_max``) on the vType or on the vehicle
+/ flow overrides it. An attribute the vType does not set takes the model's
+Table 3 default, not SUMO's default (which describes SUMO's Krauss driver).
+
 No SUMO calls here: the command is a pure function of arrays.
 """
 
@@ -139,15 +147,70 @@ def next_speeds(
     leader_speed_mps: np.ndarray,
     gap_m: np.ndarray,
     dt_s: float,
+    style: dict[str, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Speeds (m/s) to set for the next step: ``max(0, v + a dt)`` with the model's arbitrated ``a``.
 
     ``gap_m`` bumper-to-bumper, ``inf`` for no leader; overlapping vehicles
     (gap <= 0, a collision already counted) are shown a tiny positive gap.
+    ``style``: per-vehicle style arrays for a style-conditioned model.
     """
     gap = np.where(gap_m > 0, gap_m, MIN_MODEL_GAP_M)
-    acc = model.acceleration(speed_mps, accel_mps2, leader_speed_mps, gap)
+    if style:
+        acc = model.acceleration(speed_mps, accel_mps2, leader_speed_mps, gap, style=style)
+    else:
+        acc = model.acceleration(speed_mps, accel_mps2, leader_speed_mps, gap)
     return np.maximum(speed_mps + acc * dt_s, 0.0)
+
+
+STYLE_ATTRS = {"T": ("tau",), "g_min": ("minGap",), "b_comf": ("decel",), "v_des": ("desiredMaxSpeed", "maxSpeed"), "a_max": ("accel",)}
+"""Style parameter -> the vType attributes it is read from (first one set wins)."""
+
+
+def is_styled(model: Model) -> bool:
+    return bool(getattr(model, "style", None))
+
+
+def vtype_style(model: Model, vtype: VType | None, overrides: dict[str, str] | None = None, owner: str = "") -> dict[str, float]:
+    """The driver style of a vType for a style-conditioned model: its attributes, then its ``rlcf.*``
+    params, then ``overrides`` (a vehicle's or flow's params). Parameters it leaves unset take the
+    model's Table 3 defaults. Raises :class:`ScenarioError` naming the vType for non-numbers and
+    values outside the model's trained range."""
+    owner = owner or (f"vType {vtype.id!r}" if vtype is not None else "the default vType")
+    out: dict[str, float] = {}
+    for k in model.style.names:
+        sources = [(a, (vtype.attrib if vtype else {}).get(a)) for a in STYLE_ATTRS[k]]
+        sources += [(f"rlcf.{k}", (vtype.params if vtype else {}).get(f"rlcf.{k}")), (f"rlcf.{k}", (overrides or {}).get(f"rlcf.{k}"))]
+        for name, text in sources:
+            if text is None or (name.startswith("rlcf.") is False and k in out):
+                continue
+            try:
+                out[k] = float(text)
+            except ValueError:
+                raise ScenarioError(f"{owner}: {name}={text!r} is not a number") from None
+    try:
+        model.style_params(None, **out)
+    except ValueError as exc:
+        raise ScenarioError(f"{owner}: {exc}") from None
+    return {k: out.get(k, float(getattr(model.params, k))) for k in model.style.names}
+
+
+def vtype_styles(scenario: Scenario, selection: Selection, models: dict[str, Model]) -> dict[str, dict[str, float]]:
+    """vType id -> style for every vType a style-conditioned model drives (checked before SUMO starts);
+    vehicle- and flow-level ``rlcf.*`` overrides are checked against each of their vTypes too."""
+    out = {}
+    for vtype, pol in selection.types(scenario).items():
+        if is_styled(models[pol]):
+            out[vtype] = vtype_style(models[pol], scenario.vtypes.get(vtype))
+    for name, params in scenario.vehicle_params.items():
+        if not any(k.startswith("rlcf.") and k[5:] in STYLE_ATTRS for k in params):
+            continue
+        t = scenario.vehicles.get(name) or scenario.flows.get(name) or DEFAULT_VTYPE
+        for member in scenario.member_types(t):
+            pol = selection.policy_for(name, member)
+            if pol is not None and is_styled(models[pol]):
+                vtype_style(models[pol], scenario.vtypes.get(member), params, f"vehicle/flow {name!r} (vType {member!r})")
+    return out
 
 
 def idm_params(params: RewardParams) -> dict[str, str]:
@@ -183,17 +246,22 @@ _CF_ATTRS = {
 }
 
 
-def idm_vtypes_xml(types: dict[str, str], scenario: Scenario, models: dict[str, Model]) -> str:
+def idm_vtypes_xml(types: dict[str, str], scenario: Scenario, models: dict[str, Model],
+                   styles: dict[str, dict[str, float]] | None = None) -> str:  # fmt: skip
     """An additional file defining ``<vType id="ORIG@rlcf_idm" carFollowModel="IDM" .../>`` per controlled vType.
 
     Length, vClass, colour and the rest are copied from the original vType;
-    the car-following attributes come from the model (:func:`idm_params`).
+    the car-following attributes come from the model (:func:`idm_params`),
+    for a style-conditioned model from the vType's style (``styles``).
     """
     root = ET.Element("additional")
     for vtype, pol in sorted(types.items()):
         orig: VType | None = scenario.vtypes.get(vtype)
         attrib = {k: v for k, v in (orig.attrib if orig else {}).items() if k not in _CF_ATTRS}
-        attrib = {"id": vtype + IDM_SUFFIX, **attrib, **idm_params(models[pol].params)}
+        params = models[pol].params
+        if styles and vtype in styles:
+            params = models[pol].style_params(None, **styles[vtype])
+        attrib = {"id": vtype + IDM_SUFFIX, **attrib, **idm_params(params)}
         el = ET.SubElement(root, "vType", attrib)
         for key, val in (orig.params if orig else {}).items():
             if not key.startswith("rlcf."):

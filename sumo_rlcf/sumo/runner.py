@@ -35,9 +35,12 @@ from sumo_rlcf.sumo.control import (
     Selection,
     idm_vtypes_xml,
     in_rl_share,
+    is_styled,
     load_policies,
     next_speeds,
     resolve_policy,
+    vtype_style,
+    vtype_styles,
 )
 from sumo_rlcf.sumo.control import select as select_vehicles
 from sumo_rlcf.sumo.metrics import LoopCounter, VehicleStats, section_flows
@@ -95,6 +98,8 @@ class Prepared:
     scenario: Scenario
     selection: Selection
     warnings: list[str] = field(default_factory=list)
+    styles: dict[str, dict[str, float]] = field(default_factory=dict)
+    """vType id -> driver style, for the vTypes a style-conditioned model drives."""
 
 
 def prepare(path: str | Path, options: RunOptions) -> Prepared:
@@ -102,7 +107,7 @@ def prepare(path: str | Path, options: RunOptions) -> Prepared:
     sc = load_scenario(path)
     policy = resolve_policy(options.policy, Path.cwd()) if options.policy else None
     selection = select_vehicles(sc, tuple(options.control), policy)
-    load_policies(selection)
+    styles = vtype_styles(sc, selection, load_policies(selection))
     for owner, params in [
         *((f"vType {t.id!r}", t.params) for t in sc.vtypes.values()),
         *((f"vehicle {v!r}", p) for v, p in sc.vehicle_params.items()),
@@ -121,7 +126,7 @@ def prepare(path: str | Path, options: RunOptions) -> Prepared:
         warnings.append(
             f"{sc.path.name} asks for the Euler update: running with the ballistic update, as the model was trained"
         )
-    return Prepared(sc, selection, warnings)
+    return Prepared(sc, selection, warnings, styles)
 
 
 def sumo_args(sc: Scenario, options: RunOptions, extra_additional: list[Path] = ()) -> list[str]:
@@ -171,6 +176,8 @@ class _Vehicle:
     profile_end_s: float | None = None
     profile_file: str | None = None
     """The CSV a scripted vehicle replays (``None`` for OU profiles)."""
+    style: dict[str, float] | None = None
+    """Driver style for a style-conditioned policy (``None`` otherwise)."""
 
 
 class Controller:
@@ -298,8 +305,11 @@ class Controller:
             sim.set_type(vid, vtype + IDM_SUFFIX)
         if speeds is not None or (self.mode == "rl" and policy is not None):
             sim.set_speed_mode(vid, SPEED_MODE_ALL_CHECKS_OFF)
+        style = None
+        if policy is not None and is_styled(self.models[policy]):
+            style = self._style(vid, vtype, policy)
         if policy is not None and self.mode == "rl":
-            v_des = self.models[policy].params.v_des
+            v_des = style["v_des"] if style and "v_des" in style else self.models[policy].params.v_des
             if sim.max_speed_mps(vid) < v_des - 1e-6:
                 self._warn(
                     f"vehicle {vid!r}: vType {vtype!r} maxSpeed {sim.max_speed_mps(vid)} m/s caps the model's v_des {v_des} m/s"
@@ -311,12 +321,22 @@ class Controller:
                 "carFollowModel (SUMO's insertion check)"
             )
         role = "profile" if speeds is not None else self.mode
-        self.vehicles[vid] = _Vehicle(self.stats.new_slot(), vtype, policy, speeds, k, sim.min_gap_m(vid), role, t)
+        self.vehicles[vid] = _Vehicle(self.stats.new_slot(), vtype, policy, speeds, k, sim.min_gap_m(vid), role, t, style=style)
         prof = self._profiles.get(spec) if spec else None
         if isinstance(prof, CsvProfile):
             self.vehicles[vid].profile_file = str(prof.path)
         self._active.append(vid)
         self._dirty = True
+
+    def _style(self, vid: str, vtype: str, policy: str) -> dict[str, float]:
+        """The vehicle's driver style: its vType's (checked in ``prepare``), with the vehicle's or flow's own
+        ``rlcf.*`` params on top."""
+        style = self.prep.styles.get(vtype)
+        flow = vid.rpartition(".")[0]
+        own = self.sc.vehicle_params.get(vid) or (self.sc.vehicle_params.get(flow) if flow else None)
+        if style is None or (own and any(key.startswith("rlcf.") for key in own)):
+            style = vtype_style(self.models[policy], self.sc.vtypes.get(vtype), own, f"vehicle {vid!r}")
+        return style
 
     def _profile_speeds(self, vid: str, spec: str, t: float) -> np.ndarray:
         if spec not in self._profiles:
@@ -358,6 +378,10 @@ class Controller:
                 if x.profile is None and x.policy is not None:
                     groups.setdefault(x.policy, []).append(i)
         self._groups = [(p, np.array(idx), [ids[i] for i in idx]) for p, idx in groups.items()]
+        self._group_styles = [
+            {k: np.array([veh[i].style[k] for i in idx]) for k in veh[idx[0]].style} if veh[idx[0]].style else None
+            for _, idx, _ in self._groups
+        ]
         self._driven = np.zeros(len(ids), dtype=bool)
         for _, idx, _ in self._groups:
             self._driven[idx] = True
@@ -393,12 +417,12 @@ class Controller:
             self._end_profile(vid)
         if ended:  # same vehicles in the same order: only the groups change, the policy takes over this step
             self._rebuild()
-        for policy, idx, gids in self._groups:
+        for (policy, idx, gids), style in zip(self._groups, self._group_styles):
             g, lv = gap[idx], vl[idx]
             if self.dead_ends:
                 g, lv = self._lane_end_obstacles(gids, g, lv)
             set_ids += gids
-            set_v.append(next_speeds(self.models[policy], v[idx], a[idx], lv, g, self.dt))
+            set_v.append(next_speeds(self.models[policy], v[idx], a[idx], lv, g, self.dt, style))
         if set_ids:
             sim.set_speeds(set_ids, np.concatenate(set_v))
 
@@ -536,6 +560,7 @@ class Controller:
                 "vtype": x.vtype,
                 "role": x.role,
                 "policy": x.policy,
+                **({"style": x.style} if x.style else {}),
                 "depart": round(x.depart_s, 3),
                 "arrival": None if x.arrival_s is None else round(x.arrival_s, 3),
                 "profile_end": None if x.profile_end_s is None else round(x.profile_end_s, 3),
@@ -656,7 +681,7 @@ def simulate(prep: Prepared, mode: str, out_dir: Path, options: RunOptions, capt
     extra = []
     if mode == "idm":
         add = out_dir / "idm_vtypes.add.xml"
-        add.write_text(idm_vtypes_xml(prep.selection.types(prep.scenario), prep.scenario, models))
+        add.write_text(idm_vtypes_xml(prep.selection.types(prep.scenario), prep.scenario, models, prep.styles))
         extra.append(add)
     args = sumo_args(prep.scenario, options, extra)
     traj = (out_dir / "trajectories.csv").open("w", newline="") if options.trajectory_period_s > 0 else None
