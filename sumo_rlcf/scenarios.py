@@ -205,8 +205,9 @@ def ring(
 
 
 def rings() -> dict[str, str]:
-    """Scenario 4: all 22 RL (``ring``), and 21 humans with one RL vehicle (``ring_mixed``, as Stern et al. 2018)."""
-    return {**ring(), **ring(n_rl=1, name="ring_mixed")}
+    """Scenario 4: all 22 RL (``ring``), 21 humans with one RL vehicle (``ring_mixed``, as Stern et al. 2018),
+    and every other vehicle RL (``ring_half``)."""
+    return {**ring(), **ring(n_rl=1, name="ring_mixed"), **ring(n_rl=11, name="ring_half")}
 
 
 BOTTLENECK_DEMAND = [(0, 300, 1000), (300, 600, 1500), (600, 900, 2000), (900, 1800, 2800)]
