@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -161,6 +162,21 @@ def test_an_interrupted_sweep_resumes_without_rerunning_finished_cells(tmp_path)
     _sweep(tmp_path, GRID.replace("seed = [1, 2]", "seed = [1, 2, 3]"))
     assert main([str(path), "--out", str(out), "--resume", "--workers", "2", "--no-progress"]) == 0
     assert len((out / JOURNAL).read_text().splitlines()) == 6 and len(_table(out)) == 6
+
+
+def test_resume_reruns_a_cell_whose_model_changed(tmp_path, capsys):
+    models = REPO / "sumo_rlcf/models"
+    shutil.copy(models / "default.safetensors", tmp_path / "m.safetensors")
+    path = _sweep(tmp_path, f'[run]\nscenario = "{PLATOON}"\npolicy = "m.safetensors"\nend = 4\n')
+    out = tmp_path / "out"
+    args = [str(path), "--out", str(out), "--resume", "--no-progress"]
+    assert main(args) == 0
+    assert main(args) == 0 and "1 from an earlier run" in capsys.readouterr().out  # nothing changed: nothing run
+    shutil.copy(models / "T2.0.safetensors", tmp_path / "m.safetensors")
+    assert main(args) == 0
+    captured = capsys.readouterr()
+    assert "1 run now" in captured.out and "input files (scenario, model or config) changed" in captured.err
+    assert len((out / JOURNAL).read_text().splitlines()) == 2
 
 
 def _cell(log: Path) -> str:

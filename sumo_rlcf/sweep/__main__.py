@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.workers is not None and args.workers < 1:
             raise SweepError(f"--workers must be at least 1, got {args.workers}")
         sweep = load_sweep(args.sweep)
-        check_runs(sweep)
+        inputs = check_runs(sweep)
         out = (
             args.out if args.out is not None else DEFAULT_OUT / (sweep.name + ("-benchmark" if args.benchmark else ""))
         )
@@ -76,10 +76,10 @@ def main(argv: list[str] | None = None) -> int:
             _list(sweep)
             return 0
         if args.benchmark:
-            return _benchmark(sweep, out, args)
+            return _benchmark(sweep, out, args, inputs)
         check_out(out, args.resume)
         pool = make_pool(args.workers, args.ray)
-        res = _run(sweep, out, pool, args)
+        res = _run(sweep, out, pool, args, inputs)
     except SweepError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     return _report(sweep, out, res, pool.name)
 
 
-def _run(sweep: Sweep, out: Path, pool, args, progress: bool | None = None):
+def _run(sweep: Sweep, out: Path, pool, args, inputs: dict[str, str]):
     return run_sweep(
         sweep,
         out,
@@ -97,7 +97,8 @@ def _run(sweep: Sweep, out: Path, pool, args, progress: bool | None = None):
         resume=args.resume,
         retries=args.retries,
         timeout_s=args.timeout,
-        progress=False if args.no_progress else progress,
+        progress=False if args.no_progress else None,
+        inputs=inputs,
     )
 
 
@@ -118,7 +119,7 @@ def _report(sweep: Sweep, out: Path, res, backend: str) -> int:
     failed = res.failed
     print(
         f"{sweep.name}: {n} cells, {n - len(failed)} ok, {len(failed)} failed; "
-        f"{res.ran} run here ({backend}), {res.reused} from an earlier run; {res.wall_s:.1f} s"
+        f"{res.ran} run now ({backend}), {res.reused} from an earlier run; {res.wall_s:.1f} s"
     )
     for r in failed:
         print(f"  FAILED {r.cell} after {r.attempts} attempt(s): {r.error}")
@@ -135,7 +136,7 @@ def _report(sweep: Sweep, out: Path, res, backend: str) -> int:
     return 1 if failed else 0
 
 
-def _benchmark(sweep: Sweep, out: Path, args) -> int:
+def _benchmark(sweep: Sweep, out: Path, args, inputs: dict[str, str]) -> int:
     """The same cells on 1 worker and on N (default 2); wall times, speed-up, and whether the tables agree."""
     n_workers = args.workers or 2
     if out.exists():
@@ -149,7 +150,7 @@ def _benchmark(sweep: Sweep, out: Path, args) -> int:
         pool = make_pool(w, args.ray)
         load = os.getloadavg()
         t0 = time.perf_counter()
-        res = _run(sweep, out / f"{w}-worker{'s' if w > 1 else ''}", pool, args)
+        res = _run(sweep, out / f"{w}-worker{'s' if w > 1 else ''}", pool, args, inputs)
         wall = time.perf_counter() - t0
         runs[w] = {"workers": w, "wall_s": round(wall, 2), "load_before": [round(x, 2) for x in load],
                    "load_after": [round(x, 2) for x in os.getloadavg()], "failed": len(res.failed),

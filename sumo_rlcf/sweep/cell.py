@@ -66,6 +66,13 @@ def attempt(job: Job, stop=None) -> Outcome:
     """Run the command once; ``stop`` (a ``threading.Event``) ends it early (:class:`Stopped`)."""
     import socket
 
+    if not Path(job.cwd).is_dir():
+        return Outcome(
+            False,
+            f"folder {job.cwd} does not exist on {socket.gethostname()}: every node needs the repository at the same path",
+            0.0,
+            node=socket.gethostname(),
+        )
     cell = Path(job.cell_dir)
     if cell.exists():
         shutil.rmtree(cell)  # a former attempt's leftovers: the command writes a fresh folder

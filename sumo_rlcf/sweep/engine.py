@@ -30,7 +30,7 @@ from pathlib import Path
 
 from sumo_rlcf.sweep import table
 from sumo_rlcf.sweep.cell import Job, Outcome, Stopped, attempt
-from sumo_rlcf.sweep.spec import Cell, Sweep, SweepError, policy_argument
+from sumo_rlcf.sweep.spec import Cell, Sweep, SweepError, check_runs, policy_argument
 
 JOURNAL = "cells.jsonl"
 RESULTS = "results"
@@ -52,6 +52,8 @@ class Record:
     cell_wall_s: float
     rows: list[dict] = field(default_factory=list)
     node: str = ""
+    inputs: str = ""
+    """Fingerprint of the input files the cell ran with (:func:`sumo_rlcf.sweep.spec.check_runs`)."""
 
 
 class Interrupted(Exception):
@@ -263,14 +265,17 @@ def run_sweep(
     retries: int | None = None,
     timeout_s: float | None = None,
     progress: bool | None = None,
+    inputs: dict[str, str] | None = None,
 ) -> Result:
     """Run every cell not yet recorded as ok; write the journal, the table and the cells' files into ``out``.
 
-    ``progress``: ``None`` shows the bar on a terminal only. Raises
-    :class:`Interrupted` (after recording what finished) on Ctrl-C.
+    ``inputs``: the cells' input fingerprints (default: :func:`check_runs`, which also checks the sweep); a
+    recorded cell whose inputs changed is run again. ``progress``: ``None`` shows the bar on a terminal only.
+    Raises :class:`Interrupted` (after recording what finished) on Ctrl-C.
     """
     from tqdm import tqdm
 
+    inputs = check_runs(sweep) if inputs is None else inputs
     retries = sweep.retries if retries is None else retries
     timeout_s = sweep.timeout_s if timeout_s is None else timeout_s
     cells = sweep.cells()
@@ -282,6 +287,13 @@ def run_sweep(
         if bad:
             warnings.append(f"{bad} unreadable line(s) in {out / JOURNAL} (a cell cut off by the interruption): rerun")
         records = {c.key: known[c.key] for c in cells if c.key in known and known[c.key].status == "ok"}
+        stale = [k for k, r in records.items() if r.inputs != inputs[k]]
+        if stale:
+            warnings.append(
+                f"{len(stale)} finished cell(s) run again: their input files (scenario, model or config) changed"
+            )
+            for k in stale:
+                del records[k]
         reused = len(records)
         todo = deque(c for c in cells if c.key not in records)
         tries: dict[str, int] = {}
@@ -303,7 +315,7 @@ def run_sweep(
                     if not res.ok and tries[c.key] <= retries:
                         todo.append(c)
                         continue
-                    rec = _record(sweep, c, res, tries[c.key], out)
+                    rec = _record(sweep, c, res, tries[c.key], out, inputs[c.key])
                     _append(out, rec)
                     records[c.key] = rec
                     bar.update(1)
@@ -337,7 +349,7 @@ def _outcome(fut: Future) -> Outcome:
         )
 
 
-def _record(sweep: Sweep, cell: Cell, res: Outcome, tries: int, out: Path) -> Record:
+def _record(sweep: Sweep, cell: Cell, res: Outcome, tries: int, out: Path, inputs: str) -> Record:
     rows = []
     if res.ok:
         folder = out / "cells" / cell.slug
@@ -357,6 +369,7 @@ def _record(sweep: Sweep, cell: Cell, res: Outcome, tries: int, out: Path) -> Re
         round(res.wall_s, 3),
         rows,
         res.node,
+        inputs,
     )
 
 

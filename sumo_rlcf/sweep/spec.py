@@ -301,42 +301,72 @@ def _plots(raw, where: str, options: set[str]) -> list[PlotSpec]:
     return out
 
 
-def check_runs(sweep: Sweep) -> None:
+def check_runs(sweep: Sweep) -> dict[str, str]:
     """Check what the cells will run, with the commands' own checks: every scenario and policy (SUMO sweeps),
-    every training config and free policy (training sweeps). Raises :class:`SweepError`."""
-    cells = sweep.cells()
-    seen: set = set()
-    for c in cells:
+    every training config and free policy (training sweeps). Raises :class:`SweepError`.
+
+    Returns each cell's input fingerprint (cell key -> hash of the files it reads: the scenario's config,
+    network, routes, additional files and profiles, the models; the training config and free policy; and
+    the package version), so that ``--resume`` reruns a cell whose inputs changed since it ran.
+    """
+    out: dict[str, str] = {}
+    seen: dict[tuple, str] = {}
+    for c in sweep.cells():
         o = c.options
         if sweep.kind == "sumo":
             probe = (o["scenario"], o.get("policy"), tuple(o.get("control", ())))
-            if probe in seen:
-                continue
-            seen.add(probe)
-            _check_scenario(sweep, o)
+            if probe not in seen:
+                seen[probe] = _fingerprint(_check_scenario(sweep, o))
         else:
             probe = (o["config"], o["train"], o.get("free_policy"))
-            if probe in seen:
-                continue
-            seen.add(probe)
-            _check_training(sweep, o)
+            if probe not in seen:
+                seen[probe] = _fingerprint(_check_training(sweep, o))
+        out[c.key] = seen[probe]
+    return out
 
 
-def _check_scenario(sweep: Sweep, o: dict) -> None:
+def _fingerprint(files: list[Path]) -> str:
+    from sumo_rlcf import __version__
+
+    h = hashlib.sha256(__version__.encode())
+    for f in sorted({Path(f).resolve() for f in files}):
+        h.update(str(f).encode())
+        with f.open("rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    return h.hexdigest()[:16]
+
+
+def _model_file(name: str) -> Path:
+    """The file behind a policy name (a shipped model) or path."""
+    from importlib import resources
+
+    p = Path(name)
+    if p.is_file():
+        return p
+    return Path(str(resources.files("sumo_rlcf") / "models" / f"{name}.safetensors"))
+
+
+def _check_scenario(sweep: Sweep, o: dict) -> list[Path]:
     from sumo_rlcf.sumo.runner import RunOptions, prepare
-    from sumo_rlcf.sumo.scenario import ScenarioError
+    from sumo_rlcf.sumo.scenario import PROFILE_KEY, ScenarioError
 
     path = sweep.resolve(o["scenario"])
     if not path.is_file():
         raise SweepError(f"{sweep.path.name}: scenario {o['scenario']} ({path}) does not exist")
     policy = policy_argument(sweep, o.get("policy"))
     try:
-        prepare(path, RunOptions(policy=policy, control=tuple(o.get("control", ()))))
+        prep = prepare(path, RunOptions(policy=policy, control=tuple(o.get("control", ()))))
     except ScenarioError as exc:
         raise SweepError(f"{sweep.path.name}: scenario {o['scenario']}: {exc}") from None
+    sc = prep.scenario
+    files = [sc.path, sc.net_file, *sc.route_files, *sc.additional_files]
+    params = [*(t.params for t in sc.vtypes.values()), *sc.vehicle_params.values()]
+    files += [sc.folder / p[PROFILE_KEY] for p in params if PROFILE_KEY in p and (sc.folder / p[PROFILE_KEY]).is_file()]
+    return files + [f for f in map(_model_file, prep.selection.policies()) if f.is_file()]
 
 
-def _check_training(sweep: Sweep, o: dict) -> None:
+def _check_training(sweep: Sweep, o: dict) -> list[Path]:
     from sumo_rlcf.config import load_config
 
     path = sweep.resolve(o["config"])
@@ -351,6 +381,10 @@ def _check_training(sweep: Sweep, o: dict) -> None:
             load_free_policy(cfg.free_policy)
     except (ValueError, OSError) as exc:
         raise SweepError(f"{sweep.path.name}: config {o['config']}: {str(exc).splitlines()[0]}") from None
+    files = [path]
+    if cfg.kind == "follow" and cfg.free_policy and _model_file(cfg.free_policy).is_file():
+        files.append(_model_file(cfg.free_policy))
+    return files
 
 
 def policy_argument(sweep: Sweep, value: str | None) -> str | None:
