@@ -46,7 +46,7 @@ def calibrate_styled(
         n = x.shape[0]
         # L-BFGS-B stays in the box; clip the last ulp so the model's range check never trips
         style = {k: np.clip(x[:, i], *bounds[k]) for i, k in enumerate(names)}
-        fn = lambda v, a, vl, g: model.acceleration(v, a, vl, g, style=style)
+        fn = model.with_style(**style)
         return follow(fn, np.tile(lx, (n, 1)), np.tile(lv, (n, 1)), np.full(n, v0), np.full(n, g0), 0.0, platoon.dt).gap
 
     best, sse, starts = minimise_sse_ln_gap(
@@ -137,6 +137,24 @@ def table(result: dict) -> str:
         pars = ", ".join(f"{k}={v:.3f}" for k, v in r["params"].items())
         lines.append(f"{name:8s} {r['sse_ln_gap']:10.2f}  {pars}{'  (collides)' if r['collision'] else ''}")
     return "\n".join(lines)
+
+
+def report_calibration(rep, result: dict, path: Path) -> dict:
+    """Add a ``calibration.json`` to a validation report (``sumo_rlcf.validate --calibration``); returns the summary."""
+    models = result.get("models", {})
+    rep.text(f"From `{path}`: both models calibrated to {result['platoon']} ({result['steps']} steps) by minimising SSE(ln g) "
+             "with the same multi-start L-BFGS-B; the RL model is the shipped style-conditioned policy with fitted style "
+             "inputs, not retrained (`python -m sumo_rlcf.calibrate`).")  # fmt: skip
+    names = ("T", "g_min", "b_comf", "v_des", "a_max")
+    rep.table(["model", "SSE(ln g)", *names, "collision"],
+              [[m, r["sse_ln_gap"], *(r["params"].get(k) for k in names), r["collision"]] for m, r in models.items()])  # fmt: skip
+    if "styled" in models and "idm" in models:
+        rl, idm = models["styled"]["sse_ln_gap"], models["idm"]["sse_ln_gap"]
+        rep.check("styled RL SSE(ln g) below IDM's, each calibrated to the same follower", rl < idm and not models["styled"]["collision"],
+                  f"RL {rl:.2f}, IDM {idm:.2f}", "paper Table 5 (retrained RL): 389.10 vs 418.05")  # fmt: skip
+    else:
+        rep.check("styled RL SSE(ln g) below IDM's", None, "needs --model both")
+    return {m: {"sse_ln_gap": r["sse_ln_gap"], "params": r["params"]} for m, r in models.items()}
 
 
 def main(argv: list[str] | None = None) -> int:

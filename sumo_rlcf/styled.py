@@ -191,9 +191,10 @@ class StyledModel(Model):
         return np.minimum(self.free.drive(v, a, params=p), self.follow.drive(v, a, vl, g, params=p))
 
     def with_style(self, **style):
-        """``accel_fn(speed, accel, leader_speed, gap)`` of drivers with this style (for ``sumo_rlcf.gate``)."""
-        self.style_params(None, **style)  # validate once
-        return lambda v, a, vl, g: self.acceleration(v, a, vl, g, style=style)
+        """``accel_fn(speed, accel, leader_speed, gap)`` of drivers with this style, for rollouts
+        (``sumo_rlcf.gate``, calibration): the style is checked once here, the per-step inputs are not;
+        arrays fix the number of rows."""
+        return styled_accel_fn(self.follow, self.free, self.style_params(None, **style))
 
 
 def params_rows(params: RewardParams) -> RewardParams:

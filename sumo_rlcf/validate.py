@@ -48,7 +48,7 @@ def _load_style(name: str):
 
 def run_validation(policy: str, data_dir: Path | None, out: Path, quick: bool = False,
                    styles: tuple[str, str, str] = ("T1.0", "", "T2.0"), crossval_json: Path | None = None,
-                   progress: Progress | None = None) -> dict:
+                   progress: Progress | None = None, calibration_json: Path | None = None) -> dict:
     """Run everything into ``out`` (staged, moved at the end); returns the summary dict."""
     from sumo_rlcf import load_model
     from sumo_rlcf.data import default_data_dir, measured_leaders
@@ -73,6 +73,8 @@ def run_validation(policy: str, data_dir: Path | None, out: Path, quick: bool = 
     platoons, skipped = measured_leaders(root) if root.is_dir() else ([], [f"no data directory {root}"])
     if crossval_json is not None and not Path(crossval_json).is_file():
         raise ValueError(f"crossval file {crossval_json} does not exist")
+    if calibration_json is not None and not Path(calibration_json).is_file():
+        raise ValueError(f"calibration file {calibration_json} does not exist")
 
     out = Path(out)
     stage = out.with_name(out.name + ".partial")
@@ -81,7 +83,8 @@ def run_validation(policy: str, data_dir: Path | None, out: Path, quick: bool = 
     stage.mkdir(parents=True)
     try:
         summary = _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles, crossval_json, log,
-                       t_start, ex, fg, Report, evaluate_gate, GateLimits, external_leader_run, external_leader, follow)  # fmt: skip
+                       t_start, ex, fg, Report, evaluate_gate, GateLimits, external_leader_run, external_leader, follow,
+                       calibration_json)  # fmt: skip
         out.mkdir(parents=True, exist_ok=True)
         for f in stage.iterdir():
             f.replace(out / f.name)
@@ -93,7 +96,7 @@ def run_validation(policy: str, data_dir: Path | None, out: Path, quick: bool = 
 
 
 def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles, crossval_json, log, t_start,
-         ex, fg, Report, evaluate_gate, GateLimits, external_leader_run, external_leader, follow) -> dict:
+         ex, fg, Report, evaluate_gate, GateLimits, external_leader_run, external_leader, follow, calibration_json=None) -> dict:
     rep = Report(f"Validation of model '{model.name}' against section 5 of the paper")
     fig = lambda name: stage / name
     summary: dict = {"model": model.name, "params": p.to_dict(), "idm_params": idm_p.to_dict(), "quick": quick}
@@ -372,6 +375,11 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
     # ---- 5.5 cross validation -----------------------------------------------------------------------------------
     rep.heading("5.5 Cross validation with the IDM (paper Tables 4 and 5, Fig. IDMvsRL)", 2)
     _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary)
+    if calibration_json is not None:
+        from sumo_rlcf.calibrate import report_calibration
+
+        rep.heading("Beyond the paper: calibration without retraining (style-conditioned RL model vs IDM)", 2)
+        summary["calibration"] = report_calibration(rep, json.loads(Path(calibration_json).read_text()), Path(calibration_json))
 
     # ---- stress suite ---------------------------------------------------------------------------------------------
     log("safety stress suite")
@@ -446,6 +454,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--policy", default="default", help="shipped model name or model file (default 'default')")
     ap.add_argument("--styles", default="T1.0,,T2.0", help="three models for the driver styles (empty: --policy); default 'T1.0,,T2.0'")
     ap.add_argument("--crossval", type=Path, help="crossval.json written by python -m sumo_rlcf.crossval, shown in section 5.5")
+    ap.add_argument("--calibration", type=Path, help="calibration.json written by python -m sumo_rlcf.calibrate --model both (styled RL vs IDM)")
     ap.add_argument("--quick", action="store_true", help="reduced sizes (for tests): numbers not representative")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     args = ap.parse_args(argv)
@@ -453,7 +462,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if len(styles) != 3:
             raise ValueError(f"--styles needs three comma-separated models, got {args.styles!r}")
-        s = run_validation(args.policy, args.data, args.out, args.quick, styles, args.crossval, Progress(not args.quiet))
+        s = run_validation(args.policy, args.data, args.out, args.quick, styles, args.crossval, Progress(not args.quiet),
+                           args.calibration)  # fmt: skip
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

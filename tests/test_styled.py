@@ -198,3 +198,20 @@ def test_calibrate_cli_bad_input(tmp_path, capsys):
     bad.write_text("time,speed_0\n0,1\n0.1,x\n")
     assert main(["--data", str(bad), "--model", "idm", "--out", str(tmp_path / "o")]) == 2
     assert not (tmp_path / "o" / "calibration.json").exists()
+
+
+def test_calibration_goes_into_the_validation_report(tmp_path):
+    from sumo_rlcf.calibrate import report_calibration
+    from sumo_rlcf.validation.report import Report
+
+    p = {"T": 1.2, "g_min": 2.0, "b_comf": 1.5, "v_des": 25.0, "a_max": 1.1}
+    res = {"platoon": "x", "steps": 10, "models": {"styled": {"params": p, "sse_ln_gap": 300.0, "collision": False},
+                                                   "idm": {"params": p, "sse_ln_gap": 400.0, "collision": False}}}  # fmt: skip
+    rep = Report("t")
+    summary = report_calibration(rep, res, tmp_path / "calibration.json")
+    assert rep.checks[-1].mark == "PASS" and summary["styled"]["sse_ln_gap"] == 300.0
+    res["models"]["styled"]["sse_ln_gap"] = 500.0
+    rep = Report("t")
+    report_calibration(rep, res, tmp_path / "calibration.json")
+    assert rep.checks[-1].mark == "FAIL"
+    assert "300" not in rep.markdown() and "500" in rep.markdown()
