@@ -44,6 +44,8 @@ def test_shipped_model_passes_the_synthetic_gate(name):
     g = evaluate_gate(m.acceleration, m.params, check_free=True)
     assert g.passed, g.summary()
     assert g.figures["ou_collisions"] == 0
+    # string stability and starting from rest (advisories of the gate): every shipped style passes them
+    assert all(g.advisories.values()), g.summary()
 
 
 @pytest.mark.parametrize("name", STYLES)
