@@ -80,8 +80,13 @@ class StyleRanges:
     """Desired speed range, m/s."""
     a_max: list[float] = field(default_factory=list)
     """Maximum acceleration range, m/s^2."""
+    derived: list[str] = field(default_factory=list)
+    """Derived inputs appended after the style inputs (``DERIVED_INPUTS``); empty: none."""
 
     def __post_init__(self) -> None:
+        unknown = set(self.derived) - set(DERIVED_INPUTS)
+        if unknown:
+            raise ValueError(f"unknown derived style inputs {sorted(unknown)}; known: {list(DERIVED_INPUTS)}")
         for name in STYLE_FIELDS:
             r = getattr(self, name)
             if len(r) not in (0, 2) or (len(r) == 2 and not (np.all(np.isfinite(r)) and 0 < r[0] < r[1])):
@@ -95,6 +100,24 @@ class StyleRanges:
     def __bool__(self) -> bool:
         return bool(self.names)
 
+    @property
+    def n_inputs(self) -> int:
+        """Inputs appended to the observation: the style parameters and the derived inputs."""
+        return len(self.names) + len(self.derived)
+
+    def inputs(self, params, speed_mps, gap_m=None) -> np.ndarray:
+        """All appended inputs ``(n, n_inputs)`` for drivers ``params`` at speeds ``speed_mps`` (n,) and gaps
+        ``gap_m`` (n,) (``inf``: no leader; needed by the derived inputs that use the gap)."""
+        v = np.asarray(speed_mps, dtype=float)
+        cols = [np.broadcast_to(self.normalize(params), (v.shape[0], len(self.names)))] if self.names else []
+        if self.derived:
+            g = None if gap_m is None else np.minimum(np.asarray(gap_m, dtype=float), params.g_max)  # as the gap input
+            for d in self.derived:
+                if d in GAP_INPUTS and g is None:
+                    raise ValueError(f"derived style input {d!r} needs the gap (a car-following policy)")
+                cols.append(np.broadcast_to(DERIVED_INPUTS[d](params, v, g), v.shape)[:, None])
+        return np.concatenate(cols, axis=1)
+
     def bounds(self, name: str) -> tuple[float, float]:
         lo, hi = getattr(self, name)
         return float(lo), float(hi)
@@ -103,15 +126,20 @@ class StyleRanges:
         """Style inputs ``(n, k)`` from parameters given as a ``RewardParams`` (fields scalars or ``(n,)``)."""
         cols = [np.asarray(getattr(params, n), dtype=float) for n in self.names]
         cols = np.broadcast_arrays(*cols) if cols else []
-        return np.stack([2.0 * (c - lo) / (hi - lo) - 1.0 for c, (lo, hi) in zip(cols, map(self.bounds, self.names))], axis=-1)
+        return np.stack(
+            [2.0 * (c - lo) / (hi - lo) - 1.0 for c, (lo, hi) in zip(cols, map(self.bounds, self.names))], axis=-1
+        )
 
     def denormalize(self, x, name: str):
         """Parameter ``name`` from its normalised input ``x`` (numpy or torch)."""
         lo, hi = self.bounds(name)
         return lo + 0.5 * (x + 1.0) * (hi - lo)
 
-    def to_dict(self) -> dict[str, list[float]]:
-        return {n: [float(v) for v in getattr(self, n)] for n in self.names}
+    def to_dict(self) -> dict[str, list]:
+        out: dict[str, list] = {n: [float(v) for v in getattr(self, n)] for n in self.names}
+        if self.derived:
+            out["derived"] = list(self.derived)
+        return out
 
     @classmethod
     def from_dict(cls, d: dict) -> "StyleRanges":
@@ -119,4 +147,24 @@ class StyleRanges:
         unknown = set(d) - known
         if unknown:
             raise ValueError(f"unknown style parameters {sorted(unknown)}; known: {sorted(known)}")
-        return cls(**{k: [float(x) for x in v] for k, v in d.items()})
+        return cls(**{k: (list(map(str, v)) if k == "derived" else [float(x) for x in v]) for k, v in d.items()})
+
+
+def _g_opt_input(params, speed_mps: np.ndarray, gap_m) -> np.ndarray:
+    return (np.asarray(params.g_min) + speed_mps * np.asarray(params.T)) / params.g_max
+
+
+def _gap_err_input(params, speed_mps: np.ndarray, gap_m: np.ndarray) -> np.ndarray:
+    g_opt = np.asarray(params.g_min) + speed_mps * np.asarray(params.T)
+    return np.clip(gap_m / g_opt - 1.0, -1.0, 3.0)
+
+
+DERIVED_INPUTS = {"g_opt": _g_opt_input, "gap_err": _gap_err_input}
+"""Derived inputs of a style-conditioned policy, functions of the style and the state that the actor could
+form itself but that a small ReLU network learns slowly:
+
+* ``g_opt`` = ``(g_min + v T) / g_max``: the gap r_gap is centred on at the current speed, on the scale of the
+  gap input ``g / g_max`` (the product ``v T`` is what is hard to form);
+* ``gap_err`` = ``g / g_opt - 1`` clipped to [-1, 3] (gap capped at g_max): the relative gap error, with the
+  resolution near standstill that ``g / g_max`` (1 m = 0.005) lacks."""
+GAP_INPUTS = {"gap_err"}

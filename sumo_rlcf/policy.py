@@ -47,7 +47,7 @@ class Policy:
             raise ValueError(f"policy kind {self.kind!r} is not one of {KINDS}")
         self.style = StyleRanges.from_dict(self.meta.get("style", {}))
         """Style inputs appended to the observation (empty: a policy for one driver, ``params``)."""
-        dim = OBS_DIM[self.kind] + len(self.style.names)
+        dim = OBS_DIM[self.kind] + self.style.n_inputs
         for i, (w, b) in enumerate(self.weights):
             if w.ndim != 2 or b.shape != (w.shape[0],) or w.shape[1] != dim:
                 raise ValueError(
@@ -84,7 +84,10 @@ class Policy:
         else:
             obs = follow_observation(speed, accel, leader_speed, gap, p)
         if self.style:
-            obs = np.concatenate([obs, self.style.normalize(p).reshape(-1, len(self.style.names)) * np.ones((obs.shape[0], 1))], axis=1)
+            n = obs.shape[:1]
+            v_in = np.broadcast_to(np.asarray(speed, dtype=float), n)
+            g_in = None if gap is None else np.broadcast_to(np.asarray(gap, dtype=float), n)
+            obs = np.concatenate([obs, self.style.inputs(p, v_in, g_in)], axis=1)
         return action_to_accel(self.action(obs), p)
 
     # -- files -------------------------------------------------------------------------------------------------

@@ -60,7 +60,7 @@ class _StyleDraw:
         self.params = style_params(self.base, {k: v.copy() for k, v in self._values.items()})
 
     def _with_style(self, obs: np.ndarray) -> np.ndarray:
-        return np.concatenate([obs, self.style.normalize(self.params)], axis=1)
+        return np.concatenate([obs, self.style.inputs(self.params, self.v)], axis=1)
 
 
 class StyledFollowEnv(_StyleDraw, FollowEnv):
@@ -69,7 +69,7 @@ class StyledFollowEnv(_StyleDraw, FollowEnv):
     def __init__(self, n_envs=1, params=RewardParams(), ou=OUParams(), config=EnvConfig(), seed=None,
                  style: StyleRanges = StyleRanges()) -> None:  # fmt: skip
         self._init_style(n_envs, params, style)
-        self.obs_dim = FOLLOW_OBS_DIM + len(style.names)
+        self.obs_dim = FOLLOW_OBS_DIM + style.n_inputs
         super().__init__(n_envs, params, ou, config, seed)
 
     def reset(self, mask=None):
@@ -77,7 +77,7 @@ class StyledFollowEnv(_StyleDraw, FollowEnv):
         return super().reset(mask)
 
     def observe(self) -> np.ndarray:
-        return self._with_style(super().observe())
+        return np.concatenate([super().observe(), self.style.inputs(self.params, self.v, self.gap)], axis=1)
 
     def _leader_profiles(self, idx, vl0_mps):
         v_des = np.broadcast_to(self.params.v_des, (self.n,))
@@ -94,7 +94,7 @@ class StyledFreeEnv(_StyleDraw, FreeEnv):
     def __init__(self, n_envs=1, params=RewardParams(), ou=None, config=EnvConfig(), seed=None,
                  style: StyleRanges = StyleRanges()) -> None:  # fmt: skip
         self._init_style(n_envs, params, style)
-        self.obs_dim = FREE_OBS_DIM + len(style.names)
+        self.obs_dim = FREE_OBS_DIM + style.n_inputs
         super().__init__(n_envs, params, ou, config, seed)
 
     def reset(self, mask=None):

@@ -120,7 +120,7 @@ def test_styled_training_records_style_and_round_trips(trained):
     from sumo_rlcf.policy import load_policy
 
     pol = load_policy(trained / "policy.safetensors")
-    assert pol.style == FOLLOW_STYLE and pol.weights[0][0].shape[1] == 9
+    assert pol.style == replace(FOLLOW_STYLE, derived=["g_opt", "gap_err"]) and pol.weights[0][0].shape[1] == 11
     meta = json.loads(json.dumps(pol.meta))
     assert meta["style"]["T"] == [0.6, 2.5]
     assert set(meta["gate"]["checks"]) >= {"ou_no_collision", "external_no_collision", "time_gap_T1.5_v15"}
@@ -128,6 +128,20 @@ def test_styled_training_records_style_and_round_trips(trained):
     p = replace(RewardParams(), T=np.array([1.0, 2.0]), a_max=np.array([1.0, 3.0]))
     acc = pol.drive(v, np.zeros(2), v, np.array([30.0, 60.0]), params=p)
     assert np.all(acc <= p.a_max + 1e-12)
+
+
+def test_derived_inputs():
+    s = replace(FOLLOW_STYLE, derived=["g_opt", "gap_err"])
+    p = RewardParams(T=np.array([1.0, 2.0]), g_min=np.array([2.0, 4.0]))
+    x = s.inputs(p, np.array([10.0, 0.0]), np.array([24.0, np.inf]))
+    assert x.shape == (2, 7)
+    np.testing.assert_allclose(x[:, 5], [12.0 / 200.0, 4.0 / 200.0])
+    np.testing.assert_allclose(x[:, 6], [1.0, 3.0])  # 24 / 12 - 1; no leader: capped at g_max, clipped at 3
+    assert StyleRanges.from_dict(s.to_dict()) == s and "derived" not in FOLLOW_STYLE.to_dict()
+    with pytest.raises(ValueError, match="needs the gap"):
+        s.inputs(p, np.array([10.0, 0.0]))
+    with pytest.raises(ValueError, match="unknown derived"):
+        StyleRanges(derived=["tti"])
 
 
 def test_styled_model_api_and_errors(tmp_path):

@@ -247,7 +247,7 @@ class TD3:
         self.cfg = cfg
         a = cfg.algo
         torch.manual_seed(cfg.seed)
-        self.obs_dim = ENVS[cfg.kind].obs_dim + len(cfg.style.names)
+        self.obs_dim = ENVS[cfg.kind].obs_dim + cfg.style.n_inputs
         self.actor = Actor(self.obs_dim, a.actor_hidden, cfg.reward.a_min, cfg.reward.a_max)
         feats = reward_features(cfg.kind, cfg.reward) if a.reward_features else None
         self.critic = Critics(self.obs_dim, a.critic_hidden, a.n_critics, feats)
