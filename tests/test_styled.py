@@ -229,3 +229,33 @@ def test_calibration_goes_into_the_validation_report(tmp_path):
     report_calibration(rep, res, tmp_path / "calibration.json")
     assert rep.checks[-1].mark == "FAIL"
     assert "300" not in rep.markdown() and "500" in rep.markdown()
+
+
+def test_styled_check_pieces():
+    from sumo_rlcf.data import Platoon
+    from sumo_rlcf.styled_check import grid_styles, measured_time_gaps, ou_collisions, report_md
+
+    m = styled_linear_model()
+    grid = grid_styles(m)
+    assert len(grid) == 45 and {s["T"] for s in grid} == {0.6, 1.0, 1.5, 2.0, 2.5}
+    styles = [grid[0], grid[-1]]
+    coll = ou_collisions(m, styles, episodes=5)
+    assert [c["T"] for c in coll] == [0.6, 2.5] and all(c["collisions"] >= 0 for c in coll)
+    t = np.arange(0, 30.0, 0.1)
+    lv = np.full(t.size, 8.0)
+    pl = Platoon("const", t, np.vstack([lv, lv]), np.full((1, t.size), 10.0), {})
+    tgs = measured_time_gaps(m, styles, [pl])
+    # the batched evaluation equals the gate's one-style-at-a-time measured_time_gap
+    from sumo_rlcf.gate import measured_time_gap
+
+    for s, tg in zip(styles, tgs):
+        want, n, crashes = measured_time_gap(m.with_style(**s), [pl], m.style_params(None, **s))
+        assert (
+            tg["steps"] == n > 0 and tg["time_gap_s"] == pytest.approx(want, rel=1e-9) and tg["collisions"] == crashes
+        )
+    res = {"model": "x", "trained_range": m.trained_range(), "episodes_per_style": 5,
+           "grid": [{**c, **{f"measured_{k}": v for k, v in g.items() if k not in c}} for c, g in zip(coll, tgs)],
+           "dedicated": [{"T": 1.0, "dedicated": "d", "error": "absent"}],
+           "summary": {"styles": 2, "styles_with_collisions": 0, "total_collisions": 0, "time_gap_within_15pct": 1,
+                       "max_time_gap_rel_err": 0.1, "measured_collisions": 0, "min_reward_ratio": float("nan")}}  # fmt: skip
+    assert "| 0.6 | 1 | 10 |" in report_md(res)

@@ -1,0 +1,264 @@
+"""``python -m sumo_rlcf.styled_check [--model styled] [--out DIR]``: the issue-5 targets of a styled model.
+
+1. On a grid of styles (T x g_min x v_des; b_comf and a_max at Table 3): collisions in ``--episodes``
+   fresh OU episodes per style (the paper's unlagged process, mean and clip scaled by v_des / 15, as in
+   styled training; follower from U[0, v_des] 120 m behind), and the mean time gap ``(g - g_min) / v``
+   in the following regime (v > 5 m/s, leader slower than 0.9 v_des) behind the measured lead cars
+   (NGSIM I-80 chains and the OpenACC leaders, pooled over steps; each follower starts at its own
+   equilibrium ``(v_l(0), g_min + T v_l(0))``, as ``gate.measured_time_gap``), against T +- 15 %.
+2. At T = 1.0, 1.5, 2.0 (Table 3 otherwise): accumulated reward (eq. rt2 summed) of the styled model
+   and of the dedicated per-style model on the same 1000 paper OU episodes (``gate.ou_episodes``).
+
+Writes ``styled_check.json``, ``styled_check.md`` and ``styled_time_gap.png`` into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+GRID_T = (0.6, 1.0, 1.5, 2.0, 2.5)
+GRID_G_MIN = (1.0, 2.5, 5.0)
+GRID_V_DES = (10.0, 20.0, 35.0)
+DEDICATED = {1.0: "runs/T1.0_follow/policy.safetensors", 1.5: "default", 2.0: "T2.0"}
+"""Dedicated per-style references: shipped models, or a follow policy file (paired with the default free policy)."""
+REWARD_RATIO_TARGET = 0.95
+
+
+def grid_styles(model) -> list[dict[str, float]]:
+    """The style grid, clipped to what the model was trained on."""
+    out = []
+    for T, g_min, v_des in itertools.product(GRID_T, GRID_G_MIN, GRID_V_DES):
+        s = {"T": T, "g_min": g_min, "v_des": v_des}
+        out.append({k: float(np.clip(v, *model.style.bounds(k))) for k, v in s.items()})
+    return out
+
+
+def _rows_fn(model, styles: list[dict[str, float]], reps: int):
+    """accel_fn over ``len(styles) * reps`` rows, style ``i`` on rows ``i*reps .. (i+1)*reps - 1``."""
+    arrays = {k: np.repeat([s[k] for s in styles], reps) for k in styles[0]}
+    return model.with_style(**arrays), arrays
+
+
+def ou_collisions(model, styles, episodes: int, seed: int = 12345) -> list[dict]:
+    """Per style: collisions and minimum gap in ``episodes`` fresh scaled-OU episodes."""
+    from sumo_rlcf.env import EnvConfig
+    from sumo_rlcf.gate import episode_return
+    from sumo_rlcf.leader import OUParams
+    from sumo_rlcf.simulate import follow_speed_profile
+    from sumo_rlcf.styled import ou_leaders, params_rows
+
+    out = []
+    rng = np.random.default_rng(seed)
+    steps = EnvConfig().episode_steps
+    for s in styles:  # one style at a time keeps memory small (episodes x 501 per array)
+        p = model.style_params(episodes, **{k: np.full(episodes, v) for k, v in s.items()})
+        prof, v0 = ou_leaders(rng, p, OUParams(), steps)
+        fn = model.with_style(**s)
+        tr = follow_speed_profile(fn, prof, v0, np.full(episodes, EnvConfig().init_gap_m), 0.0, p.dt)
+        out.append({**s, "collisions": int(tr.collided.sum()), "min_gap_m": float(tr.gap.min()),
+                    "mean_return": float(episode_return(tr, prof, params_rows(p)).mean())})  # fmt: skip
+    return out
+
+
+def measured_time_gaps(model, styles, platoons) -> list[dict]:
+    """Per style: pooled following-regime time gap behind every measured leader (batched over styles)."""
+    from sumo_rlcf.gate import following_time_gap
+    from sumo_rlcf.simulate import Trajectory, follow
+
+    n = len(styles)
+    fn, arrays = _rows_fn(model, styles, 1)
+    T, g_min = arrays["T"], arrays["g_min"]
+    num, cnt, crashes = np.zeros(n), np.zeros(n), np.zeros(n, dtype=int)
+    for pl in platoons:
+        lx, lv = np.tile(pl.leader_pos, (n, 1)), np.tile(pl.leader_speed, (n, 1))
+        v0 = lv[:, 0]
+        tr = follow(fn, lx, lv, v0, g_min + T * v0, 0.0, pl.dt)
+        crashes += tr.collided
+        for i, s in enumerate(styles):
+            row = Trajectory(*(x[i : i + 1] for x in (tr.pos, tr.speed, tr.accel, tr.gap)))
+            tg, k = following_time_gap(row, lv[i : i + 1], model.style_params(None, **s))
+            if k:
+                num[i] += tg * k
+                cnt[i] += k
+    out = []
+    for i, s in enumerate(styles):
+        tg = num[i] / cnt[i] if cnt[i] else float("nan")
+        out.append({**s, "time_gap_s": float(tg), "steps": int(cnt[i]), "collisions": int(crashes[i]),
+                    "rel_err": float(abs(tg - s["T"]) / s["T"]) if cnt[i] else float("nan")})  # fmt: skip
+    return out
+
+
+def dedicated_comparison(model, episodes: int = 1000, seed: int = 12345) -> list[dict]:
+    """Styled vs dedicated accumulated reward on the same paper-OU episodes at T = 1.0, 1.5, 2.0."""
+    from sumo_rlcf import load_model
+    from sumo_rlcf.gate import episode_return, ou_episodes
+    from sumo_rlcf.policy import Model, load_policy
+    from sumo_rlcf.simulate import follow_speed_profile
+
+    out = []
+    for T, ref in DEDICATED.items():
+        try:
+            if ref.endswith(".safetensors"):
+                ded = Model(load_model("default").free, load_policy(ref), name=ref)
+            else:
+                ded = load_model(ref)
+        except ValueError as exc:
+            out.append({"T": T, "dedicated": ref, "error": str(exc)})
+            continue
+        p = ded.params
+        prof, v0, g0 = ou_episodes(episodes, p, seed)
+        style = {k: getattr(p, k) for k in model.style.names}
+        r_ded = episode_return(follow_speed_profile(ded.acceleration, prof, v0, g0, 0.0, p.dt), prof, p)
+        tr = follow_speed_profile(model.with_style(**style), prof, v0, g0, 0.0, p.dt)
+        r_sty = episode_return(tr, prof, p)
+        out.append({"T": T, "dedicated": ref, "dedicated_return": float(r_ded.mean()), "styled_return": float(r_sty.mean()),
+                    "ratio": float(r_sty.mean() / r_ded.mean()), "styled_collisions": int(tr.collided.sum())})  # fmt: skip
+    return out
+
+
+def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path | None = None, progress=print) -> dict:
+    from sumo_rlcf import load_model
+    from sumo_rlcf.data import default_data_dir, measured_leaders
+    from sumo_rlcf.policy import limit_blas_threads
+
+    limit_blas_threads(1)
+    t0 = time.time()
+    model = load_model(model_name)
+    if not getattr(model, "style", None):
+        raise ValueError(f"{model_name} is not a style-conditioned model")
+    styles = grid_styles(model)
+    progress(f"{len(styles)} styles x {episodes} OU episodes")
+    coll = ou_collisions(model, styles, episodes)
+    root = default_data_dir() if data_dir is None else data_dir
+    platoons, _ = measured_leaders(root)
+    progress(f"time gaps behind {len(platoons)} measured leaders from {root}")
+    tgs = measured_time_gaps(model, styles, platoons) if platoons else []
+    progress("dedicated-policy comparison")
+    ded = dedicated_comparison(model)
+    res = {
+        "model": model_name,
+        "trained_range": model.trained_range(),
+        "episodes_per_style": episodes,
+        "measured_leaders": len(platoons),
+        "grid": [
+            {**c, **{f"measured_{k}": v for k, v in t.items() if k not in c}}
+            for c, t in itertools.zip_longest(coll, tgs, fillvalue={})
+        ],
+        "dedicated": ded,
+        "wall_s": time.time() - t0,
+    }
+    res["summary"] = {
+        "styles": len(styles),
+        "styles_with_collisions": sum(c["collisions"] > 0 for c in coll),
+        "total_collisions": sum(c["collisions"] for c in coll),
+        "time_gap_within_15pct": sum(bool(t["rel_err"] <= 0.15) for t in tgs),
+        "max_time_gap_rel_err": max((t["rel_err"] for t in tgs), default=float("nan")),
+        "measured_collisions": sum(t["collisions"] for t in tgs),
+        "min_reward_ratio": min((d["ratio"] for d in ded if "ratio" in d), default=float("nan")),
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    _atomic_write(out / "styled_check.json", json.dumps(res, indent=1))
+    _atomic_write(out / "styled_check.md", report_md(res))
+    if tgs:
+        time_gap_plot(tgs, out / "styled_time_gap.png")
+    return res
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def report_md(res: dict) -> str:
+    s = res["summary"]
+    lines = [f"# Styled model check: {res['model']}", "", f"Trained range: {res['trained_range']}.", "",
+             (f"* styles: {s['styles']}; with a collision in {res['episodes_per_style']} OU episodes: {s['styles_with_collisions']} "
+              f"({s['total_collisions']} collisions)"),
+             (f"* measured-leader time gap within 15 % of T: {s['time_gap_within_15pct']} of {s['styles']} styles "
+              f"(worst relative error {s['max_time_gap_rel_err']:.3f}); collisions behind measured leaders: {s['measured_collisions']}"),
+             f"* reward ratio styled / dedicated (target >= {REWARD_RATIO_TARGET}): min {s['min_reward_ratio']:.3f}", "",
+             "| T s | g_min m | v_des m/s | OU collisions | OU min gap m | measured time gap s | rel. error | steps |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in res["grid"]:
+        lines.append(f"| {r['T']:g} | {r['g_min']:g} | {r['v_des']:g} | {r['collisions']} | {r['min_gap_m']:.2f} | "
+                     f"{r.get('measured_time_gap_s', float('nan')):.2f} | {r.get('measured_rel_err', float('nan')):.3f} | {r.get('measured_steps', 0)} |")  # fmt: skip
+    lines += ["", "| T s | dedicated | dedicated return | styled return | ratio |", "|---|---|---|---|---|"]
+    for d in res["dedicated"]:
+        if "ratio" in d:
+            lines.append(
+                f"| {d['T']:g} | {d['dedicated']} | {d['dedicated_return']:.1f} | {d['styled_return']:.1f} | {d['ratio']:.3f} |"
+            )
+        else:
+            lines.append(f"| {d['T']:g} | {d['dedicated']} | - | - | {d['error']} |")
+    return "\n".join(lines) + "\n"
+
+
+def time_gap_plot(tgs: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    Ts = sorted({t["T"] for t in tgs})
+    ax.fill_between(Ts, [0.85 * T for T in Ts], [1.15 * T for T in Ts], color="0.85", label="T +- 15 %")
+    ax.plot(Ts, Ts, "k--", lw=1)
+    for (g, v), mk in zip(
+        itertools.product(sorted({t["g_min"] for t in tgs}), sorted({t["v_des"] for t in tgs})),
+        itertools.cycle("osd^v<>"),
+    ):
+        rows = sorted((t for t in tgs if t["g_min"] == g and t["v_des"] == v), key=lambda t: t["T"])
+        ax.plot(
+            [t["T"] for t in rows],
+            [t["time_gap_s"] for t in rows],
+            marker=mk,
+            lw=1,
+            label=f"g_min {g:g} m, v_des {v:g} m/s",
+        )
+    ax.set_xlabel("requested T (s)")
+    ax.set_ylabel("mean time gap (g - g_min)/v behind measured leaders (s)")
+    ax.set_title("Styled model: requested vs realised time gap")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m sumo_rlcf.styled_check",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument("--model", default="styled", help="styled model (shipped name or path)")
+    ap.add_argument("--out", type=Path, default=Path("runs/styled_check"))
+    ap.add_argument("--episodes", type=int, default=1000, help="OU episodes per style (default 1000)")
+    ap.add_argument("--data", type=Path, help="measured data folder (default ../shared/data or SUMO_RLCF_DATA)")
+    args = ap.parse_args(argv)
+    try:
+        if args.episodes <= 0:
+            raise ValueError("--episodes must be positive")
+        res = run_check(args.model, args.out, args.episodes, args.data, lambda m: print(m, file=sys.stderr, flush=True))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(report_md(res))
+    s = res["summary"]
+    ok = (
+        s["total_collisions"] == 0
+        and s["time_gap_within_15pct"] == s["styles"]
+        and s["min_reward_ratio"] >= REWARD_RATIO_TARGET
+    )
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
