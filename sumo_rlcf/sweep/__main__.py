@@ -136,6 +136,24 @@ def _report(sweep: Sweep, out: Path, res, backend: str) -> int:
     return 1 if failed else 0
 
 
+def _busy_cpu_s() -> float | None:
+    """Non-idle CPU time of the whole machine so far, s (Linux ``/proc/stat``; ``None`` elsewhere)."""
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+    return (sum(v) - v[3] - v[4]) / os.sysconf("SC_CLK_TCK")
+
+
+def _own_cpu_s() -> float:
+    """CPU time of this process and of the commands it ran (the cells and their simulations), s."""
+    import resource
+
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def _benchmark(sweep: Sweep, out: Path, args, inputs: dict[str, str]) -> int:
     """The same cells on 1 worker and on N (default 2); wall times, speed-up, and whether the tables agree."""
     n_workers = args.workers or 2
@@ -149,13 +167,19 @@ def _benchmark(sweep: Sweep, out: Path, args, inputs: dict[str, str]) -> int:
     for w in (1, n_workers):
         pool = make_pool(w, args.ray)
         load = os.getloadavg()
+        busy0, ours0 = _busy_cpu_s(), _own_cpu_s()
         t0 = time.perf_counter()
         res = _run(sweep, out / f"{w}-worker{'s' if w > 1 else ''}", pool, args, inputs)
         wall = time.perf_counter() - t0
+        others = None
+        if busy0 is not None and not args.ray:  # Ray's workers are not our children: their CPU is not ours to count
+            others = max(0.0, (_busy_cpu_s() - busy0 - (_own_cpu_s() - ours0)) / wall)
         runs[w] = {"workers": w, "wall_s": round(wall, 2), "load_before": [round(x, 2) for x in load],
-                   "load_after": [round(x, 2) for x in os.getloadavg()], "failed": len(res.failed),
+                   "load_after": [round(x, 2) for x in os.getloadavg()],
+                   "other_processes_cpus": None if others is None else round(others, 2), "failed": len(res.failed),
                    "rows": [{k: v for k, v in r.items() if k not in WALL_COLUMNS} for r in res.rows]}  # fmt: skip
-        print(f"{len(res.cells)} cells on {w} worker(s): {wall:.1f} s (load average before {load[0]:.2f})")
+        busy = "" if others is None else f", other processes used {others:.2f} of {os.cpu_count()} CPUs meanwhile"
+        print(f"{len(res.cells)} cells on {w} worker(s): {wall:.1f} s (load average before {load[0]:.2f}{busy})")
     ratio = runs[1]["wall_s"] / runs[n_workers]["wall_s"]
     same = runs[1]["rows"] == runs[n_workers]["rows"]
     result = {

@@ -60,7 +60,7 @@ def metric_plot(sweep: Sweep, rows: list[dict], spec: PlotSpec, folder: Path) ->
     n_seeds = max(len(v) for g in groups.values() for v in g.values())
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
-    width = 0.7 / max(len(groups), 1)
+    width = 0.4 / max(len(groups), 1)
     for j, (gkey, by_x) in enumerate(groups.items()):
         xs = [x for x in xs_all if x in by_x]
         vals = [np.array(by_x[x]) for x in xs]
