@@ -187,8 +187,7 @@ class StyledModel(Model):
             if clash:
                 raise ValueError(f"style parameter(s) {clash} given twice (keyword and style=)")
             kw.update(style)
-        p = self.style_params(v.shape[0], **kw)
-        return np.minimum(self.free.drive(v, a, params=p), self.follow.drive(v, a, vl, g, params=p))
+        return styled_accel_fn(self.follow, self.free, self.style_params(v.shape[0], **kw))(v, a, vl, g)
 
     def with_style(self, **style):
         """``accel_fn(speed, accel, leader_speed, gap)`` of drivers with this style, for rollouts
@@ -258,12 +257,20 @@ def ou_leaders(
 
 
 def styled_accel_fn(follow: Policy, free: Policy | None, params: RewardParams):
-    """``accel_fn(speed, accel, leader_speed, gap)`` of min(free, follow) for drivers ``params`` (fields ``(n,)``)."""
+    """``accel_fn(speed, accel, leader_speed, gap)`` of the styled arbitration for drivers ``params`` (fields
+    scalars or ``(n,)``): ``min(free, follow)`` as in the paper, except that with no leader within ``g_max``
+    the free policy alone drives.
+
+    The car-following policy observes ``g_max`` whether the leader is 200 m ahead or absent, and its reward
+    pays nothing for starting from rest there (r_gap is 0 beyond ``g_lim = v T_lim + 2 g_min`` until
+    ``v`` > 13 m/s): measured on 135 styles, the plain min left 68 of them standing on an empty road.
+    """
 
     def fn(v, a, vl, g):
         acc = follow.drive(v, a, vl, g, params=params)
         if free is not None:
-            acc = np.minimum(acc, free.drive(v, a, params=params))
+            a_free = free.drive(v, a, params=params)
+            acc = np.where(np.asarray(g) >= params.g_max, a_free, np.minimum(acc, a_free))
         return acc
 
     return fn

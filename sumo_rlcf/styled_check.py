@@ -4,7 +4,7 @@
    fresh OU episodes per style (the paper's unlagged process, mean and clip scaled by v_des / 15, as in
    styled training; follower from U[0, v_des] 120 m behind), and the mean time gap ``(g - g_min) / v``
    in the following regime (v > 5 m/s, leader slower than 0.9 v_des) behind the measured lead cars
-   (NGSIM I-80 chains and the OpenACC leaders, pooled over steps; each follower starts at its own
+   (the NGSIM I-80 chains, as ``gate.full_gate``, pooled over steps; each follower starts at its own
    equilibrium ``(v_l(0), g_min + T v_l(0))``, as ``gate.measured_time_gap``), against T +- 15 %.
 2. At T = 1.0, 1.5, 2.0 (Table 3 otherwise): accumulated reward (eq. rt2 summed) of the styled model
    and of the dedicated per-style model on the same 1000 paper OU episodes (``gate.ou_episodes``).
@@ -123,7 +123,8 @@ def dedicated_comparison(model, episodes: int = 1000, seed: int = 12345) -> list
     return out
 
 
-def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path | None = None, progress=print) -> dict:
+def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path | None = None, progress=print,
+              seed: int = 12345) -> dict:  # fmt: skip
     from sumo_rlcf import load_model
     from sumo_rlcf.data import default_data_dir, measured_leaders
     from sumo_rlcf.policy import limit_blas_threads
@@ -135,10 +136,14 @@ def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path |
         raise ValueError(f"{model_name} is not a style-conditioned model")
     styles = grid_styles(model)
     progress(f"{len(styles)} styles x {episodes} OU episodes")
-    coll = ou_collisions(model, styles, episodes)
+    coll = ou_collisions(model, styles, episodes, seed)
     root = default_data_dir() if data_dir is None else data_dir
     platoons, _ = measured_leaders(root)
-    progress(f"time gaps behind {len(platoons)} measured leaders from {root}")
+    # NGSIM only, as gate.full_gate: the OpenACC leaders drive 16-28 m/s, faster than most styles' v_des, so their
+    # followers drive free, fall kilometres behind, and the 'following regime' (v > 5, v_l < 0.9 v_des) picks
+    # up those free-driving steps whenever the leader slows (time gaps of 150 s for v_des 10)
+    platoons = [pl for pl in platoons if pl.meta.get("format") == "ngsim"]
+    progress(f"time gaps behind {len(platoons)} measured NGSIM lead cars from {root}")
     tgs = measured_time_gaps(model, styles, platoons) if platoons else []
     progress("dedicated-policy comparison")
     ded = dedicated_comparison(model)
@@ -146,6 +151,7 @@ def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path |
         "model": model_name,
         "trained_range": model.trained_range(),
         "episodes_per_style": episodes,
+        "seed": seed,
         "measured_leaders": len(platoons),
         "grid": [
             {**c, **{f"measured_{k}": v for k, v in t.items() if k not in c}}
@@ -242,11 +248,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("runs/styled_check"))
     ap.add_argument("--episodes", type=int, default=1000, help="OU episodes per style (default 1000)")
     ap.add_argument("--data", type=Path, help="measured data folder (default ../shared/data or SUMO_RLCF_DATA)")
+    ap.add_argument("--seed", type=int, default=12345, help="seed of the OU episodes (default 12345)")
     args = ap.parse_args(argv)
     try:
         if args.episodes <= 0:
             raise ValueError("--episodes must be positive")
-        res = run_check(args.model, args.out, args.episodes, args.data, lambda m: print(m, file=sys.stderr, flush=True))
+        res = run_check(
+            args.model, args.out, args.episodes, args.data, lambda m: print(m, file=sys.stderr, flush=True), args.seed
+        )
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -259,3 +259,17 @@ def test_styled_check_pieces():
            "summary": {"styles": 2, "styles_with_collisions": 0, "total_collisions": 0, "time_gap_within_15pct": 1,
                        "max_time_gap_rel_err": 0.1, "measured_collisions": 0, "min_reward_ratio": float("nan")}}  # fmt: skip
     assert "| 0.6 | 1 | 10 |" in report_md(res)
+
+
+def test_no_leader_within_g_max_is_free_driving():
+    """The styled arbitration: min(free, follow), but the free policy alone where the gap is at least g_max."""
+    m = styled_linear_model()
+    v = np.array([0.0, 5.0, 5.0, 5.0])
+    g = np.array([np.inf, 250.0, 200.0, 30.0])
+    p = m.style_params(4)
+    acc = m.acceleration(v, np.zeros(4), np.zeros(4), g)
+    a_free = m.free.drive(v, np.zeros(4), params=p)
+    a_follow = m.follow.drive(v, np.zeros(4), np.zeros(4), g, params=p)
+    np.testing.assert_allclose(acc[:3], a_free[:3])
+    np.testing.assert_allclose(acc[3], min(a_free[3], a_follow[3]))
+    assert a_follow[3] < a_free[3]  # the case where the min matters
