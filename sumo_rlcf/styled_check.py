@@ -95,6 +95,35 @@ def measured_time_gaps(model, styles, platoons) -> list[dict]:
     return out
 
 
+STANDSTILL_GAPS_M = (30.0, 100.0, 200.0, np.inf)
+"""Standing starts: a leader at rest this far ahead (inf: none), the follower at rest."""
+
+
+def standstill_starts(model, duration_s: float = 90.0) -> list[dict]:
+    """Beyond the targets: from rest behind a standing leader (or none), over the grid x b_comf {1, 2, 3.5}:
+    how many styles never move (< 1 m), how many collide, how many end within 1 m of their g_min."""
+    from sumo_rlcf.simulate import follow_speed_profile
+
+    styles = [
+        {**s, "b_comf": float(np.clip(b, *model.style.bounds("b_comf")))}
+        for s in grid_styles(model)
+        for b in (1.0, 2.0, 3.5)
+    ]
+    fn, arrays = _rows_fn(model, styles, 1)
+    n, steps = len(styles), round(duration_s / 0.1)
+    out = []
+    for g0 in STANDSTILL_GAPS_M:
+        far = 1e5 if not np.isfinite(g0) else g0  # 'no leader': one 100 km ahead, far beyond g_max
+        tr = follow_speed_profile(fn, np.zeros((n, steps + 1)), np.zeros(n), np.full(n, far))
+        moved = tr.pos[:, -1] - tr.pos[:, 0]
+        crashed = tr.collided
+        out.append({"gap0_m": None if not np.isfinite(g0) else g0, "styles": n, "not_started": int((moved < 1.0).sum()),
+                    "collisions": int(crashed.sum()),
+                    "collided_styles": [styles[i] for i in np.flatnonzero(crashed)],
+                    "closed_to_g_min": None if not np.isfinite(g0) else int((np.abs(tr.gap[:, -1] - arrays["g_min"]) <= 1.0).sum())})  # fmt: skip
+    return out
+
+
 def dedicated_comparison(model, episodes: int = 1000, seed: int = 12345) -> list[dict]:
     """Styled vs dedicated accumulated reward on the same paper-OU episodes at T = 1.0, 1.5, 2.0."""
     from sumo_rlcf import load_model
@@ -147,6 +176,7 @@ def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path |
     tgs = measured_time_gaps(model, styles, platoons) if platoons else []
     progress("dedicated-policy comparison")
     ded = dedicated_comparison(model)
+    starts = standstill_starts(model)
     res = {
         "model": model_name,
         "trained_range": model.trained_range(),
@@ -158,6 +188,7 @@ def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path |
             for c, t in itertools.zip_longest(coll, tgs, fillvalue={})
         ],
         "dedicated": ded,
+        "standstill_starts": starts,
         "wall_s": time.time() - t0,
     }
     res["summary"] = {
@@ -204,6 +235,17 @@ def report_md(res: dict) -> str:
             )
         else:
             lines.append(f"| {d['T']:g} | {d['dedicated']} | - | - | {d['error']} |")
+    if res.get("standstill_starts"):
+        lines += ["", "Beyond the targets: from rest behind a standing leader (the grid x b_comf {1, 2, 3.5}, 90 s)", "",
+                  "| leader at rest ahead | styles | not started | collisions | ended within 1 m of g_min |", "|---|---|---|---|---|"]  # fmt: skip
+        for r in res["standstill_starts"]:
+            where = "none" if r["gap0_m"] is None else f"{r['gap0_m']:g} m"
+            lines.append(
+                f"| {where} | {r['styles']} | {r['not_started']} | {r['collisions']} | {r['closed_to_g_min'] if r['closed_to_g_min'] is not None else '-'} |"
+            )
+        for r in res["standstill_starts"]:
+            for c in r["collided_styles"]:
+                lines.append(f"* collision from {r['gap0_m']} m: {c}")
     return "\n".join(lines) + "\n"
 
 

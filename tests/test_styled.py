@@ -259,6 +259,11 @@ def test_styled_check_pieces():
            "summary": {"styles": 2, "styles_with_collisions": 0, "total_collisions": 0, "time_gap_within_15pct": 1,
                        "max_time_gap_rel_err": 0.1, "measured_collisions": 0, "min_reward_ratio": float("nan")}}  # fmt: skip
     assert "| 0.6 | 1 | 10 |" in report_md(res)
+    from sumo_rlcf.styled_check import standstill_starts
+
+    starts = standstill_starts(m, duration_s=5.0)
+    assert [r["gap0_m"] for r in starts] == [30.0, 100.0, 200.0, None] and all(r["styles"] == 135 for r in starts)
+    assert starts[-1]["not_started"] == 0  # the linear model drives off on an empty road
 
 
 def test_no_leader_within_g_max_is_free_driving():
