@@ -14,7 +14,10 @@
   constant speed the follower settles (acceleration std below 0.05 m/s^2
   after 60 s, no self-sustained oscillation), and in a platoon of five behind
   smooth leaders the acceleration variance decreases from each vehicle to the
-  next (mean over leaders).
+  next (mean over leaders);
+* a safety advisory: no collision in the stress suite's emergency stops
+  (``sumo_rlcf.stress``: equal speeds, 0.25-1.5 x the equilibrium gap, the
+  leader braking at -9 m/s^2) where braking at -9 m/s^2 avoids one.
 
 The gate is a pure function of an acceleration function, so it runs on the
 numpy model, on a policy during training, or on anything else.
@@ -71,6 +74,10 @@ class GateLimits:
     platoon_followers: int = 5
 
 
+SAFETY_ADVISORIES = ("stress_emergency",)
+"""Advisories that rank before the others when choosing a checkpoint: safety before comfort."""
+
+
 @dataclass
 class GateResult:
     passed: bool
@@ -82,8 +89,10 @@ class GateResult:
     """Checks beyond the issue's gate, reported and preferred when choosing checkpoints."""
 
     def key(self) -> tuple:
-        """Ordering of checkpoints: passed, checks passed, advisories passed, score."""
-        return (self.passed, sum(self.checks.values()), sum(self.advisories.values()), self.figures.get("score", 0.0))
+        """Ordering of checkpoints: passed, checks passed, safety advisories passed, other advisories passed, score."""
+        safety = sum(v for k, v in self.advisories.items() if k in SAFETY_ADVISORIES)
+        other = sum(v for k, v in self.advisories.items() if k not in SAFETY_ADVISORIES)
+        return (self.passed, sum(self.checks.values()), safety, other, self.figures.get("score", 0.0))
 
     def summary(self) -> str:
         marks = ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in self.checks.items())
@@ -201,6 +210,13 @@ def evaluate_gate(
     steady = steady_following(accel_fn, params, np.array([v for v in limits.steady_speeds_mps if v < params.v_des]))
     figures["steady_accel_std_max"] = float(steady.accel_std.max())
     advisories["steady_following"] = bool(figures["steady_accel_std_max"] <= limits.steady_accel_std_max and steady.collisions == 0)
+
+    from sumo_rlcf.stress import evaluate_family, scenario_families
+
+    emergency = next(f for f in scenario_families(params) if f.name == "emergency")
+    res = evaluate_family(emergency, "model", accel_fn)
+    figures["stress_emergency_avoidable_collisions"] = float(res.collisions_avoidable)
+    advisories["stress_emergency"] = res.collisions_avoidable == 0
     figures["smooth_time_gap_s"] = tg
     checks["time_gap"] = bool(np.isfinite(tg) and abs(tg - params.T) <= limits.time_gap_rel_tol * params.T)
     checks["time_gap_no_collision"] = not tg_tr.collided.any()

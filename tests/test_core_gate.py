@@ -94,3 +94,15 @@ def test_string_stability_advisories():
 
     h = evaluate_gate(hunting, P, LIM)
     assert not h.advisories["steady_following"] and h.figures["steady_accel_std_max"] > 0.05
+
+
+def test_stress_emergency_advisory_and_checkpoint_order():
+    from sumo_rlcf.gate import GateResult
+
+    assert evaluate_gate(idm, P, LIM).advisories["stress_emergency"]  # IDM brakes in time in every emergency stop
+    late = evaluate_gate(lambda v, a, vl, gap: np.clip(idm(v, a, vl, gap), -2.0, 2.0), P, LIM)  # never brakes hard
+    assert not late.advisories["stress_emergency"] and late.figures["stress_emergency_avoidable_collisions"] > 0
+    # safety before comfort: a checkpoint passing the safety advisory ranks above one passing two others
+    safe = GateResult(True, {"c": True}, {"score": 1.0}, advisories={"stress_emergency": True, "steady_following": False, "x": False})
+    comfy = GateResult(True, {"c": True}, {"score": 9.0}, advisories={"stress_emergency": False, "steady_following": True, "x": True})
+    assert safe.key() > comfy.key()
