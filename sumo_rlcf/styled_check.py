@@ -26,8 +26,8 @@ import numpy as np
 GRID_T = (0.6, 1.0, 1.5, 2.0, 2.5)
 GRID_G_MIN = (1.0, 2.5, 5.0)
 GRID_V_DES = (10.0, 20.0, 35.0)
-DEDICATED = {1.0: "runs/T1.0_follow/policy.safetensors", 1.5: "default", 2.0: "T2.0"}
-"""Dedicated per-style references: shipped models, or a follow policy file (paired with the default free policy)."""
+DEDICATED = {1.0: "T1.0", 1.5: "default", 2.0: "T2.0"}
+"""Dedicated per-style references: shipped models (or a follow policy file, paired with the default free policy)."""
 REWARD_RATIO_TARGET = 0.95
 
 
