@@ -121,7 +121,11 @@ def run_calibration(data: Path, out: Path, which: str = "both", styled_model: st
         result["models"]["styled"] = {**res, "model": styled_model, "wall_s": time.time() - t0}
     out.mkdir(parents=True, exist_ok=True)
     if "styled" in result["models"]:
-        snippet = vtype_snippet(result["models"]["styled"]["params"], policy=styled_model)
+        # a shipped name stays a name; a file becomes an absolute path (SUMO resolves relative ones from the .sumocfg)
+        from sumo_rlcf.policy import shipped_models
+
+        ref = styled_model if styled_model in shipped_models() else str(Path(styled_model).resolve())
+        snippet = vtype_snippet(result["models"]["styled"]["params"], policy=ref)
         _atomic_write(out / "vtype_styled.add.xml", snippet)
         result["models"]["styled"]["vtype_file"] = str(out / "vtype_styled.add.xml")
     _atomic_write(out / "calibration.json", json.dumps(result, indent=2))
