@@ -147,8 +147,8 @@ def report_calibration(rep, result: dict, path: Path) -> dict:
     """Add a ``calibration.json`` to a validation report (``sumo_rlcf.validate --calibration``); returns the summary."""
     models = result.get("models", {})
     rep.text(f"From `{path}`: both models calibrated to {result['platoon']} ({result['steps']} steps) by minimising SSE(ln g) "
-             "with the same multi-start L-BFGS-B; the RL model is the shipped style-conditioned policy with fitted style "
-             "inputs, not retrained (`python -m sumo_rlcf.calibrate`).")  # fmt: skip
+             f"with the same multi-start L-BFGS-B; the RL model is the style-conditioned policy "
+             f"`{models.get('styled', {}).get('model', '-')}` with fitted style inputs, not retrained (`python -m sumo_rlcf.calibrate`).")  # fmt: skip
     names = ("T", "g_min", "b_comf", "v_des", "a_max")
     rep.table(["model", "SSE(ln g)", *names, "collision"],
               [[m, r["sse_ln_gap"], *(r["params"].get(k) for k in names), r["collision"]] for m, r in models.items()])  # fmt: skip
