@@ -7,7 +7,7 @@ process on a local pool of ``--workers`` or as Ray tasks, and writes into
 per cell and mode; ``plots/``; ``cells/CELL/`` (each run's own outputs);
 ``logs/``; ``cells.jsonl`` (the journal ``--resume`` continues from); for
 training sweeps ``best/`` (the best passing run per group of seeds).
-``--benchmark`` runs the sweep on 1 and on ``--workers`` workers and reports
+``--benchmark`` runs the sweep on 1 and on ``--workers`` workers (``--repeat`` times) and reports
 the speed-up.
 """
 
@@ -18,6 +18,7 @@ import json
 import os
 import shutil
 import signal
+import statistics
 import sys
 import threading
 import time
@@ -49,6 +50,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--benchmark", action="store_true",
                     help="run the whole sweep on 1 worker, then on --workers (default 2), and report the speed-up")  # fmt: skip
+    ap.add_argument("--repeat", type=int, default=1, metavar="N",
+                    help="with --benchmark: alternate the two passes N times and report the median speed-up")  # fmt: skip
     return ap
 
 
@@ -65,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
             raise SweepError(f"--retries must be >= 0, got {args.retries}")
         if args.timeout is not None and not args.timeout > 0:
             raise SweepError(f"--timeout must be a positive number of seconds, got {args.timeout:g}")
+        if args.repeat < 1:
+            raise SweepError(f"--repeat must be at least 1, got {args.repeat}")
         if args.workers is not None and args.workers < 1:
             raise SweepError(f"--workers must be at least 1, got {args.workers}")
         sweep = load_sweep(args.sweep)
@@ -155,7 +160,8 @@ def _own_cpu_s() -> float:
 
 
 def _benchmark(sweep: Sweep, out: Path, args, inputs: dict[str, str]) -> int:
-    """The same cells on 1 worker and on N (default 2); wall times, speed-up, and whether the tables agree."""
+    """The same cells on 1 worker and on N (default 2), ``--repeat`` times in turn; wall times, the speed-up of
+    each repetition and their median, how busy other processes kept the machine, whether the tables agree."""
     n_workers = args.workers or 2
     if out.exists():
         if not (out / "benchmark.json").is_file():
@@ -163,31 +169,36 @@ def _benchmark(sweep: Sweep, out: Path, args, inputs: dict[str, str]) -> int:
         shutil.rmtree(out)
     out.mkdir(parents=True)
     args.resume = False
-    runs = {}
-    for w in (1, n_workers):
-        pool = make_pool(w, args.ray)
-        load = os.getloadavg()
-        busy0, ours0 = _busy_cpu_s(), _own_cpu_s()
-        t0 = time.perf_counter()
-        res = _run(sweep, out / f"{w}-worker{'s' if w > 1 else ''}", pool, args, inputs)
-        wall = time.perf_counter() - t0
-        others = None
-        if busy0 is not None and not args.ray:  # Ray's workers are not our children: their CPU is not ours to count
-            others = max(0.0, (_busy_cpu_s() - busy0 - (_own_cpu_s() - ours0)) / wall)
-        runs[w] = {"workers": w, "wall_s": round(wall, 2), "load_before": [round(x, 2) for x in load],
-                   "load_after": [round(x, 2) for x in os.getloadavg()],
-                   "other_processes_cpus": None if others is None else round(others, 2), "failed": len(res.failed),
-                   "rows": [{k: v for k, v in r.items() if k not in WALL_COLUMNS} for r in res.rows]}  # fmt: skip
-        busy = "" if others is None else f", other processes used {others:.2f} of {os.cpu_count()} CPUs meanwhile"
-        print(f"{len(res.cells)} cells on {w} worker(s): {wall:.1f} s (load average before {load[0]:.2f}{busy})")
-    ratio = runs[1]["wall_s"] / runs[n_workers]["wall_s"]
-    same = runs[1]["rows"] == runs[n_workers]["rows"]
+    passes, tables = [], []
+    for rep in range(1, args.repeat + 1):
+        for w in (1, n_workers):
+            pool = make_pool(w, args.ray)
+            load = os.getloadavg()
+            busy0, ours0 = _busy_cpu_s(), _own_cpu_s()
+            t0 = time.perf_counter()
+            res = _run(sweep, out / f"{rep}" / f"{w}-worker{'s' if w > 1 else ''}", pool, args, inputs)
+            wall = time.perf_counter() - t0
+            others = None
+            if busy0 is not None and not args.ray:  # Ray's workers are not our children: their CPU is not ours
+                others = max(0.0, (_busy_cpu_s() - busy0 - (_own_cpu_s() - ours0)) / wall)
+            passes.append({"repeat": rep, "workers": w, "wall_s": round(wall, 2), "load_before": round(load[0], 2),
+                           "other_processes_cpus": None if others is None else round(others, 2),
+                           "failed": len(res.failed)})  # fmt: skip
+            tables.append([{k: v for k, v in r.items() if k not in WALL_COLUMNS} for r in res.rows])
+            busy = "" if others is None else f", other processes used {others:.2f} of {os.cpu_count()} CPUs meanwhile"
+            print(
+                f"[{rep}] {len(res.cells)} cells on {w} worker(s): {wall:.1f} s (load average before {load[0]:.2f}{busy})"
+            )
+    ratios = [a["wall_s"] / b["wall_s"] for a, b in zip(passes[0::2], passes[1::2])]
+    ratio = statistics.median(ratios)
+    same = all(t == tables[0] for t in tables)
     result = {
         "sweep": str(sweep.path),
         "cells": len(sweep.cells()),
         "backend": "ray" if args.ray else "local",
         "cpus": os.cpu_count(),
-        "runs": [{k: v for k, v in r.items() if k != "rows"} for r in runs.values()],
+        "passes": passes,
+        "speedups": [round(r, 3) for r in ratios],
         "speedup": round(ratio, 3),
         "target": BENCHMARK_TARGET,
         "target_met": ratio >= BENCHMARK_TARGET,
@@ -196,11 +207,13 @@ def _benchmark(sweep: Sweep, out: Path, args, inputs: dict[str, str]) -> int:
     }
     atomic_write(out / "benchmark.json", (json.dumps(result, indent=1) + "\n").encode())
     verdict = "met" if result["target_met"] else "MISSED"
+    each = f" (each: {', '.join(f'{r:.2f}x' for r in ratios)})" if len(ratios) > 1 else ""
     print(
-        f"speed-up {n_workers} workers over 1: {ratio:.2f}x (target >= {BENCHMARK_TARGET}x: {verdict}); "
-        f"tables equal except wall times: {'yes' if same else 'NO'}; {os.cpu_count()} CPUs -> {out / 'benchmark.json'}"
+        f"speed-up {n_workers} workers over 1: {'median ' if len(ratios) > 1 else ''}{ratio:.2f}x{each} "
+        f"(target >= {BENCHMARK_TARGET}x: {verdict}); tables equal except wall times: {'yes' if same else 'NO'}; "
+        f"{os.cpu_count()} CPUs -> {out / 'benchmark.json'}"
     )
-    return 0 if same and not any(r["failed"] for r in runs.values()) else 1
+    return 0 if same and not any(p["failed"] for p in passes) else 1
 
 
 if __name__ == "__main__":

@@ -159,7 +159,9 @@ class Lock:
         try:
             pid = int(self.path.read_text())
             os.kill(pid, 0)
-            raise SweepError(f"another sweep (pid {pid}) is writing {self.path.parent}")
+            raise SweepError(
+                f"another sweep (pid {pid}) is writing {self.path.parent} (if it is not one, remove {self.path})"
+            )
         except (FileNotFoundError, ValueError, ProcessLookupError):
             pass
         except PermissionError:
