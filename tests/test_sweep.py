@@ -221,6 +221,7 @@ def test_bad_command_line(tmp_path, capsys, local_run):
     for args, expect in [
         (["--workers", "0"], "--workers must be at least 1"),
         (["--timeout", "-1"], "--timeout must be a positive"),
+        (["--benchmark", "--repeat", "0"], "--repeat must be at least 1"),
         (["--out", str(done)], "holds a sweep already"),
         (["--out", str(REPO / "scenarios")], "is not a sweep's output"),
     ]:
