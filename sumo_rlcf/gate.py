@@ -211,10 +211,9 @@ def evaluate_gate(
     figures["steady_accel_std_max"] = float(steady.accel_std.max())
     advisories["steady_following"] = bool(figures["steady_accel_std_max"] <= limits.steady_accel_std_max and steady.collisions == 0)
 
-    from sumo_rlcf.stress import evaluate_family, scenario_families
+    from sumo_rlcf.stress import emergency_family, evaluate_family
 
-    emergency = next(f for f in scenario_families(params) if f.name == "emergency")
-    res = evaluate_family(emergency, "model", accel_fn)
+    res = evaluate_family(emergency_family(params), "model", accel_fn)
     figures["stress_emergency_avoidable_collisions"] = float(res.collisions_avoidable)
     advisories["stress_emergency"] = res.collisions_avoidable == 0
     figures["smooth_time_gap_s"] = tg

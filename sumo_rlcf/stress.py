@@ -54,17 +54,22 @@ def _braking(v0: np.ndarray, decel: np.ndarray, steps: int, start_step: int = 0)
     return np.maximum(v0[:, None] - decel[:, None] * k[None] * DT_S, 0.0)
 
 
-def scenario_families(params: RewardParams, quick: bool = False, seed: int = 0) -> list[Family]:
-    from sumo_rlcf.gate import ou_episodes
-
+def emergency_family(params: RewardParams, quick: bool = False) -> Family:
+    """Leader and follower at the same speed, 0.25-1.5 x the equilibrium gap apart; the leader brakes at -9 m/s^2."""
     p = params
-    fams = []
     speeds = np.arange(0.5, p.v_des + 1e-9, 0.5) if not quick else np.array([5.0, p.v_des])
     factors = np.array([0.25, 0.5, 0.75, 1.0, 1.5]) if not quick else np.array([0.5, 1.0])
     v, f = (a.ravel() for a in np.meshgrid(speeds, factors, indexing="ij"))
     g = f * (p.g_min + p.T * v)
-    fams.append(Family("emergency", _braking(v, np.full(v.size, -A_BRAKE), 150), v, g, 1,
-                       [f"v={a:g} m/s, gap {b:g} x equilibrium" for a, b in zip(v, f)]))  # fmt: skip
+    return Family("emergency", _braking(v, np.full(v.size, -A_BRAKE), 150), v, g, 1,
+                  [f"v={a:g} m/s, gap {b:g} x equilibrium" for a, b in zip(v, f)])  # fmt: skip
+
+
+def scenario_families(params: RewardParams, quick: bool = False, seed: int = 0) -> list[Family]:
+    from sumo_rlcf.gate import ou_episodes
+
+    p = params
+    fams = [emergency_family(p, quick)]
 
     vf_axis = np.arange(1.0, p.v_des + 1e-9, 1.0) if not quick else np.array([5.0, p.v_des])
     g_axis = np.arange(1.0, 20.01, 1.0) if not quick else np.array([2.0, 8.0])
