@@ -140,6 +140,11 @@ def following_time_gap(tr: Trajectory, leader_speed: np.ndarray, params: RewardP
     return float(np.mean((tr.gap[sel] - params.g_min) / tr.speed[sel])), int(sel.sum())
 
 
+def time_gap_within(time_gap_s: float, T: float, rel_tol: float) -> bool:
+    """Is a mean time gap finite and within ``rel_tol * T`` of the requested ``T``?"""
+    return bool(np.isfinite(time_gap_s) and abs(time_gap_s - T) <= rel_tol * T)
+
+
 def external_leader_run(accel_fn: AccelFn, dt_s: float = DT_S) -> tuple[np.ndarray, np.ndarray, Trajectory]:
     """The section 5.1 scenario: ``(time, leader_speed, follower trajectory)``, follower from rest 200 m back."""
     lv = external_leader_profile(dt_s)[None, :]
@@ -199,10 +204,12 @@ def evaluate_gate(
     from sumo_rlcf.validation.experiments import LeaderSet, accel_variance, run_platoon, steady_following
 
     lv_s = smooth_leaders(params.dt, seed + 1)
-    leaders = LeaderSet("smooth", lv_s, np.ones_like(lv_s, dtype=bool), [""] * len(lv_s), [], np.zeros(len(lv_s)))
-    chain = run_platoon(accel_fn, leaders, params, limits.platoon_followers)
+    chain = run_platoon(accel_fn, LeaderSet.synthetic("smooth", lv_s), params, limits.platoon_followers)
     tg_tr = chain.followers[0]
     tg, _ = following_time_gap(tg_tr, lv_s, params)
+    figures["smooth_time_gap_s"] = tg
+    checks["time_gap"] = time_gap_within(tg, params.T, limits.time_gap_rel_tol)
+    checks["time_gap_no_collision"] = not tg_tr.collided.any()
     var = np.nanmean(accel_variance(chain), axis=1)
     figures["platoon_accel_var_first"] = float(var[1])
     figures["platoon_accel_var_last"] = float(var[-1])
@@ -216,9 +223,6 @@ def evaluate_gate(
     res = evaluate_family(emergency_family(params), "model", accel_fn)
     figures["stress_emergency_avoidable_collisions"] = float(res.collisions_avoidable)
     advisories["stress_emergency"] = res.collisions_avoidable == 0
-    figures["smooth_time_gap_s"] = tg
-    checks["time_gap"] = bool(np.isfinite(tg) and abs(tg - params.T) <= limits.time_gap_rel_tol * params.T)
-    checks["time_gap_no_collision"] = not tg_tr.collided.any()
     return GateResult(all(checks.values()), checks, figures, asdict(limits), advisories)
 
 
@@ -305,7 +309,7 @@ def full_gate(model, data_dir=None, limits: GateLimits = GateLimits()) -> GateRe
         g.figures["ngsim_time_gap_s"] = tg
         g.figures["ngsim_leaders"] = float(len(ngsim))
         g.figures["ngsim_collisions"] = float(crashes)
-        g.checks["ngsim_time_gap"] = bool(np.isfinite(tg) and abs(tg - model.params.T) <= limits.time_gap_rel_tol * model.params.T)
+        g.checks["ngsim_time_gap"] = time_gap_within(tg, model.params.T, limits.time_gap_rel_tol)
         g.checks["ngsim_no_collision"] = crashes == 0
     else:
         g.limits["skipped"] = f"no NGSIM chains under {root}: measured-leader time gap not checked"

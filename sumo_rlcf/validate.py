@@ -97,6 +97,8 @@ def run_validation(policy: str, data_dir: Path | None, out: Path, quick: bool = 
 
 def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles, crossval_json, log, t_start,
          ex, fg, Report, evaluate_gate, GateLimits, external_leader_run, external_leader, follow, calibration_json=None) -> dict:
+    from sumo_rlcf.gate import time_gap_within
+
     rep = Report(f"Validation of model '{model.name}' against section 5 of the paper")
     fig = lambda name: stage / name
     summary: dict = {"model": model.name, "params": p.to_dict(), "idm_params": idm_p.to_dict(), "quick": quick}
@@ -305,7 +307,7 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
             pooled = {k: ex.pooled_time_gap(ex.run_platoon(m.acceleration, sets[k], mp, 1), mp) for k in real}
             tg_all = np.nanmean(list(pooled.values()))
             rows.append([name, mp.T] + [f"{v:.3f}" for v in pooled.values()] + [f"{np.var(tr.accel[0, 20:]):.3g}"])
-            rep.check(f"5.4 {name}: mean time gap behind real leaders within 20 % of T", abs(tg_all - mp.T) <= 0.2 * mp.T,
+            rep.check(f"5.4 {name}: mean time gap behind real leaders within 20 % of T", time_gap_within(tg_all, mp.T, 0.2),
                       f"{', '.join(f'{k} {v:.3f} s' for k, v in pooled.items())} (T = {mp.T} s)", "Fig. differentT")  # fmt: skip
         fg.styles_plot(np.arange(n_t) * p.dt, ls.speed[i, :n_t], curves, fig("fig_5_4_styles.png"),
                        f"driver styles behind {ls.labels[i]} (paper Fig. differentT)")  # fmt: skip

@@ -59,6 +59,12 @@ class LeaderSet:
     shift_mps: np.ndarray | None = None
     """Per leader: the speed subtracted from the measured profile (0 if none), m/s."""
 
+    @classmethod
+    def synthetic(cls, name: str, speed: np.ndarray) -> "LeaderSet":
+        """Generated leaders: every step valid, no measured followers, no shift; labelled ``NAME #i``."""
+        n = len(speed)
+        return cls(name, speed, np.ones_like(speed, dtype=bool), [f"{name} #{i}" for i in range(n)], [], np.zeros(n))
+
 
 def _pad(profiles: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     n_t = max(p.size for p in profiles)
@@ -117,7 +123,7 @@ def ou_leaders(n: int, steps: int, seed: int, ou: OUParams | None = None, v_max0
     """Training-like OU leaders (paper eq. AR1, clipped to [0, 16.6] m/s), initial speeds U[0, v_max0]."""
     rng = np.random.default_rng(seed)
     speed = ou_speed_profile(rng, rng.uniform(0.0, v_max0, n), steps, ou or OUParams())
-    return LeaderSet("OU", speed, np.ones_like(speed, dtype=bool), [f"OU #{i}" for i in range(n)], [], np.zeros(n))
+    return LeaderSet.synthetic("OU", speed)
 
 
 # -- platoons -----------------------------------------------------------------------------------------------------
