@@ -5,12 +5,11 @@ Shared by the training environment, the numpy policy and the SUMO controller.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from sumo_rlcf.reward import RewardParams
+from sumo_rlcf.reward import RewardParams, reject_unknown_fields
 
 FREE_OBS_DIM = 2
 FOLLOW_OBS_DIM = 4
@@ -143,10 +142,7 @@ class StyleRanges:
 
     @classmethod
     def from_dict(cls, d: dict) -> "StyleRanges":
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown style parameters {sorted(unknown)}; known: {sorted(known)}")
+        reject_unknown_fields(cls, d, "style parameters")
         return cls(**{k: (list(map(str, v)) if k == "derived" else [float(x) for x in v]) for k, v in d.items()})
 
 

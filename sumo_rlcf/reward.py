@@ -16,6 +16,14 @@ import numpy as np
 from sumo_rlcf.dynamics import DT_S
 
 
+def reject_unknown_fields(cls, d: dict, what: str) -> None:
+    """ValueError naming the keys of ``d`` that are not fields of the dataclass ``cls``."""
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(d) - known
+    if unknown:
+        raise ValueError(f"unknown {what} {sorted(unknown)}; known: {sorted(known)}")
+
+
 @dataclass(frozen=True)
 class RewardParams:
     """Driver / reward parameters, defaults of the paper's Table 3."""
@@ -67,10 +75,7 @@ class RewardParams:
 
     @classmethod
     def from_dict(cls, d: dict) -> "RewardParams":
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown reward parameters {sorted(unknown)}; known: {sorted(known)}")
+        reject_unknown_fields(cls, d, "reward parameters")
         return cls(**{k: float(v) for k, v in d.items()})
 
 
