@@ -59,6 +59,11 @@ class _StyleDraw:
             self._values[k][idx] = self.rng.uniform(lo, hi, idx.size)
         self.params = style_params(self.base, {k: v.copy() for k, v in self._values.items()})
 
+    def reset(self, mask=None):
+        """Draw new styles for the environments in ``mask`` (all if None), then reset them."""
+        self._draw(mask)
+        return super().reset(mask)
+
     def _with_style(self, obs: np.ndarray) -> np.ndarray:
         return np.concatenate([obs, self.style.inputs(self.params, self.v)], axis=1)
 
@@ -71,10 +76,6 @@ class StyledFollowEnv(_StyleDraw, FollowEnv):
         self._init_style(n_envs, params, style)
         self.obs_dim = FOLLOW_OBS_DIM + style.n_inputs
         super().__init__(n_envs, params, ou, config, seed)
-
-    def reset(self, mask=None):
-        self._draw(mask)
-        return super().reset(mask)
 
     def observe(self) -> np.ndarray:
         return np.concatenate([super().observe(), self.style.inputs(self.params, self.v, self.gap)], axis=1)
@@ -96,10 +97,6 @@ class StyledFreeEnv(_StyleDraw, FreeEnv):
         self._init_style(n_envs, params, style)
         self.obs_dim = FREE_OBS_DIM + style.n_inputs
         super().__init__(n_envs, params, ou, config, seed)
-
-    def reset(self, mask=None):
-        self._draw(mask)
-        return super().reset(mask)
 
     def observe(self) -> np.ndarray:
         return self._with_style(super().observe())
