@@ -67,6 +67,11 @@ class AlgoConfig:
     """Exploration noise scale decays linearly to this fraction (1 = constant, paper), see decay_start."""
     saturation_penalty: float = 1.0
     """Weight of the penalty on actor outputs above the a_max kink (see agents.td3)."""
+    batched_critics: bool = False
+    """Evaluate the critics with one batched matrix product per layer (faster; same mathematics, not the
+    same floating-point rounding as the separate evaluation the shipped policies were trained with)."""
+    fused_adam: bool = False
+    """PyTorch's fused Adam kernel (faster; rounding differs from the default foreach Adam)."""
 
 
 @dataclass

@@ -62,12 +62,27 @@ def _short_cfg(steps: int) -> TrainConfig:
     )  # fmt: skip
 
 
-def test_training_is_reproducible():
+def test_training_is_reproducible_with_the_gate_in_line_or_in_the_background():
     runs = []
-    for _ in range(2):
-        res = train(_short_cfg(2000), make_gate(_short_cfg(2000)), progress=False, log=None)
-        runs.append(np.concatenate([w.ravel() for w, _ in res.best.weights]))
-    np.testing.assert_array_equal(runs[0], runs[1])
+    for background in (True, False):
+        res = train(_short_cfg(2000), make_gate(_short_cfg(2000)), progress=False, log=None, background_gate=background)
+        runs.append((np.concatenate([w.ravel() for w, _ in res.best.weights]), [(e["step"], e["score"]) for e in res.evals]))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    assert runs[0][1] == runs[1][1] and len(runs[0][1]) == 2
+
+
+def test_batched_critics_compute_what_separate_ones_do():
+    cfg = TrainConfig(kind="follow", algo=AlgoConfig(n_critics=2))
+    sep = TD3(cfg).critic
+    cfg.algo.batched_critics = True
+    bat = TD3(cfg).critic
+    for a, b in zip(sep.parameters(), bat.parameters()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)  # same initial weights
+    obs, act = torch.rand(64, 4), torch.rand(64, 1) * 2 - 1
+    for qa, qb in zip(sep(obs, act), bat(obs, act)):
+        torch.testing.assert_close(qa, qb)
+    # one layer stack per critic, as nn.Linear initialises it: the two critics differ
+    assert not torch.equal(sep(obs, act)[0], sep(obs, act)[1])
 
 
 @pytest.mark.slow

@@ -19,6 +19,7 @@ exactly the paper's while learning never stalls.
 from __future__ import annotations
 
 import copy
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -106,13 +107,23 @@ def reward_features(kind: str, params: RewardParams):
 
 
 class Critics(nn.Module):
-    """``n`` Q networks on (observation, realized scaled action[, reward features])."""
+    """``n`` Q networks on (observation, realized scaled action[, reward features]).
 
-    def __init__(self, obs_dim: int, hidden: list[int], n: int, features=None) -> None:
+    The layers of the ``n`` networks are stacked into one ``(n, out, in)``
+    weight tensor per layer (initialised as ``n`` separate ``nn.Linear``
+    stacks). ``batched`` evaluates all critics with one batched matrix
+    product per layer, about half the operator calls of the update; otherwise
+    each critic is evaluated alone, exactly as separate ``nn.Linear`` layers
+    (bit for bit: the configs of the shipped policies were trained so).
+    """
+
+    def __init__(self, obs_dim: int, hidden: list[int], n: int, features=None, batched: bool = False) -> None:
         super().__init__()
-        self.features = features
+        self.features, self.n, self.batched = features, n, batched
         extra = features.n if features is not None else 0
-        self.qs = nn.ModuleList(mlp([obs_dim + 1 + extra, *hidden, 1]) for _ in range(n))
+        nets = [[m for m in mlp([obs_dim + 1 + extra, *hidden, 1]) if isinstance(m, nn.Linear)] for _ in range(n)]
+        self.weights = nn.ParameterList(nn.Parameter(torch.stack([net[k].weight.detach() for net in nets])) for k in range(len(nets[0])))
+        self.biases = nn.ParameterList(nn.Parameter(torch.stack([net[k].bias.detach() for net in nets])) for k in range(len(nets[0])))
 
     def inputs(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         parts = [obs, act]
@@ -120,9 +131,27 @@ class Critics(nn.Module):
             parts.append(self.features(obs, act))
         return torch.cat(parts, dim=1)
 
+    def single(self, x: torch.Tensor, i: int) -> torch.Tensor:
+        """Critic ``i`` on prepared inputs ``x``, ``(batch, 1)``."""
+        last = len(self.weights) - 1
+        for k, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = nn.functional.linear(x, w[i], b[i])
+            if k < last:
+                x = torch.relu(x)
+        return x
+
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> list[torch.Tensor]:
+        """Each critic's values, ``(batch, 1)`` apiece."""
         x = self.inputs(obs, act)
-        return [q(x) for q in self.qs]
+        if not self.batched:
+            return [self.single(x, i) for i in range(self.n)]
+        h = x.expand(self.n, *x.shape)
+        last = len(self.weights) - 1
+        for k, (w, b) in enumerate(zip(self.weights, self.biases)):
+            h = torch.baddbmm(b[:, None, :], h, w.transpose(1, 2))
+            if k < last:
+                h = torch.relu(h)
+        return list(h.unbind(0))
 
 
 def polyak_update(params, target_params, tau: float) -> None:
@@ -250,11 +279,12 @@ class TD3:
         self.obs_dim = ENVS[cfg.kind].obs_dim + cfg.style.n_inputs
         self.actor = Actor(self.obs_dim, a.actor_hidden, cfg.reward.a_min, cfg.reward.a_max)
         feats = reward_features(cfg.kind, cfg.reward) if a.reward_features else None
-        self.critic = Critics(self.obs_dim, a.critic_hidden, a.n_critics, feats)
+        self.critic = Critics(self.obs_dim, a.critic_hidden, a.n_critics, feats, batched=a.batched_critics)
         self.actor_t = copy.deepcopy(self.actor)
         self.critic_t = copy.deepcopy(self.critic)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=a.actor_lr, foreach=True)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=a.critic_lr, foreach=True)
+        kernel = {"fused": True} if a.fused_adam else {"foreach": True}
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=a.actor_lr, **kernel)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=a.critic_lr, **kernel)
         for net in (self.actor_t, self.critic_t):
             net.requires_grad_(False)
         self.gen = torch.Generator().manual_seed(cfg.seed)
@@ -296,7 +326,7 @@ class TD3:
         if self.n_updates % a.policy_delay == 0:
             u = self.actor(obs)
             floor, kink = self.cuts(obs, self.actor)
-            q = self.critic.qs[0](self.critic.inputs(obs, self.actor.realized(u, floor, kink)))
+            q = self.critic.single(self.critic.inputs(obs, self.actor.realized(u, floor, kink)), 0)
             sat = (u - kink).clamp(min=0.0) + (floor - u).clamp(min=0.0)
             actor_loss = -q.mean() + a.saturation_penalty * (sat**2).mean()
             self.actor_opt.zero_grad(set_to_none=True)
@@ -331,12 +361,61 @@ def decay_progress(step: int, cfg: TrainConfig) -> float:
     return float(np.clip((step - start) / max(cfg.total_steps - start, 1.0), 0.0, 1.0))
 
 
-def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainResult:
+class _Gate:
+    """Evaluates checkpoints with ``gate_fn``, in a forked worker process when ``background`` (so training goes
+    on on one core while the gate runs on another), else in line. Results come back in submission order."""
+
+    _fn = None
+
+    def __init__(self, gate_fn, background: bool) -> None:
+        self.gate_fn, self.pool, self.pending = gate_fn, None, []
+        if background:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            if "fork" in mp.get_all_start_methods():
+                self.pool = ProcessPoolExecutor(1, mp.get_context("fork"), initializer=_Gate._install, initargs=(gate_fn,))
+
+    @staticmethod
+    def _install(gate_fn) -> None:
+        _Gate._fn = staticmethod(gate_fn)
+
+    @staticmethod
+    def _run(policy):
+        return _Gate._fn(policy)
+
+    def submit(self, step: int, policy: Policy) -> None:
+        fut = self.pool.submit(_Gate._run, policy) if self.pool is not None else self.gate_fn(policy)
+        self.pending.append((step, policy, fut))
+
+    def ready(self, wait: bool = False):
+        """``(step, policy, GateResult)`` of the evaluations finished so far (all of them when ``wait``)."""
+        out = []
+        while self.pending:
+            step, policy, fut = self.pending[0]
+            if self.pool is not None:
+                if not (wait or fut.done()):
+                    break
+                fut = fut.result()
+            out.append((step, policy, fut))
+            self.pending.pop(0)
+        return out
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=False, cancel_futures=True)
+
+
+def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, background_gate: bool | None = None) -> TrainResult:
     """Train one policy; ``gate_fn(policy) -> GateResult`` is evaluated every ``eval_every`` steps.
 
     The best checkpoint is the passing one with the highest gate return
     (or, if none passed, the one passing most checks), as the paper kept its
-    best episode.
+    best episode. ``background_gate`` (default: when the machine has at least
+    two cores) runs the gate in a second process while training goes on; the
+    checkpoints, their gate results and the choice are the same either way,
+    only the wall times at which results are known differ (and so the step at
+    which ``stop_after_pass`` stops).
     """
     torch.set_num_threads(1)
     limit_blas_threads(1)
@@ -364,6 +443,35 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainR
 
         bar = tqdm(total=cfg.total_steps, unit="step", unit_scale=True, desc=f"train {cfg.kind}", mininterval=1.0)
     step, next_eval, update_credit = 0, cfg.eval_every, 0.0
+    if background_gate is None:
+        background_gate = (os.cpu_count() or 1) >= 2
+    gate = _Gate(gate_fn, background_gate)
+
+    def record(done) -> bool:
+        """Book finished evaluations; True when ``stop_after_pass`` says stop."""
+        nonlocal best_key, passes_since
+        for at, policy, g in done:
+            result.checkpoints.append((at, policy))
+            wall = time.perf_counter() - t0
+            rec = {"step": at, "wall_s": wall, "passed": g.passed, **{f"check_{k}": v for k, v in g.checks.items()}, **g.figures}
+            result.evals.append(rec)
+            key = g.key()
+            if best_key is None or key > best_key:
+                best_key = key
+                result.best, result.best_gate = policy, g.to_dict()
+            if g.passed and result.first_pass_step is None:
+                result.first_pass_step, result.first_pass_wall_s = at, wall
+                passes_since = 0
+            elif passes_since is not None:
+                passes_since += 1
+            if bar is not None:
+                bar.set_postfix_str(("PASS " if g.passed else "") + f"score={g.figures.get('score', 0):.1f}")
+            if log is not None and bar is None:
+                log(f"step {at}: {g.summary()}")
+            if cfg.stop_after_pass and passes_since is not None and passes_since >= cfg.stop_after_pass:
+                return True
+        return False
+
     while step < cfg.total_steps:
         if step < cfg.learning_starts:
             u = env.rng.uniform(-1.0, 1.0, cfg.n_envs)
@@ -398,27 +506,10 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print) -> TrainR
                 update_credit -= 1.0
         if step >= next_eval:
             next_eval += cfg.eval_every
-            policy = agent.actor.to_policy(cfg.kind, agent.policy_meta(step))
-            g = gate_fn(policy)
-            result.checkpoints.append((step, policy))
-            wall = time.perf_counter() - t0
-            rec = {"step": step, "wall_s": wall, "passed": g.passed, **{f"check_{k}": v for k, v in g.checks.items()}, **g.figures}
-            result.evals.append(rec)
-            key = g.key()
-            if best_key is None or key > best_key:
-                best_key = key
-                result.best, result.best_gate = policy, g.to_dict()
-            if g.passed and result.first_pass_step is None:
-                result.first_pass_step, result.first_pass_wall_s = step, wall
-                passes_since = 0
-            elif passes_since is not None:
-                passes_since += 1
-            if bar is not None:
-                bar.set_postfix_str(("PASS " if g.passed else "") + f"score={g.figures.get('score', 0):.1f}")
-            if log is not None and bar is None:
-                log(f"step {step}: {g.summary()}")
-            if cfg.stop_after_pass and passes_since is not None and passes_since >= cfg.stop_after_pass:
-                break
+            gate.submit(step, agent.actor.to_policy(cfg.kind, agent.policy_meta(step)))
+        if gate.pending and record(gate.ready(wait=step >= cfg.total_steps)):
+            break  # evaluations still running are dropped: training stopped before their checkpoints mattered
+    gate.close()
     if bar is not None:
         bar.close()
     result.steps = step
