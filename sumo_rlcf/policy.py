@@ -9,6 +9,7 @@ actions. No torch needed.
 
 from __future__ import annotations
 
+import copy
 import json
 from dataclasses import dataclass, field
 from importlib import resources
@@ -25,6 +26,7 @@ from sumo_rlcf.observation import (
     free_observation,
 )
 from sumo_rlcf.reward import RewardParams
+from sumo_rlcf.safety import emergency_brake
 
 META_KEY = "sumo_rlcf"
 POLICY_FORMAT = "sumo_rlcf.policy/1"
@@ -160,9 +162,10 @@ def load_policy(path: str | Path) -> Policy:
 
 
 class Model:
-    """The arbitrated car-following model: ``a = min(a_free, a_follow)``."""
+    """The arbitrated car-following model: ``a = min(a_free, a_follow)`` (the paper), and, unless
+    ``emergency_brake`` is False, the emergency brake of ``sumo_rlcf.safety.emergency_brake`` in the minimum."""
 
-    def __init__(self, free: Policy, follow: Policy, name: str = "", meta: dict | None = None) -> None:
+    def __init__(self, free: Policy, follow: Policy, name: str = "", meta: dict | None = None, emergency_brake: bool = True) -> None:
         if free.kind != "free" or follow.kind != "follow":
             raise ValueError(f"Model needs a free and a follow policy, got {free.kind!r} and {follow.kind!r}")
         for key in ("v_des", "a_min", "a_max", "dt"):
@@ -175,6 +178,18 @@ class Model:
         self.follow = follow
         self.name = name
         self.meta = meta or {}
+        self.emergency_brake = emergency_brake
+
+    def policies_only(self) -> "Model":
+        """This model without the emergency brake: the paper's arbitration of the two policies alone."""
+        other = copy.copy(self)
+        other.emergency_brake = False
+        return other
+
+    def _braked(self, acc: np.ndarray, v: np.ndarray, vl: np.ndarray, g: np.ndarray) -> np.ndarray:
+        if not self.emergency_brake:
+            return acc
+        return np.minimum(acc, emergency_brake(g, v, vl, self.params.a_min))
 
     @property
     def params(self) -> RewardParams:
@@ -193,7 +208,7 @@ class Model:
         v, a, vl, g = _check_inputs(speed, accel, leader_speed, gap)
         a_free = self.free.accel(free_observation(v, a, self.free.params))
         a_follow = self.follow.accel(follow_observation(v, a, vl, g, self.follow.params))
-        return np.minimum(a_free, a_follow)
+        return self._braked(np.minimum(a_free, a_follow), v, vl, g)
 
     def save(self, path: str | Path) -> None:
         from safetensors.numpy import save_file

@@ -45,6 +45,9 @@ def parser() -> argparse.ArgumentParser:
                     "and --seed); the others keep their vType's SUMO model (default: all)")  # fmt: skip
     ap.add_argument("--scale", type=float, metavar="FACTOR",
                     help="SUMO's --scale: multiply the demand by FACTOR (default: as the route files say)")  # fmt: skip
+    ap.add_argument("--no-emergency-brake", action="store_true",
+                    help="drive with the two trained policies alone (the paper's model), without the emergency brake "
+                         "that brakes at -9 m/s^2 once 7 m/s^2 are needed to avoid a collision")
     ap.add_argument("--gui", action="store_true", help="run in sumo-gui (through traci) instead of libsumo")
     return ap
 
@@ -75,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         gui=args.gui,
         rl_share_pct=args.rl_share,
         scale=args.scale,
+        emergency_brake=not args.no_emergency_brake,
     )
     try:
         reports = run_scenarios(args.scenarios, options, args.out, args.compare_idm, 1 if args.gui else args.jobs)

@@ -9,6 +9,9 @@ Families of scenarios, each a batch of leader speed profiles with the follower's
 * ``standing``: a standing leader 5-200 m ahead of a follower at v_des (and 1.2 v_des);
 * ``ou_sigma_x``: training-like OU leader episodes with sigma 1.5, 2 and 3 times the training value.
 
+Models: ``RL`` (the model as shipped: the two policies and the emergency brake of
+``sumo_rlcf.safety.emergency_brake``), ``RL-policies`` (the two policies alone, the paper's model) and ``IDM``.
+
 A collision is *physically avoidable* when an oracle follower braking at -9 m/s^2 from the first step at which
 the danger is visible (step 0, or step 1 for the emergency stops) does not collide. Reported per family:
 collisions (all, among avoidable scenarios, and among clearly avoidable ones where the oracle keeps
@@ -134,10 +137,13 @@ def evaluate_family(fam: Family, name: str, accel_fn: AccelFn) -> FamilyResult:
 
 
 def run_stress(model, quick: bool = False, include_idm: bool = True) -> list[FamilyResult]:
-    """Every family for the model (and the same-parameter IDM, for reference)."""
+    """Every family for the model ("RL"; with its emergency brake unless the model was built without), the
+    two policies alone ("RL-policies", the paper's arbitration, for reference) and the same-parameter IDM."""
     from sumo_rlcf.validation.experiments import idm_follower, idm_like
 
     fns = {"RL": model.acceleration}
+    if getattr(model, "emergency_brake", False):
+        fns["RL-policies"] = model.policies_only().acceleration
     if include_idm:
         fns["IDM"] = idm_follower(idm_like(model.params))
     out = []
@@ -163,14 +169,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     res = run_stress(model, args.quick)
-    print(f"{'family':14s} {'model':5s} {'n':>6s} {'coll.':>6s} {'avoid.':>7s} {'coll.avoid.':>11s} {'coll.clear':>10s} {'min gap':>8s} {'min TTC':>8s}  worst avoidable case")
+    print(f"{'family':14s} {'model':11s} {'n':>6s} {'coll.':>6s} {'avoid.':>7s} {'coll.avoid.':>11s} {'coll.clear':>10s} {'min gap':>8s} {'min TTC':>8s}  worst avoidable case")
     for r in res:
-        print(f"{r.family:14s} {r.model:5s} {r.n:6d} {r.collisions:6d} {r.avoidable:7d} {r.collisions_avoidable:11d} {r.collisions_clear:10d} "
+        print(f"{r.family:14s} {r.model:11s} {r.n:6d} {r.collisions:6d} {r.avoidable:7d} {r.collisions_avoidable:11d} {r.collisions_clear:10d} "
               f"{r.min_gap_m:8.2f} {r.min_ttc_s:8.2f}  {r.worst}")  # fmt: skip
     rl = [r for r in res if r.model == "RL"]
     total = sum(r.n for r in rl)
     bad = sum(r.collisions_avoidable for r in rl)
     print(f"RL: {bad} avoidable collisions in {total} scenarios ({sum(r.collisions for r in rl)} collisions in all)")
+    alone = [r for r in res if r.model == "RL-policies"]
+    if alone:
+        print(f"RL-policies (no emergency brake): {sum(r.collisions_avoidable for r in alone)} avoidable collisions")
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
         tmp = args.out / "stress.json.tmp"

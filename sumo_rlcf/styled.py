@@ -122,8 +122,8 @@ def make_env(cfg, seed: int):
 class StyledModel(Model):
     """An arbitrated free + follow pair conditioned on the driver style; see the module docstring."""
 
-    def __init__(self, free: Policy, follow: Policy, name: str = "", meta: dict | None = None) -> None:
-        super().__init__(free, follow, name, meta)
+    def __init__(self, free: Policy, follow: Policy, name: str = "", meta: dict | None = None, emergency_brake: bool = True) -> None:
+        super().__init__(free, follow, name, meta, emergency_brake)
         if not follow.style:
             raise ValueError("a StyledModel needs a style-conditioned car-following policy")
         for k in free.style.names:
@@ -184,13 +184,14 @@ class StyledModel(Model):
             if clash:
                 raise ValueError(f"style parameter(s) {clash} given twice (keyword and style=)")
             kw.update(style)
-        return styled_accel_fn(self.follow, self.free, self.style_params(v.shape[0], **kw))(v, a, vl, g)
+        return self._braked(styled_accel_fn(self.follow, self.free, self.style_params(v.shape[0], **kw))(v, a, vl, g), v, vl, g)
 
     def with_style(self, **style):
         """``accel_fn(speed, accel, leader_speed, gap)`` of drivers with this style, for rollouts
         (``sumo_rlcf.gate``, calibration): the style is checked once here, the per-step inputs are not;
         arrays fix the number of rows."""
-        return styled_accel_fn(self.follow, self.free, self.style_params(None, **style))
+        fn = styled_accel_fn(self.follow, self.free, self.style_params(None, **style))
+        return lambda v, a, vl, g: self._braked(fn(v, a, vl, g), v, vl, g)
 
 
 def params_rows(params: RewardParams) -> RewardParams:

@@ -391,7 +391,9 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
     rep.text("Adversarial leaders: emergency stops at -9 m/s^2 from every speed and 0.25-1.5 x the equilibrium gap, cut-ins "
              "1-20 m ahead at 0-100 % of the follower's speed (holding speed or braking at -3 m/s^2), a standing leader "
              "approached at v_des and 1.2 v_des, OU leaders with 1.5-3 x the training sigma. Avoidable: an oracle braking at "
-             f"-9 m/s^2 from the first step the danger is visible does not collide; clearly avoidable: it keeps >= {CLEAR_MARGIN_M:g} m.")
+             f"-9 m/s^2 from the first step the danger is visible does not collide; clearly avoidable: it keeps >= {CLEAR_MARGIN_M:g} m. "
+             "RL is the model as shipped, with the emergency brake (beyond the paper, `sumo_rlcf.safety.emergency_brake`: "
+             "-9 m/s^2 once the required deceleration reaches 7 m/s^2); RL-policies the paper's two policies alone.")
     st = run_stress(model, quick)
     rep.table(["family", "model", "scenarios", "collisions", "avoidable", "coll. avoidable", "coll. clearly avoidable",
                "min gap (m, avoidable)", "min TTC (s, avoidable)", "worst avoidable case"],
@@ -400,7 +402,8 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
     n_rl = sum(r.n for r in st if r.model == "RL")
     bad = sum(r.collisions_avoidable for r in st if r.model == "RL")
     rep.check("(stress) no RL collision where -9 m/s^2 braking avoids it", bad == 0, f"{bad} avoidable collisions in {n_rl} scenarios "
-              f"({sum(r.collisions_clear for r in st if r.model == 'RL')} clearly avoidable)")  # fmt: skip
+              f"({sum(r.collisions_clear for r in st if r.model == 'RL')} clearly avoidable; the policies alone: "
+              f"{sum(r.collisions_avoidable for r in st if r.model == 'RL-policies')})")  # fmt: skip
     summary["stress"] = [vars(r) for r in st]
 
     # ---- totals -------------------------------------------------------------------------------------------------

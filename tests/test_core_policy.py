@@ -9,6 +9,7 @@ from sumo_rlcf import load_model
 from sumo_rlcf.observation import action_to_accel, follow_observation, free_observation
 from sumo_rlcf.policy import Model, Policy, load_policy, shipped_models
 from sumo_rlcf.reward import RewardParams
+from sumo_rlcf.safety import emergency_brake, required_deceleration
 
 
 def random_policy(kind: str, hidden: list[int], seed: int = 0) -> Policy:
@@ -38,9 +39,32 @@ def test_acceleration_is_min_of_both_policies(model):
     expected = np.minimum(
         model.free.accel(free_observation(v, a, p)), model.follow.accel(follow_observation(v, a, vl, g, p))
     )
-    np.testing.assert_array_equal(model.acceleration(v, a, vl, g), expected)
+    np.testing.assert_array_equal(model.policies_only().acceleration(v, a, vl, g), expected)
+    braked = np.minimum(expected, emergency_brake(g, v, vl, p.a_min))
+    np.testing.assert_array_equal(model.acceleration(v, a, vl, g), braked)
     out = model.acceleration(v, a, vl, g)
     assert out.shape == (7,) and (out <= 2.0).all() and (out >= -9.0).all()
+    assert model.emergency_brake and not model.policies_only().emergency_brake
+
+
+def test_required_deceleration_hand_values():
+    # standing leader 12.5 m ahead of a follower at 15 m/s: 15^2 / (2 * 12.5) = 9
+    assert required_deceleration(12.5, 15.0, 0.0, 9.0) == pytest.approx(9.0)
+    # same speed 15 m/s, 24.5 m apart, leader able to brake at 9: 225 / (2 * (24.5 + 12.5)) = 3.04
+    assert required_deceleration(24.5, 15.0, 15.0, 9.0) == pytest.approx(225 / 74)
+    # 30 m/s, 5 m behind a leader at 20 m/s: matching speeds needs (30-20)^2/10 = 10, stopping behind where the
+    # leader could stop 900 / (2 * (5 + 400/18)) = 16.5: the larger counts
+    v, vl, g = 30.0, 20.0, 5.0
+    assert required_deceleration(g, v, vl, 9.0) == pytest.approx(max((v - vl) ** 2 / (2 * g), v**2 / (2 * (g + vl**2 / 18))))
+    # no leader, or standing still: nothing needed
+    np.testing.assert_array_equal(required_deceleration(np.array([np.inf, 5.0]), np.array([20.0, 0.0]), np.array([np.nan, 0.0]), 9.0), [0, 0])
+
+
+def test_emergency_brake_fires_only_at_the_trigger():
+    # 7 m/s^2 needed: full braking; 6.9: no constraint
+    g_fire = 15.0**2 / (2 * 7.0) * (1 - 1e-9)
+    out = emergency_brake(np.array([g_fire, g_fire * 7 / 6.9, np.inf]), np.full(3, 15.0), np.array([0.0, 0.0, np.nan]), -9.0)
+    np.testing.assert_array_equal(out, [-9.0, np.inf, np.inf])
 
 
 def test_manual_forward_pass_matches(model):

@@ -12,10 +12,10 @@ from sumo_rlcf.gate import evaluate_gate, measured_time_gap
 from sumo_rlcf.policy import shipped_models
 
 STYLES = {"T1.0": 1.0, "default": 1.5, "T2.0": 2.0}
-KNOWN_ADVISORY_FAILURES = {"T1.0": {"platoon_variance_decreasing", "stress_emergency"}, "default": {"standstill_start"}}
-"""Measured and stated in the README: T1.0 amplifies acceleration variance slightly along the platoon and
-collides in 1 of 150 emergency stops that hard braking avoids; the default does not start from rest 50 m
-behind a standing leader (it does from 3-30 and 100 m)."""
+KNOWN_ADVISORY_FAILURES = {"T1.0": {"platoon_variance_decreasing"}, "default": {"standstill_start"}}
+"""Measured and stated in the README: T1.0 amplifies acceleration variance slightly along the platoon; the
+default does not start from rest 50 m behind a standing leader (it does from 3-30 and 100 m). (T1.0's
+policies alone collide in 1 of the 150 emergency stops; the emergency brake avoids it.)"""
 
 
 def test_styles_are_shipped():
@@ -46,6 +46,19 @@ def test_shipped_model_passes_the_synthetic_gate(name):
     # string stability and starting from rest (advisories of the gate): passed except the known failures
     failed = {k for k, ok in g.advisories.items() if not ok}
     assert failed == KNOWN_ADVISORY_FAILURES.get(name, set()), g.summary()
+
+
+@pytest.mark.parametrize("name", STYLES)
+def test_emergency_brake_is_silent_in_ordinary_driving(name):
+    from sumo_rlcf.gate import external_leader_run, ou_episodes
+    from sumo_rlcf.simulate import follow_speed_profile
+
+    m = load_model(name)
+    prof, v0, g0 = ou_episodes(300, m.params, 7)
+    with_brake = follow_speed_profile(m.acceleration, prof, v0, g0)
+    alone = follow_speed_profile(m.policies_only().acceleration, prof, v0, g0)
+    np.testing.assert_array_equal(with_brake.accel, alone.accel)
+    np.testing.assert_array_equal(external_leader_run(m.acceleration)[2].accel, external_leader_run(m.policies_only().acceleration)[2].accel)
 
 
 @pytest.mark.parametrize("name", STYLES)

@@ -143,7 +143,7 @@ def test_stress_cli(tmp_path, model_path, capsys):
     assert stress.main(["--policy", "no-such-model"]) == 2
 
 
-@pytest.mark.parametrize("family", ["emergency", "ou_sigma_x1.5", "ou_sigma_x2", "ou_sigma_x3"])
+@pytest.mark.parametrize("family", ["emergency", "cut_in", "standing", "ou_sigma_x1.5", "ou_sigma_x2", "ou_sigma_x3"])
 def test_shipped_default_has_no_avoidable_collision(family):
     from sumo_rlcf import load_model
     from sumo_rlcf.policy import shipped_models

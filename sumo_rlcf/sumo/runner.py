@@ -89,6 +89,8 @@ class RunOptions:
     """Percent of the selected vehicles the policy drives (a stable draw per vehicle and seed); ``None``: all."""
     scale: float | None = None
     """SUMO's ``--scale``: demand multiplied by this factor; ``None``: as the routes say."""
+    emergency_brake: bool = True
+    """The models' emergency brake (``sumo_rlcf.safety.emergency_brake``); False: the two policies alone."""
 
 
 @dataclass
@@ -678,6 +680,8 @@ def simulate(prep: Prepared, mode: str, out_dir: Path, options: RunOptions, capt
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     models = load_policies(prep.selection)
+    if not options.emergency_brake:
+        models = {k: m.policies_only() for k, m in models.items()}
     extra = []
     if mode == "idm":
         add = out_dir / "idm_vtypes.add.xml"
