@@ -1,4 +1,4 @@
-"""``python -m sumo_rlcf.benchmark [--config training/default_follow.toml] [--budget-s 600]``.
+"""``python -m sumo_rlcf.benchmark [--config training/benchmark_follow.toml] [--seed N] [--steps N] [--out DIR]``.
 
 Trains the car-following policy of a config from scratch, evaluating the
 quality gate every ``eval_every`` steps, and reports the environment steps
@@ -19,7 +19,7 @@ PAPER_FOLLOW_STEPS = 8900 * 500
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.benchmark", description=__doc__)
-    ap.add_argument("--config", type=Path, default=Path("training/default_follow.toml"))
+    ap.add_argument("--config", type=Path, default=Path("training/benchmark_follow.toml"))
     ap.add_argument("--seed", type=int, help="override the config's seed")
     ap.add_argument("--steps", type=int, help="cap on environment steps (default: the config's total_steps)")
     ap.add_argument("--out", type=Path, help="also write the run (policy, log, learning curve) here")
