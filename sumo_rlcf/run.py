@@ -47,7 +47,7 @@ def parser() -> argparse.ArgumentParser:
                     help="SUMO's --scale: multiply the demand by FACTOR (default: as the route files say)")  # fmt: skip
     ap.add_argument("--no-emergency-brake", action="store_true",
                     help="drive with the two trained policies alone (the paper's model), without the emergency brake "
-                         "that brakes at -9 m/s^2 once 7 m/s^2 are needed to avoid a collision")
+                         "that brakes at -9 m/s^2 once 7 m/s^2 are needed to stop 0.5 m short of the leader")
     ap.add_argument("--gui", action="store_true", help="run in sumo-gui (through traci) instead of libsumo")
     return ap
 

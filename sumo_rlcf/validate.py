@@ -393,7 +393,7 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
              "approached at v_des and 1.2 v_des, OU leaders with 1.5-3 x the training sigma. Avoidable: an oracle braking at "
              f"-9 m/s^2 from the first step the danger is visible does not collide; clearly avoidable: it keeps >= {CLEAR_MARGIN_M:g} m. "
              "RL is the model as shipped, with the emergency brake (beyond the paper, `sumo_rlcf.safety.emergency_brake`: "
-             "-9 m/s^2 once the required deceleration reaches 7 m/s^2); RL-policies the paper's two policies alone.")
+             "-9 m/s^2 once the deceleration required to stop 0.5 m short reaches 7 m/s^2); RL-policies the paper's two policies alone.")
     st = run_stress(model, quick)
     rep.table(["family", "model", "scenarios", "collisions", "avoidable", "coll. avoidable", "coll. clearly avoidable",
                "min gap (m, avoidable)", "min TTC (s, avoidable)", "worst avoidable case"],

@@ -9,7 +9,7 @@ from sumo_rlcf import load_model
 from sumo_rlcf.observation import action_to_accel, follow_observation, free_observation
 from sumo_rlcf.policy import Model, Policy, load_policy, shipped_models
 from sumo_rlcf.reward import RewardParams
-from sumo_rlcf.safety import emergency_brake, required_deceleration
+from sumo_rlcf.safety import EMERGENCY_MARGIN_M, emergency_brake, required_deceleration
 
 
 def random_policy(kind: str, hidden: list[int], seed: int = 0) -> Policy:
@@ -61,10 +61,15 @@ def test_required_deceleration_hand_values():
 
 
 def test_emergency_brake_fires_only_at_the_trigger():
-    # 7 m/s^2 needed: full braking; 6.9: no constraint
-    g_fire = 15.0**2 / (2 * 7.0) * (1 - 1e-9)
-    out = emergency_brake(np.array([g_fire, g_fire * 7 / 6.9, np.inf]), np.full(3, 15.0), np.array([0.0, 0.0, np.nan]), -9.0)
+    # 7 m/s^2 needed to stop EMERGENCY_MARGIN_M short of a standing leader: full braking; 6.9: no constraint
+    d = 15.0**2 / (2 * 7.0) * (1 - 1e-9)
+    g = np.array([d, d * 7 / 6.9, np.inf]) + EMERGENCY_MARGIN_M
+    out = emergency_brake(g, np.full(3, 15.0), np.array([0.0, 0.0, np.nan]), -9.0)
     np.testing.assert_array_equal(out, [-9.0, np.inf, np.inf])
+    # creeping at 0.5 m/s 0.515 m behind a standing leader: stopping 0.5 m short takes 0.5^2 / (2 * 0.015)
+    # = 8.3 m/s^2, the brake fires; without the margin it would need 0.24 m/s^2 and stay silent to the last step
+    assert emergency_brake(0.515, 0.5, 0.0, -9.0) == -9.0
+    assert emergency_brake(0.515, 0.5, 0.0, -9.0, margin_m=0.0) == np.inf
 
 
 def test_manual_forward_pass_matches(model):
