@@ -278,3 +278,17 @@ def test_no_leader_within_g_max_is_free_driving():
     np.testing.assert_allclose(acc[:3], a_free[:3])
     np.testing.assert_allclose(acc[3], min(a_free[3], a_follow[3]))
     assert a_follow[3] < a_free[3]  # the case where the min matters
+
+
+def test_shipped_styled_model_is_collision_free_on_the_style_grid():
+    from sumo_rlcf.policy import shipped_models
+    from sumo_rlcf.styled_check import grid_styles, ou_collisions
+
+    if "styled" not in shipped_models():
+        pytest.skip("no shipped 'styled' model")
+    m = load_model("styled")
+    assert isinstance(m, StyledModel) and m.emergency_brake
+    assert m.meta["gate"]["passed"] is True
+    res = ou_collisions(m, grid_styles(m), episodes=100, seed=99)
+    assert len(res) == 45
+    assert [r for r in res if r["collisions"]] == []
