@@ -36,9 +36,11 @@ def learning_curve(episode_returns: list[float], path: Path, window: int = 30) -
         ax.plot(ep, trailing_mean(r, window), color="C0", lw=1.5, label=f"mean of last {window} episodes")
         lo, hi = np.percentile(r, [1, 100])
         ax.set_ylim(lo - 0.05 * (hi - lo + 1), hi + 0.05 * (hi - lo + 1))
+        ax.legend(loc="lower right")
+    else:
+        ax.text(0.5, 0.5, "no episode finished", ha="center", va="center", transform=ax.transAxes)
     ax.set_xlabel("training episode")
     ax.set_ylabel("accumulated reward")
-    ax.legend(loc="lower right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     tmp = Path(path).with_suffix(".tmp.png")
