@@ -29,19 +29,31 @@ from pathlib import Path
 import numpy as np
 
 TRAINING_DIR = Path(__file__).resolve().parents[1] / "training"
+FAST_TRAINER = {
+    "free": {"n_envs": 48, "updates_per_step": 12.0, "algo": {"batch_size": 1024, "batched_critics": True, "fused_adam": True}},
+    "follow": {"n_envs": 48, "updates_per_step": 4.0, "algo": {"batch_size": 1024, "batched_critics": True, "fused_adam": True}},
+}
+"""``--fast``: the trainer settings of training/benchmark_follow.toml and training/styled_free.toml."""
 
 
 def training_configs(cal_params, leader_speed: np.ndarray, steps_follow: int | None, steps_free: int | None, free_path: Path,
-                     seed: int | None = None):
-    """The shipped default free/follow configs with the calibrated reward parameters and a data-covering OU leader."""
+                     seed: int | None = None, fast: bool = False, smooth_frac: float | None = None):
+    """The shipped default free/follow configs with the calibrated reward parameters and a data-covering OU leader
+    (``fast``: with ``FAST_TRAINER``'s settings; ``smooth_frac``: that share of the leaders lagged)."""
     from sumo_rlcf.config import config_from_dict
 
     reward = {k: float(getattr(cal_params, k)) for k in ("T", "g_min", "a_max", "b_comf", "v_des")}
     moving = leader_speed[leader_speed > 1.0]
     leader = {"mu": float(moving.mean() if moving.size else leader_speed.mean()), "v_max": float(1.1 * leader_speed.max())}
+    if smooth_frac is not None:
+        leader["smooth_frac"] = float(smooth_frac)
     cfgs = {}
     for kind, steps in (("free", steps_free), ("follow", steps_follow)):
         data = tomllib.loads((TRAINING_DIR / f"default_{kind}.toml").read_text())
+        if fast:
+            over = FAST_TRAINER[kind]
+            data.update({k: v for k, v in over.items() if k != "algo"})
+            data["algo"] = {**data.get("algo", {}), **over["algo"]}
         data["reward"] = {**data.get("reward", {}), **reward}
         data["reward"]["T_lim"] = max(15.0, 2.0 * reward["T"])
         data["leader"] = {**data.get("leader", {}), **leader}
@@ -58,7 +70,8 @@ def training_configs(cal_params, leader_speed: np.ndarray, steps_follow: int | N
 
 
 def train_calibrated(cal_params, leader_speed, out: Path, steps_follow=None, steps_free=None, progress=print,
-                     free_policy: Path | None = None, seed: int | None = None) -> Path:
+                     free_policy: Path | None = None, seed: int | None = None, fast: bool = False,
+                     smooth_frac: float | None = None) -> Path:  # fmt: skip
     """Train free and follow policies with the calibrated parameters and pack them into ``out/rl_calibrated.safetensors``.
 
     ``free_policy``: reuse a free policy already trained with these parameters instead of training one."""
@@ -78,7 +91,7 @@ def train_calibrated(cal_params, leader_speed, out: Path, steps_follow=None, ste
             if abs(getattr(fp, k) - getattr(cal_params, k)) > 0.01 * getattr(cal_params, k):
                 raise ValueError(f"free policy {free_file} has {k}={getattr(fp, k)}, the calibration {getattr(cal_params, k)}")
         cal_params = replace(cal_params, v_des=fp.v_des, a_max=fp.a_max)
-    cfgs = training_configs(cal_params, leader_speed, steps_follow, steps_free, free_file, seed)
+    cfgs = training_configs(cal_params, leader_speed, steps_follow, steps_free, free_file, seed, fast, smooth_frac)
     jobs = [("follow", follow_dir)] if free_policy else [("free", free_dir), ("follow", follow_dir)]
     for kind, d in jobs:
         progress(f"training the {kind} policy ({cfgs[kind].total_steps} steps) into {d}")
@@ -109,7 +122,7 @@ def evaluate(model_fn, idm_params, reward_params, platoon) -> dict:
 
 def run_crossval(data: Path, out: Path, policy: str | None = None, steps_follow: int | None = None,
                  steps_free: int | None = None, n_starts: int = 3, progress=print, free_policy: Path | None = None,
-                 seed: int | None = None) -> dict:
+                 seed: int | None = None, fast: bool = False, smooth_frac: float | None = None) -> dict:
     from sumo_rlcf import load_model
     from sumo_rlcf.calibration import calibrate_idm
     from sumo_rlcf.data import load_any
@@ -127,7 +140,8 @@ def run_crossval(data: Path, out: Path, policy: str | None = None, steps_follow:
     cal = calibrate_idm(pl, n_starts=n_starts, progress=progress)
     progress(f"calibrated: {cal.params.to_dict()} SSE(ln g) {cal.sse_ln_gap:.2f}")
     if policy is None:
-        policy = str(train_calibrated(cal.params, pl.leader_speed, out, steps_follow, steps_free, progress, free_policy, seed))
+        policy = str(train_calibrated(cal.params, pl.leader_speed, out, steps_follow, steps_free, progress, free_policy, seed,
+                                      fast, smooth_frac))  # fmt: skip
     model = load_model(policy)
     rp = model.params
     cal_d = {k: getattr(cal.params, k) for k in ("T", "g_min", "a_max", "b_comf", "v_des")}
@@ -204,6 +218,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--starts", type=int, default=3, help="L-BFGS-B starts of the calibration (default 3)")
     ap.add_argument("--free-policy", type=Path, help="reuse this free policy (trained with the same parameters) instead of training one")
     ap.add_argument("--seed", type=int, help="override the training configs' seeds")
+    ap.add_argument("--fast", action="store_true", help="train with the benchmark's trainer settings (48 environments, "
+                    "fewer updates on larger batches; minutes instead of tens of minutes)")
+    ap.add_argument("--smooth-frac", type=float, metavar="F", help="share of the training leaders lagged by 2 s "
+                    "(default: the config's 0.5; 1 = no raw OU profile)")
     args = ap.parse_args(argv)
     log = lambda m: print(m, file=sys.stderr, flush=True)
     try:
@@ -211,7 +229,10 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"data file {args.data} does not exist")
         if args.free_policy is not None and not args.free_policy.is_file():
             raise ValueError(f"free policy {args.free_policy} does not exist")
-        cv = run_crossval(args.data, args.out, args.policy, args.steps, args.free_steps, args.starts, log, args.free_policy, args.seed)
+        if args.smooth_frac is not None and not 0.0 <= args.smooth_frac <= 1.0:
+            raise ValueError(f"--smooth-frac must be in [0, 1], got {args.smooth_frac:g}")
+        cv = run_crossval(args.data, args.out, args.policy, args.steps, args.free_steps, args.starts, log, args.free_policy,
+                          args.seed, args.fast, args.smooth_frac)  # fmt: skip
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -116,6 +116,14 @@ def test_crossval_training_configs_cover_the_data_speed_range():
         assert (c.reward.v_des, c.reward.T, c.reward.g_min, c.reward.a_max, c.reward.b_comf) == (30.0, 1.1, 3.0, 1.2, 1.5)
         assert c.leader.v_max >= 27.0 and c.leader.mu > 7.5
     assert cfgs["follow"].free_policy == "free.safetensors" and cfgs["follow"].total_steps == 2000
+    assert cfgs["follow"].n_envs == 8 and not cfgs["follow"].algo.batched_critics and cfgs["follow"].leader.smooth_frac == 0.5
+    fast = crossval.training_configs(cal, lv, 2000, 1000, "free.safetensors", fast=True, smooth_frac=1.0)
+    for kind, per_step in (("free", 12.0), ("follow", 4.0)):
+        c = fast[kind]
+        assert (c.n_envs, c.updates_per_step, c.algo.batch_size, c.algo.batched_critics, c.algo.fused_adam) == (48, per_step, 1024, True, True)
+        assert c.reward.b_comf == 1.5 and c.total_steps == (1000 if kind == "free" else 2000)
+    assert fast["follow"].leader.smooth_frac == 1.0
+    assert crossval.main(["--data", __file__, "--smooth-frac", "2"]) == 2
 
 
 def test_stress_oracle_and_families(model_path):
