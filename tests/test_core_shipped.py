@@ -48,12 +48,14 @@ def test_shipped_model_passes_the_synthetic_gate(name):
     assert failed == KNOWN_ADVISORY_FAILURES.get(name, set()), g.summary()
 
 
-@pytest.mark.parametrize("name", STYLES)
+@pytest.mark.parametrize("name", [*STYLES, "styled"])
 def test_emergency_brake_is_silent_in_ordinary_driving(name):
     from sumo_rlcf.gate import external_leader_run, ou_episodes
     from sumo_rlcf.simulate import follow_speed_profile
 
-    m = load_model(name)
+    if name not in shipped_models():
+        pytest.skip(f"no shipped {name!r} model")
+    m = load_model(name)  # the styled model with its default (Table 3) style
     prof, v0, g0 = ou_episodes(300, m.params, 7)
     with_brake = follow_speed_profile(m.acceleration, prof, v0, g0)
     alone = follow_speed_profile(m.policies_only().acceleration, prof, v0, g0)
