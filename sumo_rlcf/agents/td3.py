@@ -131,26 +131,25 @@ class Critics(nn.Module):
             parts.append(self.features(obs, act))
         return torch.cat(parts, dim=1)
 
-    def single(self, x: torch.Tensor, i: int) -> torch.Tensor:
-        """Critic ``i`` on prepared inputs ``x``, ``(batch, 1)``."""
+    def _layers(self, h: torch.Tensor, linear) -> torch.Tensor:
+        """The layer stack on ``h``: ``linear(h, weight, bias)`` per layer, ReLU between layers."""
         last = len(self.weights) - 1
         for k, (w, b) in enumerate(zip(self.weights, self.biases)):
-            x = nn.functional.linear(x, w[i], b[i])
+            h = linear(h, w, b)
             if k < last:
-                x = torch.relu(x)
-        return x
+                h = torch.relu(h)
+        return h
+
+    def single(self, x: torch.Tensor, i: int) -> torch.Tensor:
+        """Critic ``i`` on prepared inputs ``x``, ``(batch, 1)``."""
+        return self._layers(x, lambda h, w, b: nn.functional.linear(h, w[i], b[i]))
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> list[torch.Tensor]:
         """Each critic's values, ``(batch, 1)`` apiece."""
         x = self.inputs(obs, act)
         if not self.batched:
             return [self.single(x, i) for i in range(self.n)]
-        h = x.expand(self.n, *x.shape)
-        last = len(self.weights) - 1
-        for k, (w, b) in enumerate(zip(self.weights, self.biases)):
-            h = torch.baddbmm(b[:, None, :], h, w.transpose(1, 2))
-            if k < last:
-                h = torch.relu(h)
+        h = self._layers(x.expand(self.n, *x.shape), lambda h, w, b: torch.baddbmm(b[:, None, :], h, w.transpose(1, 2)))
         return list(h.unbind(0))
 
 
