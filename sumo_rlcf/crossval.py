@@ -29,11 +29,16 @@ from pathlib import Path
 import numpy as np
 
 TRAINING_DIR = Path(__file__).resolve().parents[1] / "training"
-FAST_TRAINER = {
-    "free": {"n_envs": 48, "updates_per_step": 12.0, "algo": {"batch_size": 1024, "batched_critics": True, "fused_adam": True}},
-    "follow": {"n_envs": 48, "updates_per_step": 4.0, "algo": {"batch_size": 1024, "batched_critics": True, "fused_adam": True}},
-}
-"""``--fast``: the trainer settings of training/benchmark_follow.toml and training/styled_free.toml."""
+FAST_TRAINER = {"free": "styled_free.toml", "follow": "benchmark_follow.toml"}
+"""``--fast``: the configs in ``training/`` whose trainer settings (``FAST_KEYS``) replace the default configs'."""
+FAST_KEYS = ("n_envs", "updates_per_step")
+FAST_ALGO_KEYS = ("batch_size", "batched_critics", "fused_adam")
+
+
+def fast_trainer_settings(kind: str) -> dict:
+    """The trainer settings ``--fast`` takes for a ``kind`` policy, read from its config in ``FAST_TRAINER``."""
+    src = tomllib.loads((TRAINING_DIR / FAST_TRAINER[kind]).read_text())
+    return {**{k: src[k] for k in FAST_KEYS}, "algo": {k: src["algo"][k] for k in FAST_ALGO_KEYS}}
 
 
 def training_configs(cal_params, leader_speed: np.ndarray, steps_follow: int | None, steps_free: int | None, free_path: Path,
@@ -51,8 +56,8 @@ def training_configs(cal_params, leader_speed: np.ndarray, steps_follow: int | N
     for kind, steps in (("free", steps_free), ("follow", steps_follow)):
         data = tomllib.loads((TRAINING_DIR / f"default_{kind}.toml").read_text())
         if fast:
-            over = FAST_TRAINER[kind]
-            data.update({k: v for k, v in over.items() if k != "algo"})
+            over = fast_trainer_settings(kind)
+            data.update({k: over[k] for k in FAST_KEYS})
             data["algo"] = {**data.get("algo", {}), **over["algo"]}
         data["reward"] = {**data.get("reward", {}), **reward}
         data["reward"]["T_lim"] = max(15.0, 2.0 * reward["T"])
