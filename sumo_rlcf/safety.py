@@ -52,8 +52,9 @@ def emergency_brake(gap_m, speed_mps, leader_speed_mps, a_min: float, trigger_mp
     Beyond the paper. The policies are trained with a jerk penalty, so a leader cutting in close gets a
     braking ramp (-6.4, -7.7, -8.1 m/s^2 ...) where only full braking at once avoids the collision; taken
     into the minimum with the two policies, this rule brakes at ``a_min`` from the first step instead.
-    It stays silent in ordinary driving: measured on the shipped default, it never fires in 1000 OU
-    episodes nor in the section 5.1 scenario (see ``python -m sumo_rlcf.stress``).
+    It stays silent in ordinary driving: every shipped model drives 300 OU episodes and the section 5.1
+    scenario with exactly the accelerations of its policies alone (``tests/test_core_shipped.py``); what it
+    changes in the adversarial cases is in ``python -m sumo_rlcf.stress`` (``RL`` vs ``RL-policies``).
     """
     need = required_deceleration(gap_m, speed_mps, leader_speed_mps, -a_min, margin_m)
     return np.where(need >= trigger_mps2, float(a_min), np.inf)

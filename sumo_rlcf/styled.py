@@ -184,13 +184,17 @@ class StyledModel(Model):
             if clash:
                 raise ValueError(f"style parameter(s) {clash} given twice (keyword and style=)")
             kw.update(style)
-        return self._braked(styled_accel_fn(self.follow, self.free, self.style_params(v.shape[0], **kw))(v, a, vl, g), v, vl, g)
+        return self._accel_fn(self.style_params(v.shape[0], **kw))(v, a, vl, g)
 
     def with_style(self, **style):
         """``accel_fn(speed, accel, leader_speed, gap)`` of drivers with this style, for rollouts
         (``sumo_rlcf.gate``, calibration): the style is checked once here, the per-step inputs are not;
         arrays fix the number of rows."""
-        fn = styled_accel_fn(self.follow, self.free, self.style_params(None, **style))
+        return self._accel_fn(self.style_params(None, **style))
+
+    def _accel_fn(self, params: RewardParams):
+        """The styled arbitration for drivers ``params``, with this model's emergency brake."""
+        fn = styled_accel_fn(self.follow, self.free, params)
         return lambda v, a, vl, g: self._braked(fn(v, a, vl, g), v, vl, g)
 
 
