@@ -414,7 +414,9 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
     two cores) runs the gate in a second process while training goes on; the
     checkpoints, their gate results and the choice are the same either way,
     only the wall times at which results are known differ (and so the step at
-    which ``stop_after_pass`` stops).
+    which ``stop_after_pass`` stops). In the background the gate's results come
+    back pickled: a ``gate_fn`` returning anything but a module-level class
+    (``GateResult`` is one) needs ``background_gate=False``.
     """
     torch.set_num_threads(1)
     limit_blas_threads(1)
