@@ -4,7 +4,8 @@ Fits the style parameters (T, g_min, b_comf, v_des, a_max) of the style-conditio
 (``load_model("styled")``, or ``--styled-model``) to the measured first follower by minimising
 SSE(ln g), exactly as the IDM is calibrated (paper section 5.5, ``sumo_rlcf.calibration``): the
 simulated follower starts at the measured follower's speed and gap and drives behind the measured
-leader; the same batched multi-start L-BFGS-B searches each model's admissible box (IDM:
+leader; the same batched optimiser (differential evolution, then L-BFGS-B from several starts;
+``calibration.minimise_sse_ln_gap``) searches each model's admissible box (IDM:
 ``calibration.DEFAULT_BOUNDS``; the RL model: the ranges it was trained on, the only ones where it
 is defined). No training: the fitted RL driver is the shipped policy with other inputs.
 
@@ -30,9 +31,11 @@ VTYPE_ATTRS = {"T": "tau", "g_min": "minGap", "b_comf": "decel", "v_des": "maxSp
 
 
 def calibrate_styled(
-    platoon, model, n_starts: int = 3, n_screen: int = 48, maxiter: int = 40, seed: int = 0, progress=None
-) -> dict:
-    """Fit the style of a ``StyledModel`` to the measured first follower of ``platoon``: SSE(ln g)."""
+    platoon, model, n_starts: int = 3, n_screen: int = 48, maxiter: int = 40, seed: int = 0, progress=None,
+    generations: int | None = None,
+) -> dict:  # fmt: skip
+    """Fit the style of a ``StyledModel`` to the measured first follower of ``platoon``: SSE(ln g), with the
+    optimiser of the IDM calibration (``calibration.minimise_sse_ln_gap``; ``generations`` None: its default)."""
     from sumo_rlcf.calibration import measured_gap, minimise_sse_ln_gap
     from sumo_rlcf.simulate import follow
 
@@ -50,7 +53,7 @@ def calibrate_styled(
         return follow(fn, np.tile(lx, (n, 1)), np.tile(lv, (n, 1)), np.full(n, v0), np.full(n, g0), 0.0, platoon.dt).gap
 
     best, sse, starts = minimise_sse_ln_gap(
-        simulate_rows, data_gap, names, bounds, n_starts, n_screen, maxiter, seed, progress
+        simulate_rows, data_gap, names, bounds, n_starts, n_screen, maxiter, seed, progress, generations
     )
     best = {k: float(np.clip(v, *bounds[k])) for k, v in best.items()}
     crashed = bool((simulate_rows(np.array([[best[k] for k in names]]))[0] <= 0).any())
@@ -82,8 +85,10 @@ def _atomic_write(path: Path, text: str) -> None:
 
 
 def run_calibration(data: Path, out: Path, which: str = "both", styled_model: str = "styled", n_starts: int = 3,
-                    maxiter: int = 40, progress=print) -> dict:  # fmt: skip
-    """Calibrate the chosen models to ``data``; write ``calibration.json`` (and the vType) into ``out``."""
+                    maxiter: int = 40, progress=print, generations: int | None = None) -> dict:  # fmt: skip
+    """Calibrate the chosen models to ``data`` with the same optimiser (``generations`` of differential
+    evolution, default ``DE_GENERATIONS``, then ``n_starts`` L-BFGS-B runs); write ``calibration.json`` (and
+    the vType) into ``out``."""
     from sumo_rlcf import load_model
     from sumo_rlcf.calibration import calibrate_idm, simulate_idm
     from sumo_rlcf.data import load_any
@@ -102,7 +107,7 @@ def run_calibration(data: Path, out: Path, which: str = "both", styled_model: st
     if which in ("idm", "both"):
         t0 = time.time()
         progress(f"calibrating IDM to {pl.name} ({pl.time.size} steps)")
-        cal = calibrate_idm(pl, n_starts=n_starts, maxiter=maxiter, progress=progress)
+        cal = calibrate_idm(pl, n_starts=n_starts, maxiter=maxiter, progress=progress, generations=generations)
         x = np.array([[getattr(cal.params, k) for k in ("T", "g_min", "a_max", "b_comf", "v_des")]])
         crashed = bool(
             (
@@ -117,7 +122,7 @@ def run_calibration(data: Path, out: Path, which: str = "both", styled_model: st
         progress(
             f"calibrating the styled RL model {styled_model!r} to {pl.name} (trained range: {model.trained_range()})"
         )
-        res = calibrate_styled(pl, model, n_starts=n_starts, maxiter=maxiter, progress=progress)
+        res = calibrate_styled(pl, model, n_starts=n_starts, maxiter=maxiter, progress=progress, generations=generations)
         result["models"]["styled"] = {**res, "model": styled_model, "wall_s": time.time() - t0}
     out.mkdir(parents=True, exist_ok=True)
     if "styled" in result["models"]:
@@ -147,7 +152,7 @@ def report_calibration(rep, result: dict, path: Path) -> dict:
     """Add a ``calibration.json`` to a validation report (``sumo_rlcf.validate --calibration``); returns the summary."""
     models = result.get("models", {})
     rep.text(f"From `{path}`: both models calibrated to {result['platoon']} ({result['steps']} steps) by minimising SSE(ln g) "
-             f"with the same multi-start L-BFGS-B; the RL model is the style-conditioned policy "
+             f"with the same optimiser (differential evolution, then L-BFGS-B); the RL model is the style-conditioned policy "
              f"`{models.get('styled', {}).get('model', '-')}` with fitted style inputs, not retrained (`python -m sumo_rlcf.calibrate`).")  # fmt: skip
     names = ("T", "g_min", "b_comf", "v_des", "a_max")
     rep.table(["model", "SSE(ln g)", *names, "collision"],
@@ -173,7 +178,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--styled-model", default="styled", help="the style-conditioned model (shipped name or path; default styled)"
     )
-    ap.add_argument("--starts", type=int, default=3, help="L-BFGS-B starts per model (default 3)")
+    ap.add_argument("--generations", type=int, default=None,
+                    help="differential-evolution generations before L-BFGS-B, one batched simulation each "
+                         "(default 60; 0: L-BFGS-B from random starts only)")
+    ap.add_argument("--starts", type=int, default=3,
+                    help="L-BFGS-B starts per model: the first from the evolution's best, the others from the best of "
+                         "48 random points (default 3)")  # fmt: skip
     ap.add_argument("--maxiter", type=int, default=40, help="L-BFGS-B iterations per start (default 40)")
     args = ap.parse_args(argv)
     log = lambda m: print(m, file=sys.stderr, flush=True)
@@ -182,7 +192,10 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"data file {args.data} does not exist")
         if args.starts <= 0 or args.maxiter <= 0:
             raise ValueError("--starts and --maxiter must be positive")
-        res = run_calibration(args.data, args.out, args.model, args.styled_model, args.starts, args.maxiter, log)
+        if args.generations is not None and args.generations < 0:
+            raise ValueError(f"--generations must be >= 0, got {args.generations}")
+        res = run_calibration(args.data, args.out, args.model, args.styled_model, args.starts, args.maxiter, log,
+                              args.generations)  # fmt: skip
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -3,10 +3,12 @@
 The simulated IDM follower starts at the measured follower's speed and gap
 and drives behind the measured leader (positions integrated from its speed);
 the objective is ``sum_t (ln g_sim(t) - ln g_data(t))^2`` over every step.
-Optimisation is bounded L-BFGS-B from several starts, chosen as the best of a
-batch of random points; every objective and finite-difference gradient is one
-batched simulation (one IDM parameter set per row), so a calibration of a
-25-minute lap takes seconds to a minute.
+Optimisation (``minimise_sse_ln_gap``, shared with the RL model's calibration in
+``sumo_rlcf.calibrate``): a global differential evolution over the bounded box,
+then bounded L-BFGS-B from its best point and from the best of a batch of random
+points. Every generation, objective and finite-difference gradient is one batched
+simulation (one parameter set per row), so an IDM calibration of a 25-minute lap
+takes about a minute.
 """
 
 from __future__ import annotations
@@ -22,6 +24,10 @@ from sumo_rlcf.simulate import follow
 PARAM_NAMES = ("T", "g_min", "a_max", "b_comf", "v_des")
 DEFAULT_BOUNDS = {"T": (0.3, 3.0), "g_min": (0.5, 10.0), "a_max": (0.3, 5.0), "b_comf": (0.3, 5.0), "v_des": (5.0, 45.0)}
 """Search box, s, m, m/s^2, m/s^2, m/s."""
+DE_GENERATIONS = 60
+"""Generations of the differential evolution before the L-BFGS-B polish (0: L-BFGS-B multi-start only)."""
+DE_POPSIZE = 13
+"""scipy's ``popsize``: 13 x 5 parameters = 65 members, one batched simulation per generation."""
 MIN_GAP_FOR_LOG_M = 0.1
 """Simulated gaps are floored here inside the logarithm, so a collision costs a large but finite error, m."""
 
@@ -74,11 +80,10 @@ def calibrate_idm(
     seed: int = 0,
     bounds: dict[str, tuple[float, float]] = DEFAULT_BOUNDS,
     progress=None,
+    generations: int | None = None,
 ) -> Calibration:
-    """Calibrate IDM (T, g_min, a_max, b_comf, v_des) to the first follower of ``platoon`` (a ``data.Platoon``).
-
-    ``n_screen`` random points are simulated in one batch; L-BFGS-B runs from the ``n_starts`` best.
-    """
+    """Calibrate IDM (T, g_min, a_max, b_comf, v_des) to the first follower of ``platoon`` (a ``data.Platoon``)
+    with ``minimise_sse_ln_gap``."""
     data_gap = measured_gap(platoon)
     lx, lv = platoon.leader_pos, platoon.leader_speed
     v0, g0 = float(platoon.speed[1, 0]), float(data_gap[0])
@@ -86,7 +91,8 @@ def calibrate_idm(
     def simulate_rows(x: np.ndarray) -> np.ndarray:
         return simulate_idm(x, lx, lv, v0, g0, platoon.dt).gap
 
-    best, sse, results = minimise_sse_ln_gap(simulate_rows, data_gap, PARAM_NAMES, bounds, n_starts, n_screen, maxiter, seed, progress)
+    best, sse, results = minimise_sse_ln_gap(simulate_rows, data_gap, PARAM_NAMES, bounds, n_starts, n_screen, maxiter, seed, progress,
+                                             generations)  # fmt: skip
     return Calibration(IDMParams(**best), sse, results, int(data_gap.size))
 
 
@@ -110,15 +116,25 @@ def minimise_sse_ln_gap(
     maxiter: int = 40,
     seed: int = 0,
     progress=None,
+    generations: int | None = None,
 ) -> tuple[dict[str, float], float, list[dict]]:
     """Minimise SSE(ln g) over the parameters ``names`` inside ``bounds`` for any car-following model.
 
     ``simulate_rows(x)`` drives one follower per parameter row of ``x`` (n, len(names)) behind the
-    measured leader and returns the simulated gaps (n, T+1). ``n_screen`` random points are simulated in
-    one batch; bounded L-BFGS-B (forward differences, one batched simulation per gradient) runs from the
-    ``n_starts`` best. Returns ``(best parameters, its SSE(ln g), per-start records)``.
+    measured leader and returns the simulated gaps (n, T+1).
+
+    1. ``generations`` (None: ``DE_GENERATIONS``) of scipy's differential evolution over the box
+       (``DE_POPSIZE``, Latin-hypercube start, one batched simulation per generation); skipped when 0.
+    2. Bounded L-BFGS-B (forward differences, one batched simulation per gradient), ``n_starts`` runs: the
+       first from the evolution's best, the others from the best of ``n_screen`` random points (all from
+       the screen when the evolution is skipped).
+
+    The evolution matters for a neural policy: its SSE is rugged at the scale of the finite-difference step,
+    so L-BFGS-B stops on a nearby ripple (the shipped styled model on the OpenACC follower: 445.8 from the
+    best screened start, 427.5 after the evolution). Returns ``(best parameters, its SSE(ln g), records)``:
+    one record for the evolution (``"from": "differential evolution"``) and one per L-BFGS-B start.
     """
-    from scipy.optimize import minimize
+    from scipy.optimize import differential_evolution, minimize
 
     lo = np.array([bounds[k][0] for k in names])
     hi = np.array([bounds[k][1] for k in names])
@@ -135,20 +151,37 @@ def minimise_sse_ln_gap(
         f = objective_rows(rows)
         return float(f[0]), (f[1:] - f[0]) / steps
 
+    def to_params(u: np.ndarray) -> dict[str, float]:
+        return dict(zip(names, (lo + np.asarray(u) * (hi - lo)).round(4).tolist()))
+
+    generations = DE_GENERATIONS if generations is None else int(generations)
+    results, starts = [], []
+    if generations > 0:
+
+        def report(intermediate_result) -> None:
+            gen[0] += 1
+            if progress and (gen[0] % 10 == 0 or gen[0] == generations):
+                progress(f"differential evolution: generation {gen[0]}/{generations}, best SSE(ln g) {intermediate_result.fun:.2f}")
+
+        gen = [0]
+        de = differential_evolution(lambda u: objective_rows(np.asarray(u).T), [(0.0, 1.0)] * len(names),
+                                    maxiter=generations, popsize=DE_POPSIZE, tol=1e-8, seed=seed, polish=False,
+                                    vectorized=True, updating="deferred", callback=report)  # fmt: skip
+        results.append({"from": "differential evolution", "params": to_params(de.x), "sse_ln_gap": float(de.fun),
+                        "generations": int(de.nit), "evaluations": int(de.nfev)})  # fmt: skip
+        starts.append(("differential evolution", de.x))
     rng = np.random.default_rng(seed)
     screen = rng.uniform(0.0, 1.0, (n_screen, len(names)))
     f_screen = objective_rows(screen)
-    starts = screen[np.argsort(f_screen)[:n_starts]]
-    results = []
-    for i, u0 in enumerate(starts):
+    starts += [(f"best {j + 1} of {n_screen} random points", u) for j, u in enumerate(screen[np.argsort(f_screen)])]
+    starts = starts[:n_starts]
+    for i, (origin, u0) in enumerate(starts):
         res = minimize(fun_and_grad, u0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(names),
                        options={"maxiter": maxiter})  # fmt: skip
-        x = lo + res.x * (hi - lo)
-        results.append({"start": dict(zip(names, (lo + u0 * (hi - lo)).round(4).tolist())),
-                        "params": dict(zip(names, x.round(4).tolist())), "sse_ln_gap": float(res.fun),
+        results.append({"from": origin, "start": to_params(u0), "params": to_params(res.x), "sse_ln_gap": float(res.fun),
                         "iterations": int(res.nit)})  # fmt: skip
         if progress:
-            progress(f"calibration start {i + 1}/{len(starts)}: SSE(ln g) {res.fun:.2f} after {res.nit} iterations")
+            progress(f"calibration start {i + 1}/{len(starts)} ({origin}): SSE(ln g) {res.fun:.2f} after {res.nit} iterations")
     best = min(results, key=lambda r: r["sse_ln_gap"])
     # the rounded parameters are what is reported and used: score them exactly
     sse = float(objective_rows((np.array([best["params"][k] for k in names]) - lo) / (hi - lo))[0])

@@ -438,10 +438,11 @@ def _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary) 
         return
     pl = human[0].window(0.0, 200.0) if quick else human[0]
     log(f"calibrating IDM to {pl.name} ({pl.time.size} steps)")
-    cal = calibrate_idm(pl, n_starts=1 if quick else 2, n_screen=16 if quick else 48, maxiter=5 if quick else 30, progress=log)
+    cal = calibrate_idm(pl, n_starts=1 if quick else 2, n_screen=16 if quick else 48, maxiter=5 if quick else 30, progress=log,
+                        generations=0 if quick else None)
     rep.text(f"IDM calibrated to the human-driven follower of {pl.name} ({pl.time.size} steps) by minimising "
-             f"SSE(ln g), L-BFGS-B from the {len(cal.starts)} best of a random screen"
-             + (" (quick mode: first 200 s only, 5 iterations)." if quick else "."))
+             "SSE(ln g), " + ("L-BFGS-B from the best of a random screen (quick mode: first 200 s only, 5 iterations)." if quick
+                              else "differential evolution, then L-BFGS-B from its best and the best of a random screen."))  # fmt: skip
     rep.table(["parameter", "calibrated", "paper (Napoli)"], [
         ["T (s)", cal.params.T, 0.83], ["g_min (m)", cal.params.g_min, 4.90], ["a_max (m/s^2)", cal.params.a_max, 4.32],
         ["b_comf (m/s^2)", cal.params.b_comf, 2.34], ["v_des (m/s)", cal.params.v_des, 33.73], ["SSE(ln g)", cal.sse_ln_gap, 418.05]])  # fmt: skip

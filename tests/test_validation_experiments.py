@@ -70,6 +70,27 @@ def test_calibration_recovers_idm_parameters_from_its_own_trajectory():
     assert cal.params.g_min == pytest.approx(3.0, rel=0.15)
 
 
+def test_calibration_optimiser_escapes_ripples_that_stop_lbfgsb():
+    """A rugged objective (a 2-D Rastrigin, minimum 0 at (0.3, -0.6), many local minima): the differential
+    evolution finds the global minimum; L-BFGS-B from the best of 48 random points alone stops on a ripple."""
+    from sumo_rlcf.calibration import minimise_sse_ln_gap
+
+    data_gap = np.full(10, 20.0)
+    target = np.array([0.3, -0.6])
+
+    def simulate_rows(x):
+        d = x - target
+        f = 2 * 10.0 + np.sum(d**2 - 10.0 * np.cos(2 * np.pi * d), axis=1)  # >= 0, 0 only at the target
+        return data_gap * np.exp(np.sqrt(f / data_gap.size))[:, None]  # so that SSE(ln g) = f
+
+    bounds = {"a": (-5.12, 5.12), "b": (-5.12, 5.12)}
+    best, sse, records = minimise_sse_ln_gap(simulate_rows, data_gap, ("a", "b"), bounds, n_starts=2, seed=3)
+    assert sse < 1e-4 and best == pytest.approx({"a": 0.3, "b": -0.6}, abs=1e-3)
+    assert [r["from"] for r in records] == ["differential evolution", "differential evolution", "best 1 of 48 random points"]
+    _, sse_local, records_local = minimise_sse_ln_gap(simulate_rows, data_gap, ("a", "b"), bounds, n_starts=2, seed=3, generations=0)
+    assert sse_local > 0.5 and all(r["from"].endswith("random points") for r in records_local)
+
+
 def test_calibration_rejects_platoon_without_follower():
     pl = Platoon("lead-only", np.arange(10) * 0.1, np.ones((1, 10)), np.zeros((0, 10)))
     with pytest.raises(ValueError, match="measured first follower"):
