@@ -14,7 +14,8 @@
   constant speed the follower settles (acceleration std below 0.05 m/s^2
   after 60 s, no self-sustained oscillation), and in a platoon of five behind
   smooth leaders the acceleration variance decreases from each vehicle to the
-  next (mean over leaders);
+  next (mean over leaders), and the amplification |G(f)| of a sinusoidal leader
+  speed (1 m/s about 5, 10 and 13 m/s, 0.01-0.5 Hz) stays at or below 1;
 * a safety advisory: no collision in the stress suite's emergency stops
   (``sumo_rlcf.stress``: equal speeds, 0.25-1.5 x the equilibrium gap, the
   leader braking at -9 m/s^2) where braking at -9 m/s^2 avoids one.
@@ -72,6 +73,8 @@ class GateLimits:
     steady_speeds_mps: tuple[float, ...] = (2.0, 4.0, 7.0, 10.0, 13.0)
     steady_accel_std_max: float = 0.05
     platoon_followers: int = 5
+    gain_speeds_mps: tuple[float, ...] = (5.0, 10.0, 13.0)
+    gain_freqs_hz: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5)
 
 
 SAFETY_ADVISORIES = ("stress_emergency",)
@@ -201,7 +204,7 @@ def evaluate_gate(
 
     # time gap behind smooth synthetic leaders (the measured-leader check is in the tests and the validation),
     # the first follower of a platoon whose variance along the chain is the string-stability advisory
-    from sumo_rlcf.validation.experiments import LeaderSet, accel_variance, run_platoon, steady_following
+    from sumo_rlcf.validation.experiments import LeaderSet, accel_variance, frequency_response, run_platoon, steady_following
 
     lv_s = smooth_leaders(params.dt, seed + 1)
     chain = run_platoon(accel_fn, LeaderSet.synthetic("smooth", lv_s), params, limits.platoon_followers)
@@ -217,6 +220,9 @@ def evaluate_gate(
     steady = steady_following(accel_fn, params, np.array([v for v in limits.steady_speeds_mps if v < params.v_des]))
     figures["steady_accel_std_max"] = float(steady.accel_std.max())
     advisories["steady_following"] = bool(figures["steady_accel_std_max"] <= limits.steady_accel_std_max and steady.collisions == 0)
+    fr = frequency_response(accel_fn, params, np.array(limits.gain_freqs_hz), tuple(v for v in limits.gain_speeds_mps if v < params.v_des))
+    figures["gain_max"] = float(fr.gain.max())
+    advisories["string_stable"] = bool(figures["gain_max"] <= 1.0 and fr.collisions == 0)
 
     from sumo_rlcf.stress import emergency_family, evaluate_family
 

@@ -313,6 +313,19 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
                        f"driver styles behind {ls.labels[i]} (paper Fig. differentT)")  # fmt: skip
         rep.figure(fig("fig_5_4_styles.png"), f"The three styles behind the same real leader ({ls.labels[i]}), each from its own equilibrium; bottom: actual time gap (g - g_min)/v.")
         rep.table(["style", "T (s)"] + [f"mean (g-g_min)/v, {k}" for k in real] + ["accel. variance, this leader"], rows)
+        # the paper (abstract): string stable for every parameterisation of the reward; as the |G(f)| check above
+        gain_v0 = (5.0, 10.0, 13.0)
+        gains = {name: ex.frequency_response(m.acceleration, m.params, freqs, tuple(v for v in gain_v0 if v < m.params.v_des))
+                 for name, m in style_models.items()}  # fmt: skip
+        rep.table(["style"] + [f"max |G|, v0 = {v:g} m/s" for v in gain_v0] + ["at f (Hz)"],
+                  [[name, *(f"{x:.3f}" for x in fr.gain.max(axis=1)), f"{freqs[np.argmax(fr.gain.max(axis=0))]:.3g}"]
+                   for name, fr in gains.items()])  # fmt: skip
+        for name, fr in gains.items():
+            collisions[f"frequency response {name}"] = fr.collisions
+        summary["style_gain_max"] = {name: float(fr.gain.max()) for name, fr in gains.items()}
+        unstable = {name: fr.gain.max() for name, fr in gains.items() if fr.gain.max() > 1.0}
+        rep.check("5.4 every driver style string stable: |G(f)| <= 1 (0.01-0.5 Hz, v0 5/10/13 m/s)", not unstable,
+                  "max |G| " + ", ".join(f"{name} {fr.gain.max():.3f}" for name, fr in gains.items()), "abstract")  # fmt: skip
         # platoons of the three styles in every order (the paper: accelerations decrease along the platoon)
         if len(style_models) < 3:
             rep.check("5.4 mixed-style platoons (all 6 orders): acceleration variance strictly decreasing", None,

@@ -95,6 +95,16 @@ def test_string_stability_advisories():
     h = evaluate_gate(hunting, P, LIM)
     assert not h.advisories["steady_following"] and h.figures["steady_accel_std_max"] > 0.05
 
+    # |G(f)| <= 1: IDM is string stable; a weak linear gap controller (0.3 gap error + 0.1 speed difference) is not:
+    # |G| = |(0.1 s + 0.3) / (s^2 + 0.55 s + 0.3)| peaks at 1.16 near 0.06 Hz
+    assert g.advisories["string_stable"] and 0.9 < g.figures["gain_max"] <= 1.0, g.summary()
+
+    def underdamped(v, a, vl, gap):
+        return np.clip(0.3 * (gap - P.g_min - P.T * v) + 0.1 * (vl - v), -9.0, 2.0)
+
+    u = evaluate_gate(underdamped, P, LIM)
+    assert not u.advisories["string_stable"] and u.figures["gain_max"] > 1.1, u.summary()
+
 
 def test_stress_emergency_advisory_and_checkpoint_order():
     from sumo_rlcf.gate import GateResult
