@@ -6,6 +6,8 @@
    in the following regime (v > 5 m/s, leader slower than 0.9 v_des) behind the measured lead cars
    (the NGSIM I-80 chains, as ``gate.full_gate``, pooled over steps; each follower starts at its own
    equilibrium ``(v_l(0), g_min + T v_l(0))``, as ``gate.measured_time_gap``), against T +- 15 %.
+   Beyond the targets, per grid style: the string stability ``max |G(f)|`` of one follower behind a leader
+   speed ``v0 + 1 m/s sin(2 pi f t)``, v0 = 0.35 and 0.7 v_des, f as the gate's ``GateLimits.gain_freqs_hz``.
 2. At T = 1.0, 1.5, 2.0 (Table 3 otherwise): accumulated reward (eq. rt2 summed) of the styled model
    and of the dedicated per-style model on the same 1000 paper OU episodes (``gate.ou_episodes``).
 
@@ -29,6 +31,8 @@ GRID_V_DES = (10.0, 20.0, 35.0)
 DEDICATED = {1.0: "T1.0", 1.5: "default", 2.0: "T2.0"}
 """Dedicated per-style references: shipped models (or a follow policy file, paired with the default free policy)."""
 REWARD_RATIO_TARGET = 0.95
+GAIN_SPEED_FRACTIONS = (0.35, 0.7)
+"""Base speeds of the string-stability test, as fractions of each style's v_des."""
 
 
 def grid_styles(model) -> list[dict[str, float]]:
@@ -97,6 +101,21 @@ def measured_time_gaps(model, styles, platoons) -> list[dict]:
 
 STANDSTILL_GAPS_M = (30.0, 100.0, 200.0, np.inf)
 """Standing starts: a leader at rest this far ahead (inf: none), the follower at rest."""
+
+
+def string_stability(model, styles) -> list[dict]:
+    """Per style: ``max |G(f)|`` over the gate's frequencies at v0 = ``GAIN_SPEED_FRACTIONS`` x v_des (<= 1: string stable)."""
+    from sumo_rlcf.gate import GateLimits
+    from sumo_rlcf.validation.experiments import frequency_response
+
+    freqs = np.array(GateLimits().gain_freqs_hz)
+    out = []
+    for s in styles:
+        fr = frequency_response(model.with_style(**s), model.style_params(None, **s), freqs,
+                                tuple(c * s["v_des"] for c in GAIN_SPEED_FRACTIONS))  # fmt: skip
+        out.append({**s, "gain_max": float(fr.gain.max()), "gain_max_freq_hz": float(freqs[np.argmax(fr.gain.max(axis=0))]),
+                    "collisions": fr.collisions})  # fmt: skip
+    return out
 
 
 def standstill_starts(model, duration_s: float = 90.0) -> list[dict]:
@@ -177,6 +196,8 @@ def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path |
     progress("dedicated-policy comparison")
     ded = dedicated_comparison(model)
     starts = standstill_starts(model)
+    progress("string stability |G(f)| per style")
+    gains = string_stability(model, styles)
     res = {
         "model": model_name,
         "trained_range": model.trained_range(),
@@ -184,8 +205,9 @@ def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path |
         "seed": seed,
         "measured_leaders": len(platoons),
         "grid": [
-            {**c, **{f"measured_{k}": v for k, v in t.items() if k not in c}}
-            for c, t in itertools.zip_longest(coll, tgs, fillvalue={})
+            {**c, **{f"measured_{k}": v for k, v in t.items() if k not in c}, "gain_max": g["gain_max"],
+             "gain_max_freq_hz": g["gain_max_freq_hz"]}
+            for c, t, g in itertools.zip_longest(coll, tgs, gains, fillvalue={})
         ],
         "dedicated": ded,
         "standstill_starts": starts,
@@ -199,6 +221,8 @@ def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path |
         "max_time_gap_rel_err": max((t["rel_err"] for t in tgs), default=float("nan")),
         "measured_collisions": sum(t["collisions"] for t in tgs),
         "min_reward_ratio": min((d["ratio"] for d in ded if "ratio" in d), default=float("nan")),
+        "string_stable_styles": sum(g["gain_max"] <= 1.0 and g["collisions"] == 0 for g in gains),
+        "max_gain": max(g["gain_max"] for g in gains),
     }
     out.mkdir(parents=True, exist_ok=True)
     _atomic_write(out / "styled_check.json", json.dumps(res, indent=1))
@@ -221,12 +245,15 @@ def report_md(res: dict) -> str:
               f"({s['total_collisions']} collisions)"),
              (f"* measured-leader time gap within 15 % of T: {s['time_gap_within_15pct']} of {s['styles']} styles "
               f"(worst relative error {s['max_time_gap_rel_err']:.3f}); collisions behind measured leaders: {s['measured_collisions']}"),
-             f"* reward ratio styled / dedicated (target >= {REWARD_RATIO_TARGET}): min {s['min_reward_ratio']:.3f}", "",
-             "| T s | g_min m | v_des m/s | OU collisions | OU min gap m | measured time gap s | rel. error | steps |",
-             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+             f"* reward ratio styled / dedicated (target >= {REWARD_RATIO_TARGET}): min {s['min_reward_ratio']:.3f}",
+             (f"* beyond the targets, string stable (max |G(f)| <= 1 at v0 = {' and '.join(f'{c:g}' for c in GAIN_SPEED_FRACTIONS)} v_des): "
+              f"{s['string_stable_styles']} of {s['styles']} styles (largest |G| {s['max_gain']:.3f})"), "",
+             "| T s | g_min m | v_des m/s | OU collisions | OU min gap m | measured time gap s | rel. error | steps | max /G/ | at f Hz |",
+             "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in res["grid"]:
         lines.append(f"| {r['T']:g} | {r['g_min']:g} | {r['v_des']:g} | {r['collisions']} | {r['min_gap_m']:.2f} | "
-                     f"{r.get('measured_time_gap_s', float('nan')):.2f} | {r.get('measured_rel_err', float('nan')):.3f} | {r.get('measured_steps', 0)} |")  # fmt: skip
+                     f"{r.get('measured_time_gap_s', float('nan')):.2f} | {r.get('measured_rel_err', float('nan')):.3f} | {r.get('measured_steps', 0)} | "
+                     f"{r['gain_max']:.3f} | {r['gain_max_freq_hz']:g} |")  # fmt: skip
     lines += ["", "| T s | dedicated | dedicated return | styled return | ratio |", "|---|---|---|---|---|"]
     for d in res["dedicated"]:
         if "ratio" in d:

@@ -253,12 +253,19 @@ def test_styled_check_pieces():
         assert (
             tg["steps"] == n > 0 and tg["time_gap_s"] == pytest.approx(want, rel=1e-9) and tg["collisions"] == crashes
         )
+    from sumo_rlcf.styled_check import string_stability
+
+    gains = string_stability(m, styles)
+    assert [g["T"] for g in gains] == [0.6, 2.5] and all(np.isfinite(g["gain_max"]) and g["gain_max"] > 0 for g in gains)
     res = {"model": "x", "trained_range": m.trained_range(), "episodes_per_style": 5,
-           "grid": [{**c, **{f"measured_{k}": v for k, v in g.items() if k not in c}} for c, g in zip(coll, tgs)],
+           "grid": [{**c, **{f"measured_{k}": v for k, v in g.items() if k not in c}, "gain_max": s["gain_max"],
+                     "gain_max_freq_hz": s["gain_max_freq_hz"]} for c, g, s in zip(coll, tgs, gains)],
            "dedicated": [{"T": 1.0, "dedicated": "d", "error": "absent"}],
            "summary": {"styles": 2, "styles_with_collisions": 0, "total_collisions": 0, "time_gap_within_15pct": 1,
-                       "max_time_gap_rel_err": 0.1, "measured_collisions": 0, "min_reward_ratio": float("nan")}}  # fmt: skip
-    assert "| 0.6 | 1 | 10 |" in report_md(res)
+                       "max_time_gap_rel_err": 0.1, "measured_collisions": 0, "min_reward_ratio": float("nan"),
+                       "string_stable_styles": 1, "max_gain": 1.2}}  # fmt: skip
+    md = report_md(res)
+    assert "| 0.6 | 1 | 10 |" in md and "string stable" in md and f"| {gains[0]['gain_max']:.3f} |" in md
     from sumo_rlcf.styled_check import standstill_starts
 
     starts = standstill_starts(m, duration_s=5.0)
