@@ -313,6 +313,19 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
                        f"driver styles behind {ls.labels[i]} (paper Fig. differentT)")  # fmt: skip
         rep.figure(fig("fig_5_4_styles.png"), f"The three styles behind the same real leader ({ls.labels[i]}), each from its own equilibrium; bottom: actual time gap (g - g_min)/v.")
         rep.table(["style", "T (s)"] + [f"mean (g-g_min)/v, {k}" for k in real] + ["accel. variance, this leader"], rows)
+        # the time gap each style settles at behind a constant-speed leader, per speed (the means above pool speeds)
+        v_ss = np.array([3.0, 5.0, 7.0, 9.0, 11.0, 13.0])
+        steady = {name: ex.steady_following(m.acceleration, m.params, v_ss[v_ss < m.params.v_des], settle_s=120.0, measure_s=30.0)
+                  for name, m in style_models.items()}  # fmt: skip
+        rep.text("Equilibrium time gap (g - g_min)/v of each style behind a leader at constant speed (after 120 s, "
+                 "from g_min + T v): the policies hold T at some speeds and not at others.")
+        rep.table(["style", "T (s)"] + [f"v = {v:g} m/s" for v in v_ss],
+                  [[name, m.params.T, *(f"{(g - m.params.g_min) / v:.2f}" for v, g in zip(st.speed_mps, st.mean_gap_m))]
+                   for (name, m), st in zip(style_models.items(), steady.values())])  # fmt: skip
+        for name, st in steady.items():
+            collisions[f"steady following {name}"] = st.collisions
+        summary["style_steady_time_gap"] = {name: dict(zip(map(float, st.speed_mps), map(float, (st.mean_gap_m - m.params.g_min) / st.speed_mps)))
+                                            for (name, m), st in zip(style_models.items(), steady.values())}  # fmt: skip
         # the paper (abstract): string stable for every parameterisation of the reward; as the |G(f)| check above
         gain_v0 = (5.0, 10.0, 13.0)
         gains = {name: ex.frequency_response(m.acceleration, m.params, freqs, tuple(v for v in gain_v0 if v < m.params.v_des))
