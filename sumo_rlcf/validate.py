@@ -320,7 +320,8 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
         rep.text("Equilibrium time gap (g - g_min)/v of each style behind a leader at constant speed (after 120 s, "
                  "from g_min + T v): the policies hold T at some speeds and not at others.")
         rep.table(["style", "T (s)"] + [f"v = {v:g} m/s" for v in v_ss],
-                  [[name, m.params.T, *(f"{(g - m.params.g_min) / v:.2f}" for v, g in zip(st.speed_mps, st.mean_gap_m))]
+                  [[name, m.params.T, *(f"{(g - m.params.g_min) / v:.2f}" for v, g in zip(st.speed_mps, st.mean_gap_m)),
+                    *["-"] * (v_ss.size - st.speed_mps.size)]  # speeds at or above the style's v_des
                    for (name, m), st in zip(style_models.items(), steady.values())])  # fmt: skip
         for name, st in steady.items():
             collisions[f"steady following {name}"] = st.collisions
