@@ -204,7 +204,7 @@ def evaluate_gate(
 
     # time gap behind smooth synthetic leaders (the measured-leader check is in the tests and the validation),
     # the first follower of a platoon whose variance along the chain is the string-stability advisory
-    from sumo_rlcf.validation.experiments import LeaderSet, accel_variance, frequency_response, run_platoon, steady_following
+    from sumo_rlcf.validation.experiments import LeaderSet, accel_variance, run_platoon, steady_following
 
     lv_s = smooth_leaders(params.dt, seed + 1)
     chain = run_platoon(accel_fn, LeaderSet.synthetic("smooth", lv_s), params, limits.platoon_followers)
@@ -220,7 +220,7 @@ def evaluate_gate(
     steady = steady_following(accel_fn, params, np.array([v for v in limits.steady_speeds_mps if v < params.v_des]))
     figures["steady_accel_std_max"] = float(steady.accel_std.max())
     advisories["steady_following"] = bool(figures["steady_accel_std_max"] <= limits.steady_accel_std_max and steady.collisions == 0)
-    fr = frequency_response(accel_fn, params, np.array(limits.gain_freqs_hz), tuple(v for v in limits.gain_speeds_mps if v < params.v_des))
+    fr = string_gain(accel_fn, params, limits)
     figures["gain_max"] = float(fr.gain.max())
     advisories["string_stable"] = bool(figures["gain_max"] <= 1.0 and fr.collisions == 0)
 
@@ -230,6 +230,16 @@ def evaluate_gate(
     figures["stress_emergency_avoidable_collisions"] = float(res.collisions_avoidable)
     advisories["stress_emergency"] = res.collisions_avoidable == 0
     return GateResult(all(checks.values()), checks, figures, asdict(limits), advisories)
+
+
+def string_gain(accel_fn: AccelFn, params: RewardParams, limits: GateLimits = GateLimits(), freqs_hz=None):
+    """The string-stability measure of the gate (advisory ``string_stable``) and of the validation's styles:
+    |G(f)| of one follower at ``limits.gain_speeds_mps`` below v_des, over ``freqs_hz`` (default
+    ``limits.gain_freqs_hz``); a ``validation.experiments.FrequencyResponse``."""
+    from sumo_rlcf.validation.experiments import frequency_response
+
+    f = np.array(limits.gain_freqs_hz if freqs_hz is None else freqs_hz, dtype=float)
+    return frequency_response(accel_fn, params, f, tuple(v for v in limits.gain_speeds_mps if v < params.v_des))
 
 
 def measured_time_gap(accel_fn: AccelFn, platoons: list, params: RewardParams) -> tuple[float, int, int]:

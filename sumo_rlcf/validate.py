@@ -327,18 +327,22 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
             collisions[f"steady following {name}"] = st.collisions
         summary["style_steady_time_gap"] = {name: dict(zip(map(float, st.speed_mps), map(float, (st.mean_gap_m - m.params.g_min) / st.speed_mps)))
                                             for (name, m), st in zip(style_models.items(), steady.values())}  # fmt: skip
-        # the paper (abstract): string stable for every parameterisation of the reward; as the |G(f)| check above
-        gain_v0 = (5.0, 10.0, 13.0)
-        gains = {name: ex.frequency_response(m.acceleration, m.params, freqs, tuple(v for v in gain_v0 if v < m.params.v_des))
-                 for name, m in style_models.items()}  # fmt: skip
+        # the paper (abstract): string stable for every parameterisation of the reward; the gate's measure
+        # (gate.string_gain: its base speeds) over this report's frequencies
+        from sumo_rlcf.gate import string_gain
+
+        gain_lim = GateLimits()
+        gain_v0 = gain_lim.gain_speeds_mps
+        gains = {name: string_gain(m.acceleration, m.params, gain_lim, freqs) for name, m in style_models.items()}
         rep.table(["style"] + [f"max |G|, v0 = {v:g} m/s" for v in gain_v0] + ["at f (Hz)"],
-                  [[name, *(f"{x:.3f}" for x in fr.gain.max(axis=1)), f"{freqs[np.argmax(fr.gain.max(axis=0))]:.3g}"]
+                  [[name, *(f"{x:.3f}" for x in fr.gain.max(axis=1)), *["-"] * (len(gain_v0) - fr.base_speed_mps.size),
+                    f"{freqs[np.argmax(fr.gain.max(axis=0))]:.3g}"]
                    for name, fr in gains.items()])  # fmt: skip
         for name, fr in gains.items():
             collisions[f"frequency response {name}"] = fr.collisions
         summary["style_gain_max"] = {name: float(fr.gain.max()) for name, fr in gains.items()}
         unstable = {name: fr.gain.max() for name, fr in gains.items() if fr.gain.max() > 1.0}
-        rep.check("5.4 every driver style string stable: |G(f)| <= 1 (0.01-0.5 Hz, v0 5/10/13 m/s)", not unstable,
+        rep.check(f"5.4 every driver style string stable: |G(f)| <= 1 (0.01-0.5 Hz, v0 {'/'.join(f'{v:g}' for v in gain_v0)} m/s)", not unstable,
                   "max |G| " + ", ".join(f"{name} {fr.gain.max():.3f}" for name, fr in gains.items()), "abstract")  # fmt: skip
         # platoons of the three styles in every order (the paper: accelerations decrease along the platoon)
         if len(style_models) < 3:
