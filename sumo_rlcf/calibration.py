@@ -159,11 +159,10 @@ def minimise_sse_ln_gap(
     if generations > 0:
 
         def report(intermediate_result) -> None:
-            gen[0] += 1
-            if progress and (gen[0] % 10 == 0 or gen[0] == generations):
-                progress(f"differential evolution: generation {gen[0]}/{generations}, best SSE(ln g) {intermediate_result.fun:.2f}")
+            gen = intermediate_result.nit
+            if progress and (gen % 10 == 0 or gen == generations):
+                progress(f"differential evolution: generation {gen}/{generations}, best SSE(ln g) {intermediate_result.fun:.2f}")
 
-        gen = [0]
         de = differential_evolution(lambda u: objective_rows(np.asarray(u).T), [(0.0, 1.0)] * len(names),
                                     maxiter=generations, popsize=DE_POPSIZE, tol=1e-8, seed=seed, polish=False,
                                     vectorized=True, updating="deferred", callback=report)  # fmt: skip

@@ -220,7 +220,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--policy", help="evaluate this calibrated model instead of training one")
     ap.add_argument("--steps", type=int, help="environment steps of the follow training (default: the config's)")
     ap.add_argument("--free-steps", type=int, help="environment steps of the free training (default: the config's)")
-    ap.add_argument("--starts", type=int, default=3, help="L-BFGS-B starts of the calibration (default 3)")
+    ap.add_argument("--starts", type=int, default=3, help="L-BFGS-B starts of the calibration, the first from its "
+                    "differential evolution's best (default 3)")
     ap.add_argument("--free-policy", type=Path, help="reuse this free policy (trained with the same parameters) instead of training one")
     ap.add_argument("--seed", type=int, help="override the training configs' seeds")
     ap.add_argument("--fast", action="store_true", help="train with the benchmark's trainer settings (48 environments, "
