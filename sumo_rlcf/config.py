@@ -16,6 +16,9 @@ from sumo_rlcf.leader import OUParams
 from sumo_rlcf.observation import StyleRanges
 from sumo_rlcf.reward import RewardParams
 
+TRAINING_DIR = Path(__file__).resolve().parents[1] / "training"
+"""The repository's ``training/`` configs (present in a clone and an editable install)."""
+
 
 @dataclass
 class AlgoConfig:

@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-TRAINING_DIR = Path(__file__).resolve().parents[1] / "training"
+from sumo_rlcf.config import TRAINING_DIR
+
 FAST_TRAINER = {"free": "styled_free.toml", "follow": "benchmark_follow.toml"}
 """``--fast``: the configs in ``training/`` whose trainer settings (``FAST_KEYS``) replace the default configs'."""
 FAST_KEYS = ("n_envs", "updates_per_step")

@@ -118,3 +118,11 @@ def test_run_is_saved_with_checkpoints_and_can_be_reselected(tmp_path):
     assert step in (400, 800, 1200, 1600)
     np.testing.assert_array_equal(pol.weights[0][0], load_policy(tmp_path / "checkpoints" / f"step_{step:08d}.safetensors").weights[0][0])
     assert "standstill_start" in gate.advisories
+
+
+def test_benchmark_finds_its_default_config_from_any_directory(tmp_path, monkeypatch, capsys):
+    from sumo_rlcf import benchmark
+
+    monkeypatch.chdir(tmp_path)
+    assert benchmark.main(["--steps", "0"]) == 2  # the config was found and read: only the step cap is refused
+    assert "total_steps must be positive" in capsys.readouterr().err
