@@ -104,18 +104,20 @@ STANDSTILL_GAPS_M = (30.0, 100.0, 200.0, np.inf)
 
 
 def string_stability(model, styles) -> list[dict]:
-    """Per style: ``max |G(f)|`` over the gate's frequencies at v0 = ``GAIN_SPEED_FRACTIONS`` x v_des (<= 1: string stable)."""
+    """Per style: ``max |G(f)|`` over the gate's frequencies at v0 = ``GAIN_SPEED_FRACTIONS`` x v_des (<= 1: string
+    stable); one batched rollout, a row per style, base speed and frequency."""
     from sumo_rlcf.gate import GateLimits
-    from sumo_rlcf.validation.experiments import frequency_response
+    from sumo_rlcf.validation.experiments import sinusoid_gain
 
     freqs = np.array(GateLimits().gain_freqs_hz)
-    out = []
-    for s in styles:
-        fr = frequency_response(model.with_style(**s), model.style_params(None, **s), freqs,
-                                tuple(c * s["v_des"] for c in GAIN_SPEED_FRACTIONS))  # fmt: skip
-        out.append({**s, "gain_max": float(fr.gain.max()), "gain_max_freq_hz": float(freqs[np.argmax(fr.gain.max(axis=0))]),
-                    "collisions": fr.collisions})  # fmt: skip
-    return out
+    per_style = len(GAIN_SPEED_FRACTIONS) * freqs.size
+    base = np.array([c * s["v_des"] for s in styles for c in GAIN_SPEED_FRACTIONS for _ in freqs])
+    fn, arrays = _rows_fn(model, styles, per_style)
+    gain, collided = sinusoid_gain(fn, model.style_params(None, **arrays), base, np.tile(freqs, len(styles) * len(GAIN_SPEED_FRACTIONS)))
+    gain = gain.reshape(len(styles), len(GAIN_SPEED_FRACTIONS), freqs.size)
+    collided = collided.reshape(len(styles), per_style)
+    return [{**s, "gain_max": float(gain[i].max()), "gain_max_freq_hz": float(freqs[np.argmax(gain[i].max(axis=0))]),
+             "collisions": int(collided[i].sum())} for i, s in enumerate(styles)]  # fmt: skip
 
 
 def standstill_starts(model, duration_s: float = 90.0) -> list[dict]:

@@ -257,6 +257,14 @@ def test_styled_check_pieces():
 
     gains = string_stability(m, styles)
     assert [g["T"] for g in gains] == [0.6, 2.5] and all(np.isfinite(g["gain_max"]) and g["gain_max"] > 0 for g in gains)
+    from sumo_rlcf.gate import GateLimits
+    from sumo_rlcf.styled_check import GAIN_SPEED_FRACTIONS
+    from sumo_rlcf.validation.experiments import frequency_response
+
+    for s, g in zip(styles, gains):  # the one batched rollout gives each style what its own rollout gives
+        fr = frequency_response(m.with_style(**s), m.style_params(None, **s), np.array(GateLimits().gain_freqs_hz),
+                                tuple(c * s["v_des"] for c in GAIN_SPEED_FRACTIONS))  # fmt: skip
+        assert g["gain_max"] == pytest.approx(fr.gain.max(), rel=1e-9) and g["collisions"] == fr.collisions
     res = {"model": "x", "trained_range": m.trained_range(), "episodes_per_style": 5,
            "grid": [{**c, **{f"measured_{k}": v for k, v in g.items() if k not in c}, "gain_max": s["gain_max"],
                      "gain_max_freq_hz": s["gain_max_freq_hz"]} for c, g, s in zip(coll, tgs, gains)],

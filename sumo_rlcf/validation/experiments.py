@@ -208,26 +208,25 @@ class FrequencyResponse:
     collisions: int
 
 
-def frequency_response(
+def sinusoid_gain(
     accel_fn: AccelFn,
     params,
+    base_mps: np.ndarray,
     freq_hz: np.ndarray,
-    base_speeds_mps: tuple[float, ...] = (5.0, 10.0),
     amplitude_mps: float = 1.0,
     settle_s: float = 60.0,
     measure_s: float = 300.0,
-) -> FrequencyResponse:
-    """|G(w)| of one follower behind ``v_l = v0 + A sin(2 pi f t)``: amplitude of the follower's speed at f over A.
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per row: ``|G|`` of one follower behind ``v_l = base + A sin(2 pi freq t)`` and whether it collided.
 
-    The amplitude is the least-squares fit of ``c + a sin + b cos`` over the whole periods in the last
-    ``measure_s`` seconds after ``settle_s`` of transient.
+    ``base_mps``, ``freq_hz``: ``(n,)``; ``params`` fields scalars or ``(n,)`` (one driver per row; the follower
+    starts at ``g_min + T base``). The amplitude is the least-squares fit of ``c + a sin + b cos`` over the
+    whole periods in the last ``measure_s`` seconds after ``settle_s`` of transient.
     """
-    f = np.asarray(freq_hz, dtype=float)
+    base, ff = np.broadcast_arrays(np.asarray(base_mps, dtype=float), np.asarray(freq_hz, dtype=float))
     t = np.arange(0.0, settle_s + measure_s + 0.5 * DT_S, DT_S)
-    base = np.repeat(np.asarray(base_speeds_mps, dtype=float), f.size)
-    ff = np.tile(f, len(base_speeds_mps))
     lv = base[:, None] + amplitude_mps * np.sin(2 * np.pi * ff[:, None] * t[None])
-    (tr,) = platoon(accel_fn, lv, 1, base, params.g_min + params.T * base)
+    (tr,) = platoon(accel_fn, lv, 1, base, np.asarray(params.g_min) + np.asarray(params.T) * base)
     gain = np.empty(base.size)
     for i in range(base.size):
         period = 1.0 / ff[i]
@@ -237,7 +236,24 @@ def frequency_response(
         basis = np.column_stack([np.ones(w.size), np.sin(w), np.cos(w)])
         coef, *_ = np.linalg.lstsq(basis, tr.speed[i, sel], rcond=None)
         gain[i] = np.hypot(coef[1], coef[2]) / amplitude_mps
-    return FrequencyResponse(f, np.asarray(base_speeds_mps, dtype=float), gain.reshape(len(base_speeds_mps), f.size), int(tr.collided.sum()))
+    return gain, np.asarray(tr.collided)
+
+
+def frequency_response(
+    accel_fn: AccelFn,
+    params,
+    freq_hz: np.ndarray,
+    base_speeds_mps: tuple[float, ...] = (5.0, 10.0),
+    amplitude_mps: float = 1.0,
+    settle_s: float = 60.0,
+    measure_s: float = 300.0,
+) -> FrequencyResponse:
+    """|G(w)| of one follower behind ``v_l = v0 + A sin(2 pi f t)`` for every base speed ``v0`` and frequency ``f``
+    (``sinusoid_gain``)."""
+    f = np.asarray(freq_hz, dtype=float)
+    base = np.repeat(np.asarray(base_speeds_mps, dtype=float), f.size)
+    gain, collided = sinusoid_gain(accel_fn, params, base, np.tile(f, len(base_speeds_mps)), amplitude_mps, settle_s, measure_s)
+    return FrequencyResponse(f, np.asarray(base_speeds_mps, dtype=float), gain.reshape(len(base_speeds_mps), f.size), int(collided.sum()))
 
 
 # -- time gap -----------------------------------------------------------------------------------------------------
