@@ -14,20 +14,19 @@ import json
 import sys
 from pathlib import Path
 
+from sumo_rlcf.config import TRAINING_DIR, load_config
+
 PAPER_FOLLOW_STEPS = 8900 * 500
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.benchmark", description=__doc__)
-    from sumo_rlcf.config import TRAINING_DIR
-
     ap.add_argument("--config", type=Path, default=TRAINING_DIR / "benchmark_follow.toml",
                     help="training TOML (default: the repository's training/benchmark_follow.toml)")
     ap.add_argument("--seed", type=int, help="override the config's seed")
     ap.add_argument("--steps", type=int, help="cap on environment steps (default: the config's total_steps)")
     ap.add_argument("--out", type=Path, help="also write the run (policy, log, learning curve) here")
     args = ap.parse_args(argv)
-    from sumo_rlcf.config import load_config
     from sumo_rlcf.training import load_free_policy, make_gate
 
     try:

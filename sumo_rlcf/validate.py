@@ -341,8 +341,8 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
         for name, fr in gains.items():
             collisions[f"frequency response {name}"] = fr.collisions
         summary["style_gain_max"] = {name: float(fr.gain.max()) for name, fr in gains.items()}
-        unstable = {name: fr.gain.max() for name, fr in gains.items() if fr.gain.max() > 1.0}
-        rep.check(f"5.4 every driver style string stable: |G(f)| <= 1 (0.01-0.5 Hz, v0 {'/'.join(f'{v:g}' for v in gain_v0)} m/s)", not unstable,
+        all_stable = all(fr.gain.max() <= 1.0 for fr in gains.values())
+        rep.check(f"5.4 every driver style string stable: |G(f)| <= 1 (0.01-0.5 Hz, v0 {'/'.join(f'{v:g}' for v in gain_v0)} m/s)", all_stable,
                   "max |G| " + ", ".join(f"{name} {fr.gain.max():.3f}" for name, fr in gains.items()), "abstract")  # fmt: skip
         # platoons of the three styles in every order (the paper: accelerations decrease along the platoon)
         if len(style_models) < 3:
