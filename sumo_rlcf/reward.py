@@ -42,6 +42,8 @@ class RewardParams:
     """Time gap at which r_gap reaches zero, s (must be at least 2 T)."""
     w_gap: float = 0.5
     """Weight of r_gap."""
+    gap_sd_frac: float = 0.5
+    """Width of r_gap's Gaussian as a fraction of g_opt (``g_var = gap_sd_frac * g_opt``; the paper: 0.5)."""
     w_jerk: float = 0.004
     """Weight of r_jerk."""
     g_max: float = 200.0
@@ -57,7 +59,7 @@ class RewardParams:
         # every field may also be an array (one driver per row, e.g. the style-conditioned training's
         # per-episode styles); the formulas below broadcast, and every element must be valid
         problems = []
-        for name in ("v_des", "T", "b_comf", "j_comf", "T_lim", "g_max", "a_max", "dt"):
+        for name in ("v_des", "T", "b_comf", "j_comf", "T_lim", "g_max", "a_max", "dt", "gap_sd_frac"):
             val = np.asarray(getattr(self, name), dtype=float)
             if not np.all(np.isfinite(val)) or np.any(val <= 0):
                 problems.append(f"{name}={getattr(self, name)} must be positive")
@@ -144,7 +146,7 @@ def gap_shape(speed_mps: np.ndarray, params: RewardParams = RewardParams()) -> t
     xp = _xp(speed_mps)
     v = _arr(speed_mps, xp)
     g_opt = v * params.T + params.g_min
-    g_var = 0.5 * g_opt
+    g_var = params.gap_sd_frac * g_opt
     g_lim = v * params.T_lim + 2.0 * params.g_min
     disc = (g_lim - g_opt) ** 2 - 4.0 * g_var**2
     disc = xp.where(disc > 0, disc, xp.zeros_like(disc))

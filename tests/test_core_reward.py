@@ -69,6 +69,18 @@ def test_r_gap_branches_by_hand():
     )
 
 
+def test_gap_tolerance_sets_the_gaussian_width():
+    # the paper's width is 0.5 g_opt; gap_sd_frac 0.25 halves it: one sd is then 4.25 m at g_opt 17 m (the Gaussian
+    # branch lies below g_star, just above g_opt; above it the tangent line to (g_lim, 0), as gentle as before)
+    p = RewardParams(gap_sd_frac=0.25)
+    np.testing.assert_allclose(r_gap(np.array([17.0, 12.75, 8.5]), np.full(3, 10.0), p), [1.0, math.exp(-0.5), math.exp(-2.0)])
+    gs = gap_shape(np.array([10.0]), p)[3][0]
+    assert 17.0 < gs < 17.2
+    assert r_gap(np.array([12.75]), np.array([10.0]))[0] > r_gap(np.array([12.75]), np.array([10.0]), p)[0]
+    with pytest.raises(ValueError, match="gap_sd_frac"):
+        RewardParams(gap_sd_frac=0.0)
+
+
 @pytest.mark.parametrize("v", [0.5, 5.0, 10.0, 15.0, 30.0])
 def test_r_gap_is_continuous_and_differentiable_at_g_star(v):
     gs = gap_shape(np.array([v]))[3][0]

@@ -32,7 +32,11 @@ def test_metadata_records_how_the_model_was_made(name):
         assert meta["algorithm"] in ("td3", "ddpg")
         assert meta["package_version"] == __version__
         assert isinstance(meta["seed"], int) and meta["steps"] > 0
-        assert meta["reward_params"] == pol.params.to_dict()
+        # every recorded parameter is the one the policy uses; fields added to RewardParams after the model was
+        # trained (gap_sd_frac) are absent from its record and take their paper value
+        recorded = meta["reward_params"]
+        assert recorded == {k: v for k, v in pol.params.to_dict().items() if k in recorded}
+        assert set(pol.params.to_dict()) - set(recorded) <= {"gap_sd_frac"} and pol.params.gap_sd_frac == 0.5
         assert meta["train_config"]["kind"] == pol.kind
     assert m.meta["gate"]["passed"] is True
 
