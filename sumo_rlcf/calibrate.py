@@ -72,6 +72,9 @@ def vtype_snippet(style: dict[str, float], vtype_id: str = "rlcf_calibrated", po
     attrib = {"id": vtype_id, **{VTYPE_ATTRS[k]: f"{v:.4g}" for k, v in style.items() if k in VTYPE_ATTRS}}
     el = ET.Element("vType", attrib)
     ET.SubElement(el, "param", {"key": "rlcf.policy", "value": policy})
+    for k, v in style.items():  # style inputs without a SUMO attribute (the gap tolerance): rlcf.* params
+        if k not in VTYPE_ATTRS:
+            ET.SubElement(el, "param", {"key": f"rlcf.{k}", "value": f"{v:.4g}"})
     root = ET.Element("additional")
     root.append(el)
     ET.indent(root)

@@ -28,11 +28,13 @@ def follow_observation(
     leader_speed_mps: np.ndarray,
     gap_m: np.ndarray,
     params: RewardParams,
+    speed_scale_mps: float | None = None,
 ) -> np.ndarray:
     """Eq. (stateFollow): ``[v/v_des, (a-a_min)/(a_max-a_min), (v_l-v)/v_des, g/g_max]``, shape ``(n, 4)``.
 
     The gap is capped at ``g_max``; no leader (``gap = inf``) observes ``g_max``
-    with zero relative speed.
+    with zero relative speed. ``speed_scale_mps``: divide the speeds by this constant instead of each
+    driver's ``v_des`` (a style-conditioned policy blind to v_des, ``StyleRanges.speed_scale``).
     """
     v = np.asarray(speed_mps, dtype=float)
     a = np.asarray(accel_mps2, dtype=float)
@@ -40,11 +42,12 @@ def follow_observation(
     no_leader = ~np.isfinite(g)
     vl = np.where(no_leader, v, np.asarray(leader_speed_mps, dtype=float))
     g = np.where(no_leader, params.g_max, np.minimum(g, params.g_max))
+    scale = params.v_des if speed_scale_mps is None else speed_scale_mps
     return np.stack(
         [
-            v / params.v_des,
+            v / scale,
             (a - params.a_min) / (params.a_max - params.a_min),
-            (vl - v) / params.v_des,
+            (vl - v) / scale,
             g / params.g_max,
         ],
         axis=-1,
@@ -56,7 +59,7 @@ def action_to_accel(action: np.ndarray, params: RewardParams) -> np.ndarray:
     return np.minimum(-params.a_min * np.asarray(action, dtype=float), params.a_max)
 
 
-STYLE_FIELDS = ("T", "g_min", "b_comf", "v_des", "a_max")
+STYLE_FIELDS = ("T", "g_min", "b_comf", "v_des", "a_max", "gap_sd_frac")
 """Driver parameters a style-conditioned policy can take as inputs, in input order (``RewardParams`` names)."""
 
 
@@ -79,17 +82,33 @@ class StyleRanges:
     """Desired speed range, m/s."""
     a_max: list[float] = field(default_factory=list)
     """Maximum acceleration range, m/s^2."""
+    gap_sd_frac: list[float] = field(default_factory=list)
+    """Gap tolerance range: the width of r_gap's Gaussian as a fraction of g_opt (the paper: 0.5)."""
     derived: list[str] = field(default_factory=list)
     """Derived inputs appended after the style inputs (``DERIVED_INPUTS``); empty: none."""
+    hidden: list[str] = field(default_factory=list)
+    """Style parameters the policy takes (and training draws per episode) but does not observe: a car-following
+    reward has no v_des, and drawing v_des still spreads the OU leaders' speeds (``sumo_rlcf.styled.scaled_ou``)
+    without the actor being able to tie its gap to it. Empty: every parameter is an input."""
+    speed_scale: float = 0.0
+    """If positive, the car-following observation divides speeds by this constant (m/s) instead of each
+    driver's v_des (needed when v_des is hidden); 0: by v_des, as the paper."""
 
     def __post_init__(self) -> None:
         unknown = set(self.derived) - set(DERIVED_INPUTS)
         if unknown:
             raise ValueError(f"unknown derived style inputs {sorted(unknown)}; known: {list(DERIVED_INPUTS)}")
+        if not np.isfinite(self.speed_scale) or self.speed_scale < 0:
+            raise ValueError(f"style speed_scale={self.speed_scale} must be 0 (v_des) or a positive speed in m/s")
         for name in STYLE_FIELDS:
             r = getattr(self, name)
             if len(r) not in (0, 2) or (len(r) == 2 and not (np.all(np.isfinite(r)) and 0 < r[0] < r[1])):
                 raise ValueError(f"style range {name}={list(r)} must be empty or [low, high] with 0 < low < high")
+        not_drawn = [h for h in self.hidden if h not in self.names]
+        if not_drawn:
+            raise ValueError(f"hidden style parameters {not_drawn} need a range (drawn: {list(self.names)})")
+        if "v_des" in self.hidden and not self.speed_scale:
+            raise ValueError("a policy blind to v_des (hidden = ['v_des']) needs a constant speed_scale for its observation")
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -100,15 +119,20 @@ class StyleRanges:
         return bool(self.names)
 
     @property
+    def input_names(self) -> tuple[str, ...]:
+        """The conditioned parameters the network observes (``names`` less ``hidden``), in input order."""
+        return tuple(n for n in self.names if n not in self.hidden)
+
+    @property
     def n_inputs(self) -> int:
-        """Inputs appended to the observation: the style parameters and the derived inputs."""
-        return len(self.names) + len(self.derived)
+        """Inputs appended to the observation: the observed style parameters and the derived inputs."""
+        return len(self.input_names) + len(self.derived)
 
     def inputs(self, params, speed_mps, gap_m=None) -> np.ndarray:
         """All appended inputs ``(n, n_inputs)`` for drivers ``params`` at speeds ``speed_mps`` (n,) and gaps
         ``gap_m`` (n,) (``inf``: no leader; needed by the derived inputs that use the gap)."""
         v = np.asarray(speed_mps, dtype=float)
-        cols = [np.broadcast_to(self.normalize(params), (v.shape[0], len(self.names)))] if self.names else []
+        cols = [np.broadcast_to(self.normalize(params), (v.shape[0], len(self.input_names)))] if self.input_names else []
         if self.derived:
             g = None if gap_m is None else np.minimum(np.asarray(gap_m, dtype=float), params.g_max)  # as the gap input
             for d in self.derived:
@@ -122,11 +146,12 @@ class StyleRanges:
         return float(lo), float(hi)
 
     def normalize(self, params) -> np.ndarray:
-        """Style inputs ``(n, k)`` from parameters given as a ``RewardParams`` (fields scalars or ``(n,)``)."""
-        cols = [np.asarray(getattr(params, n), dtype=float) for n in self.names]
+        """Style inputs ``(n, k)`` (the ``input_names``) from parameters given as a ``RewardParams`` (fields scalars
+        or ``(n,)``)."""
+        cols = [np.asarray(getattr(params, n), dtype=float) for n in self.input_names]
         cols = np.broadcast_arrays(*cols) if cols else []
         return np.stack(
-            [2.0 * (c - lo) / (hi - lo) - 1.0 for c, (lo, hi) in zip(cols, map(self.bounds, self.names))], axis=-1
+            [2.0 * (c - lo) / (hi - lo) - 1.0 for c, (lo, hi) in zip(cols, map(self.bounds, self.input_names))], axis=-1
         )
 
     def denormalize(self, x, name: str):
@@ -136,14 +161,23 @@ class StyleRanges:
 
     def to_dict(self) -> dict[str, list]:
         out: dict[str, list] = {n: [float(v) for v in getattr(self, n)] for n in self.names}
-        if self.derived:
-            out["derived"] = list(self.derived)
+        for k in ("derived", "hidden"):
+            if getattr(self, k):
+                out[k] = list(getattr(self, k))
+        if self.speed_scale:
+            out["speed_scale"] = float(self.speed_scale)
         return out
 
     @classmethod
     def from_dict(cls, d: dict) -> "StyleRanges":
         reject_unknown_fields(cls, d, "style parameters")
-        return cls(**{k: (list(map(str, v)) if k == "derived" else [float(x) for x in v]) for k, v in d.items()})
+
+        def value(k, v):
+            if k in ("derived", "hidden"):
+                return list(map(str, v))
+            return float(v) if k == "speed_scale" else [float(x) for x in v]
+
+        return cls(**{k: value(k, v) for k, v in d.items()})
 
 
 def _g_opt_input(params, speed_mps: np.ndarray, gap_m) -> np.ndarray:

@@ -84,7 +84,7 @@ class Policy:
         if self.kind == "free":
             obs = free_observation(speed, accel, p)
         else:
-            obs = follow_observation(speed, accel, leader_speed, gap, p)
+            obs = follow_observation(speed, accel, leader_speed, gap, p, self.style.speed_scale or None)
         if self.style:
             n = obs.shape[:1]
             v_in = np.broadcast_to(np.asarray(speed, dtype=float), n)

@@ -25,11 +25,11 @@ import numpy as np
 
 from sumo_rlcf.env import EnvConfig, FollowEnv, FreeEnv
 from sumo_rlcf.leader import OUParams, ou_speed_profile
-from sumo_rlcf.observation import FOLLOW_OBS_DIM, FREE_OBS_DIM, STYLE_FIELDS, StyleRanges
+from sumo_rlcf.observation import FOLLOW_OBS_DIM, FREE_OBS_DIM, STYLE_FIELDS, StyleRanges, follow_observation
 from sumo_rlcf.policy import Model, Policy
 from sumo_rlcf.reward import RewardParams
 
-STYLE_UNITS = {"T": "s", "g_min": "m", "b_comf": "m/s^2", "v_des": "m/s", "a_max": "m/s^2"}
+STYLE_UNITS = {"T": "s", "g_min": "m", "b_comf": "m/s^2", "v_des": "m/s", "a_max": "m/s^2", "gap_sd_frac": "of g_opt"}
 
 
 def scaled_ou(ou: OUParams, v_des_mps: float, base_v_des_mps: float = RewardParams().v_des) -> OUParams:
@@ -78,7 +78,8 @@ class StyledFollowEnv(_StyleDraw, FollowEnv):
         super().__init__(n_envs, params, ou, config, seed)
 
     def observe(self) -> np.ndarray:
-        return np.concatenate([super().observe(), self.style.inputs(self.params, self.v, self.gap)], axis=1)
+        obs = follow_observation(self.v, self.a, self.leader_speed, self.gap, self.params, self.style.speed_scale or None)
+        return np.concatenate([obs, self.style.inputs(self.params, self.v, self.gap)], axis=1)
 
     def _leader_profiles(self, idx, vl0_mps):
         v_des = np.broadcast_to(self.params.v_des, (self.n,))
@@ -169,16 +170,17 @@ class StyledModel(Model):
         return style_params(self.params, values)
 
     def acceleration(self, speed, accel, leader_speed, gap, *, T=None, g_min=None, b_comf=None, v_des=None, a_max=None,
-                     style: dict | None = None) -> np.ndarray:  # fmt: skip
+                     gap_sd_frac=None, style: dict | None = None) -> np.ndarray:  # fmt: skip
         """Arbitrated acceleration, m/s^2, ``(n,)``, of drivers with the given style.
 
         Inputs as ``Model.acceleration``; ``T`` s, ``g_min`` m, ``b_comf`` m/s^2, ``v_des`` m/s,
-        ``a_max`` m/s^2, each a scalar or ``(n,)`` (or all in ``style``, a dict); default Table 3.
+        ``a_max`` m/s^2, ``gap_sd_frac`` (the gap tolerance, if the model takes it), each a scalar or ``(n,)``
+        (or all in ``style``, a dict); default Table 3.
         """
         from sumo_rlcf.policy import _check_inputs
 
         v, a, vl, g = _check_inputs(speed, accel, leader_speed, gap)
-        kw = {"T": T, "g_min": g_min, "b_comf": b_comf, "v_des": v_des, "a_max": a_max}
+        kw = {"T": T, "g_min": g_min, "b_comf": b_comf, "v_des": v_des, "a_max": a_max, "gap_sd_frac": gap_sd_frac}
         if style:
             clash = [k for k in style if kw.get(k) is not None]
             if clash:

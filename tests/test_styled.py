@@ -27,7 +27,7 @@ def styled_linear_model(k_free: float = 3.0) -> StyledModel:
 
     def pad(pol: Policy, style: StyleRanges) -> Policy:
         (w0, b0), *rest = pol.weights
-        w0 = np.concatenate([w0, np.zeros((w0.shape[0], len(style.names)))], axis=1)
+        w0 = np.concatenate([w0, np.zeros((w0.shape[0], style.n_inputs))], axis=1)
         return Policy(pol.kind, [(w0, b0), *rest], {**pol.meta, "style": style.to_dict()})
 
     return StyledModel(pad(base.free, FREE_STYLE), pad(base.follow, FOLLOW_STYLE), name="styled-linear")
@@ -130,6 +130,31 @@ def test_styled_training_records_style_and_round_trips(trained):
     assert np.all(acc <= p.a_max + 1e-12)
 
 
+def test_experimental_tolerance_config_trains_a_v_des_blind_policy_with_a_gap_tolerance_input(tmp_path):
+    """training/experiments/styled_follow_tolerance.toml, a few thousand steps: the style record, a follow actor
+    blind to v_des, and the gap tolerance as a model input (README, 'Tried to close the time-gap target')."""
+    from sumo_rlcf.agents.td3 import save_run, train
+    from sumo_rlcf.config import load_config
+    from sumo_rlcf.policy import load_policy
+    from sumo_rlcf.training import make_gate
+
+    cfg = load_config("training/experiments/styled_follow_tolerance.toml", total_steps=1600, eval_every=1600,
+                      learning_starts=800, free_policy="", eval_episodes=20)  # fmt: skip
+    assert cfg.reward.gap_sd_frac == 0.25 and cfg.style.hidden == ["v_des"]
+    save_run(train(cfg, make_gate(cfg), progress=False, log=None), tmp_path)
+    pol = load_policy(tmp_path / "policy.safetensors")
+    assert pol.style.input_names == ("T", "g_min", "b_comf", "a_max", "gap_sd_frac") and pol.style.speed_scale == 25.0
+    assert pol.weights[0][0].shape[1] == 4 + 5 + 2
+    v, g = np.array([10.0, 10.0]), np.array([30.0, 30.0])
+    a1 = pol.drive(v, np.zeros(2), v, g, params=replace(pol.params, v_des=np.array([10.0, 35.0])))
+    assert a1[0] == a1[1]  # v_des is not an input of the follow actor
+    m = StyledModel(styled_linear_model().free, pol, name="tol")
+    assert "gap_sd_frac" in m.style.names
+    m.acceleration(v, np.zeros(2), v, g, T=1.0, gap_sd_frac=np.array([0.2, 0.6]))
+    with pytest.raises(ValueError, match="gap_sd_frac"):
+        m.acceleration(v, np.zeros(2), v, g, gap_sd_frac=0.9)
+
+
 def test_derived_inputs():
     s = replace(FOLLOW_STYLE, derived=["g_opt", "gap_err"])
     p = RewardParams(T=np.array([1.0, 2.0]), g_min=np.array([2.0, 4.0]))
@@ -142,6 +167,32 @@ def test_derived_inputs():
         s.inputs(p, np.array([10.0, 0.0]))
     with pytest.raises(ValueError, match="unknown derived"):
         StyleRanges(derived=["tti"])
+
+
+def test_hidden_v_des_is_drawn_but_not_observed():
+    s = replace(FOLLOW_STYLE, hidden=["v_des"], speed_scale=25.0)
+    assert s.input_names == ("T", "g_min", "b_comf", "a_max") and s.n_inputs == 4 and "v_des" in s.names
+    assert StyleRanges.from_dict(s.to_dict()) == s
+    env = StyledFollowEnv(32, RewardParams(), OUParams(), EnvConfig(), seed=3, style=s)
+    obs = env.reset()
+    assert obs.shape == (32, 8)
+    assert np.ptp(env.params.v_des) > 5  # still drawn per episode: it spreads the leaders' speeds
+    np.testing.assert_allclose(obs[:, 0], env.v / 25.0)  # speeds on the constant scale, not v / v_des
+    # the policy's inputs do not change with v_des: two drivers differing only in v_des get the same observation
+    from sumo_rlcf.observation import follow_observation
+
+    p1, p2 = RewardParams(v_des=10.0), RewardParams(v_des=35.0)
+    args = (np.array([12.0]), np.array([0.5]), np.array([10.0]), np.array([30.0]))
+    np.testing.assert_array_equal(
+        np.concatenate([follow_observation(*args, p1, 25.0), s.inputs(p1, args[0], args[3])], axis=1),
+        np.concatenate([follow_observation(*args, p2, 25.0), s.inputs(p2, args[0], args[3])], axis=1),
+    )
+    with pytest.raises(ValueError, match="need a range"):
+        StyleRanges(T=[1.0, 2.0], hidden=["v_des"], speed_scale=25.0)
+    with pytest.raises(ValueError, match="speed_scale"):
+        replace(FOLLOW_STYLE, hidden=["v_des"])
+    with pytest.raises(ValueError, match="speed_scale"):
+        replace(FOLLOW_STYLE, speed_scale=-1.0)
 
 
 def test_styled_model_api_and_errors(tmp_path):
@@ -201,6 +252,9 @@ def test_calibrate_styled_fits_its_own_trajectory(tmp_path):
     xml = vtype_snippet(res["params"])
     assert 'tau="' in xml and 'minGap="' in xml and 'decel="' in xml and 'maxSpeed="' in xml and 'accel="' in xml
     assert '<param key="rlcf.policy" value="styled"' in xml
+    # a style input without a SUMO attribute (the gap tolerance) becomes an rlcf.* param
+    xml = vtype_snippet({"T": 1.2, "gap_sd_frac": 0.3})
+    assert 'tau="1.2"' in xml and '<param key="rlcf.gap_sd_frac" value="0.3"' in xml
 
 
 def test_calibrate_cli_bad_input(tmp_path, capsys):

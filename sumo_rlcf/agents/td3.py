@@ -296,11 +296,13 @@ class TD3:
         p, style = self.cfg.reward, self.cfg.style
         base = ENVS[self.cfg.kind].obs_dim
         v_des, kink = p.v_des, actor.kink
-        if "v_des" in style.names:
-            col = base + style.names.index("v_des")
+        if style.speed_scale and self.cfg.kind == "follow":
+            v_des = style.speed_scale  # the observation's speed scale
+        elif "v_des" in style.input_names:
+            col = base + style.input_names.index("v_des")
             v_des = style.denormalize(obs[:, col : col + 1], "v_des")
-        if "a_max" in style.names:
-            col = base + style.names.index("a_max")
+        if "a_max" in style.input_names:
+            col = base + style.input_names.index("a_max")
             kink = style.denormalize(obs[:, col : col + 1], "a_max") / -p.a_min
         return actor.floor(obs, v_des, p.dt, p.a_min), kink
 

@@ -163,8 +163,10 @@ def next_speeds(
     return np.maximum(speed_mps + acc * dt_s, 0.0)
 
 
-STYLE_ATTRS = {"T": ("tau",), "g_min": ("minGap",), "b_comf": ("decel",), "v_des": ("desiredMaxSpeed", "maxSpeed"), "a_max": ("accel",)}
-"""Style parameter -> the vType attributes it is read from (first one set wins)."""
+STYLE_ATTRS = {"T": ("tau",), "g_min": ("minGap",), "b_comf": ("decel",), "v_des": ("desiredMaxSpeed", "maxSpeed"), "a_max": ("accel",),
+               "gap_sd_frac": ()}  # fmt: skip
+"""Style parameter -> the vType attributes it is read from (first one set wins); the gap tolerance has no SUMO
+attribute, only its ``rlcf.gap_sd_frac`` param."""
 
 
 def is_styled(model: Model) -> bool:
