@@ -113,6 +113,9 @@ def make_env(cfg, seed: int):
         raise ValueError(
             f"a free policy's reward depends on v_des and a_max only, not on {sorted(set(cfg.style.names) - {'v_des', 'a_max'})}"
         )
+    if cfg.kind == "free" and (cfg.style.hidden or cfg.style.speed_scale):
+        raise ValueError("a free policy's reward depends on v_des and a_max: neither can be hidden, and its observation "
+                         "is v / v_des (no speed_scale)")  # fmt: skip
     env_cls = StyledFreeEnv if cfg.kind == "free" else StyledFollowEnv
     return env_cls(cfg.n_envs, cfg.reward, cfg.leader, cfg.env, seed=seed, style=cfg.style)
 

@@ -99,6 +99,8 @@ def test_styled_free_env_uses_each_drivers_a_max():
         from sumo_rlcf.styled import make_env
 
         make_env(TrainConfig(kind="free", style=FOLLOW_STYLE), 0)
+    with pytest.raises(ValueError, match="neither can be hidden"):
+        make_env(TrainConfig(kind="free", style=replace(FREE_STYLE, hidden=["v_des"], speed_scale=25.0)), 0)
 
 
 @pytest.fixture(scope="module")
