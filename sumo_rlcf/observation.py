@@ -59,7 +59,7 @@ def action_to_accel(action: np.ndarray, params: RewardParams) -> np.ndarray:
     return np.minimum(-params.a_min * np.asarray(action, dtype=float), params.a_max)
 
 
-STYLE_FIELDS = ("T", "g_min", "b_comf", "v_des", "a_max", "gap_sd_frac")
+STYLE_FIELDS = ("T", "g_min", "b_comf", "v_des", "a_max", "gap_sd_frac", "j_comf")
 """Driver parameters a style-conditioned policy can take as inputs, in input order (``RewardParams`` names)."""
 
 
@@ -84,6 +84,8 @@ class StyleRanges:
     """Maximum acceleration range, m/s^2."""
     gap_sd_frac: list[float] = field(default_factory=list)
     """Gap tolerance range: the width of r_gap's Gaussian as a fraction of g_opt (the paper: 0.5)."""
+    j_comf: list[float] = field(default_factory=list)
+    """Comfortable jerk range, m/s^3 (the paper: 2)."""
     derived: list[str] = field(default_factory=list)
     """Derived inputs appended after the style inputs (``DERIVED_INPUTS``); empty: none."""
     hidden: list[str] = field(default_factory=list)

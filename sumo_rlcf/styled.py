@@ -29,7 +29,7 @@ from sumo_rlcf.observation import FOLLOW_OBS_DIM, FREE_OBS_DIM, STYLE_FIELDS, St
 from sumo_rlcf.policy import Model, Policy
 from sumo_rlcf.reward import RewardParams
 
-STYLE_UNITS = {"T": "s", "g_min": "m", "b_comf": "m/s^2", "v_des": "m/s", "a_max": "m/s^2", "gap_sd_frac": "of g_opt"}
+STYLE_UNITS = {"T": "s", "g_min": "m", "b_comf": "m/s^2", "v_des": "m/s", "a_max": "m/s^2", "gap_sd_frac": "of g_opt", "j_comf": "m/s^3"}
 
 
 def scaled_ou(ou: OUParams, v_des_mps: float, base_v_des_mps: float = RewardParams().v_des) -> OUParams:
@@ -173,17 +173,18 @@ class StyledModel(Model):
         return style_params(self.params, values)
 
     def acceleration(self, speed, accel, leader_speed, gap, *, T=None, g_min=None, b_comf=None, v_des=None, a_max=None,
-                     gap_sd_frac=None, style: dict | None = None) -> np.ndarray:  # fmt: skip
+                     gap_sd_frac=None, j_comf=None, style: dict | None = None) -> np.ndarray:  # fmt: skip
         """Arbitrated acceleration, m/s^2, ``(n,)``, of drivers with the given style.
 
         Inputs as ``Model.acceleration``; ``T`` s, ``g_min`` m, ``b_comf`` m/s^2, ``v_des`` m/s,
-        ``a_max`` m/s^2, ``gap_sd_frac`` (the gap tolerance, if the model takes it), each a scalar or ``(n,)``
+        ``a_max`` m/s^2, ``gap_sd_frac`` (the gap tolerance) and ``j_comf`` m/s^3 if the model takes them, each a scalar or ``(n,)``
         (or all in ``style``, a dict); default Table 3.
         """
         from sumo_rlcf.policy import _check_inputs
 
         v, a, vl, g = _check_inputs(speed, accel, leader_speed, gap)
-        kw = {"T": T, "g_min": g_min, "b_comf": b_comf, "v_des": v_des, "a_max": a_max, "gap_sd_frac": gap_sd_frac}
+        kw = {"T": T, "g_min": g_min, "b_comf": b_comf, "v_des": v_des, "a_max": a_max, "gap_sd_frac": gap_sd_frac,
+              "j_comf": j_comf}
         if style:
             clash = [k for k in style if kw.get(k) is not None]
             if clash:

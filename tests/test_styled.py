@@ -189,6 +189,10 @@ def test_hidden_v_des_is_drawn_but_not_observed():
         np.concatenate([follow_observation(*args, p1, 25.0), s.inputs(p1, args[0], args[3])], axis=1),
         np.concatenate([follow_observation(*args, p2, 25.0), s.inputs(p2, args[0], args[3])], axis=1),
     )
+    # the comfortable jerk can be a style input too (the last in input order)
+    j = replace(FOLLOW_STYLE, j_comf=[1.0, 4.0])
+    assert j.names[-1] == "j_comf" and StyleRanges.from_dict(j.to_dict()) == j
+    np.testing.assert_allclose(j.normalize(RewardParams(j_comf=np.array([1.0, 2.5])))[:, -1], [-1.0, 0.0])
     with pytest.raises(ValueError, match="need a range"):
         StyleRanges(T=[1.0, 2.0], hidden=["v_des"], speed_scale=25.0)
     with pytest.raises(ValueError, match="speed_scale"):

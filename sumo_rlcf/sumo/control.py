@@ -164,9 +164,9 @@ def next_speeds(
 
 
 STYLE_ATTRS = {"T": ("tau",), "g_min": ("minGap",), "b_comf": ("decel",), "v_des": ("desiredMaxSpeed", "maxSpeed"), "a_max": ("accel",),
-               "gap_sd_frac": ()}  # fmt: skip
-"""Style parameter -> the vType attributes it is read from (first one set wins); the gap tolerance has no SUMO
-attribute, only its ``rlcf.gap_sd_frac`` param."""
+               "gap_sd_frac": (), "j_comf": ()}  # fmt: skip
+"""Style parameter -> the vType attributes it is read from (first one set wins); the gap tolerance and the
+comfortable jerk have no SUMO attribute, only their ``rlcf.gap_sd_frac`` / ``rlcf.j_comf`` params."""
 
 
 def is_styled(model: Model) -> bool:
