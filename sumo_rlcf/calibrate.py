@@ -25,9 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
+from sumo_rlcf.sumo.control import STYLE_ATTRS
+
 MODELS = ("styled", "idm", "both")
-VTYPE_ATTRS = {"T": "tau", "g_min": "minGap", "b_comf": "decel", "v_des": "maxSpeed", "a_max": "accel"}
-"""Style parameter -> SUMO vType attribute (the mapping ``sumo_rlcf.sumo.control`` reads back)."""
+VTYPE_ATTRS = {k: attrs[-1] for k, attrs in STYLE_ATTRS.items() if attrs}
+"""Style parameter -> the SUMO vType attribute written for it: the last of those ``sumo_rlcf.sumo.control`` reads
+(``maxSpeed`` for v_des); a style parameter without one is written as its ``rlcf.*`` param."""
 
 
 def calibrate_styled(
@@ -37,20 +40,14 @@ def calibrate_styled(
     """Fit the style of a ``StyledModel`` to the measured first follower of ``platoon``: SSE(ln g), with the
     optimiser of the IDM calibration (``calibration.minimise_sse_ln_gap``; ``generations`` None: its default)."""
     from sumo_rlcf.calibration import measured_gap, minimise_sse_ln_gap
-    from sumo_rlcf.simulate import follow
 
     data_gap = measured_gap(platoon)
     names = model.style.names
     bounds = {k: model.style.bounds(k) for k in names}
-    lx, lv = platoon.leader_pos, platoon.leader_speed
-    v0, g0 = float(platoon.speed[1, 0]), float(data_gap[0])
 
     def simulate_rows(x: np.ndarray) -> np.ndarray:
-        n = x.shape[0]
         # L-BFGS-B stays in the box; clip the last ulp so the model's range check never trips
-        style = {k: np.clip(x[:, i], *bounds[k]) for i, k in enumerate(names)}
-        fn = model.with_style(**style)
-        return follow(fn, np.tile(lx, (n, 1)), np.tile(lv, (n, 1)), np.full(n, v0), np.full(n, g0), 0.0, platoon.dt).gap
+        return replay_styled(platoon, model, {k: np.clip(x[:, i], *bounds[k]) for i, k in enumerate(names)}, x.shape[0])
 
     best, sse, starts = minimise_sse_ln_gap(
         simulate_rows, data_gap, names, bounds, n_starts, n_screen, maxiter, seed, progress, generations
@@ -65,6 +62,17 @@ def calibrate_styled(
         "starts": starts,
         "n_steps": int(data_gap.size),
     }
+
+
+def replay_styled(platoon, model, style: dict, n: int = 1) -> np.ndarray:
+    """Gaps ``(n, steps)`` of ``n`` followers with ``style`` (scalars or ``(n,)`` arrays) behind the measured leader of
+    ``platoon``, each starting at the measured first follower's speed and gap (as the calibration simulates it)."""
+    from sumo_rlcf.simulate import follow
+
+    lx, lv = platoon.leader_pos, platoon.leader_speed
+    v0, g0 = float(platoon.speed[1, 0]), float(platoon.gap[0, 0])
+    return follow(model.with_style(**style), np.tile(lx, (n, 1)), np.tile(lv, (n, 1)), np.full(n, v0), np.full(n, g0), 0.0,
+                  platoon.dt).gap  # fmt: skip
 
 
 def vtype_snippet(style: dict[str, float], vtype_id: str = "rlcf_calibrated", policy: str = "styled") -> str:

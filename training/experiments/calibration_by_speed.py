@@ -16,10 +16,10 @@ import sys
 
 import numpy as np
 
+from sumo_rlcf.calibrate import replay_styled
 from sumo_rlcf.calibration import MIN_GAP_FOR_LOG_M, measured_gap, sse_ln_gap
 from sumo_rlcf.data import load_any
 from sumo_rlcf.policy import load_model
-from sumo_rlcf.simulate import follow
 
 BANDS_MPS = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 40.0)
 
@@ -37,9 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     band = np.digitize(speed, BANDS_MPS)
     for model_name, cal in zip(args.pairs[::2], args.pairs[1::2]):
         params = json.load(open(cal))["models"]["styled"]["params"]
-        model = load_model(model_name)
-        gap = follow(model.with_style(**params), pl.leader_pos[None], pl.leader_speed[None], speed[:1], data_gap[:1],
-                     0.0, pl.dt).gap[0]  # fmt: skip
+        gap = replay_styled(pl, load_model(model_name), params)[0]
         err = np.log(np.maximum(gap, MIN_GAP_FOR_LOG_M)) - np.log(data_gap)
         print(f"{model_name}: SSE(ln g) {float(sse_ln_gap(gap[None], data_gap)[0]):.2f} with {params}")
         for b in range(1, len(BANDS_MPS)):
