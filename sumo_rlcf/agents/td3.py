@@ -296,8 +296,8 @@ class TD3:
         p, style = self.cfg.reward, self.cfg.style
         base = ENVS[self.cfg.kind].obs_dim
         v_des, kink = p.v_des, actor.kink
-        if style.speed_scale and self.cfg.kind == "follow":
-            v_des = style.speed_scale  # the observation's speed scale
+        if style.speed_scale:  # the follow observation's constant speed scale (a free config cannot set one)
+            v_des = style.speed_scale
         elif "v_des" in style.input_names:
             col = base + style.input_names.index("v_des")
             v_des = style.denormalize(obs[:, col : col + 1], "v_des")
