@@ -20,7 +20,7 @@ FOLLOW_STYLE = StyleRanges(T=[0.6, 2.5], g_min=[1.0, 5.0], b_comf=[1.0, 3.5], v_
 FREE_STYLE = StyleRanges(v_des=[10.0, 35.0], a_max=[1.0, 4.0])
 
 
-def styled_linear_model(k_free: float = 3.0) -> StyledModel:
+def styled_linear_model(k_free: float = 3.0, follow_style: StyleRanges = FOLLOW_STYLE) -> StyledModel:
     """``sumo_helpers.linear_model`` with zero-weight style inputs: the style still acts, through each
     driver's own v_des (observation ``v / v_des``) and a_max (action mapping)."""
     base = linear_model(k_free=k_free)
@@ -30,7 +30,7 @@ def styled_linear_model(k_free: float = 3.0) -> StyledModel:
         w0 = np.concatenate([w0, np.zeros((w0.shape[0], style.n_inputs))], axis=1)
         return Policy(pol.kind, [(w0, b0), *rest], {**pol.meta, "style": style.to_dict()})
 
-    return StyledModel(pad(base.free, FREE_STYLE), pad(base.follow, FOLLOW_STYLE), name="styled-linear")
+    return StyledModel(pad(base.free, FREE_STYLE), pad(base.follow, follow_style), name="styled-linear")
 
 
 def test_rewards_broadcast_over_per_driver_parameters():

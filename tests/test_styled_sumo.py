@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 from sumo_helpers import rows_of, write_scenario
 from test_styled import styled_linear_model
@@ -49,15 +48,7 @@ def test_a_style_input_without_a_sumo_attribute_comes_from_its_rlcf_param():
 
     from test_styled import FOLLOW_STYLE
 
-    from sumo_rlcf.policy import Policy
-    from sumo_rlcf.styled import StyledModel
-
-    base = styled_linear_model()
-    style = replace(FOLLOW_STYLE, gap_sd_frac=[0.2, 0.6])
-    (w0, b0), *rest = base.follow.weights
-    follow = Policy("follow", [(np.concatenate([w0, np.zeros((w0.shape[0], 1))], axis=1), b0), *rest],
-                    {**base.follow.meta, "style": style.to_dict()})  # fmt: skip
-    m = StyledModel(base.free, follow)
+    m = styled_linear_model(follow_style=replace(FOLLOW_STYLE, gap_sd_frac=[0.2, 0.6]))
     assert vtype_style(m, VType("e", {"tau": "1.2"}, {"rlcf.gap_sd_frac": "0.3"}, None))["gap_sd_frac"] == 0.3
     assert vtype_style(m, None)["gap_sd_frac"] == 0.5  # the paper's width, the model's base parameter
     with pytest.raises(ScenarioError, match="gap_sd_frac.*trained range"):
