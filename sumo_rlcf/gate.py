@@ -135,12 +135,22 @@ def episode_return(tr: Trajectory, leader_speed: np.ndarray, params: RewardParam
     return np.where(alive, r, 0.0).sum(axis=1)
 
 
-def following_time_gap(tr: Trajectory, leader_speed: np.ndarray, params: RewardParams) -> tuple[float, int]:
-    """Mean ``(g - g_min) / v`` over the following-regime steps, and how many steps there were."""
+def following_time_gap_rows(tr: Trajectory, leader_speed: np.ndarray, params: RewardParams) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of ``tr``: the mean ``(g - g_min) / v`` over the following-regime steps (v > 5 m/s, leader slower
+    than 0.9 v_des; NaN where there are none) and how many steps there were. ``params`` fields may be ``(n, 1)``."""
     sel = (tr.speed > 5.0) & (leader_speed < 0.9 * params.v_des)
-    if not sel.any():
+    tg = np.where(sel, (tr.gap - params.g_min) / np.where(sel, tr.speed, 1.0), 0.0)
+    cnt = sel.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(cnt > 0, tg.sum(axis=1) / cnt, np.nan), cnt
+
+
+def following_time_gap(tr: Trajectory, leader_speed: np.ndarray, params: RewardParams) -> tuple[float, int]:
+    """Mean ``(g - g_min) / v`` over the following-regime steps of all rows, and how many steps there were."""
+    tg, cnt = following_time_gap_rows(tr, leader_speed, params)
+    if not cnt.sum():
         return float("nan"), 0
-    return float(np.mean((tr.gap[sel] - params.g_min) / tr.speed[sel])), int(sel.sum())
+    return float(np.nansum(tg * cnt) / cnt.sum()), int(cnt.sum())
 
 
 def time_gap_within(time_gap_s: float, T: float, rel_tol: float) -> bool:

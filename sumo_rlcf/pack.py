@@ -18,11 +18,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="car-following policy file, or a training run directory: its best checkpoint under this free policy")
     ap.add_argument("--name", required=True, help="model name recorded in the metadata")
     ap.add_argument("--out", required=True, type=Path, help="model file to write")
+    ap.add_argument("--no-time-gap-map", action="store_true",
+                    help="styled pairs: feed the requested T to the policy unchanged instead of fitting the time-gap map "
+                         "(sumo_rlcf.time_gap_map: the T input that keeps the requested time gap)")
     args = ap.parse_args(argv)
     from sumo_rlcf.training import pack
 
     try:
-        _, gate = pack(args.free, args.follow, args.name, args.out)
+        _, gate = pack(args.free, args.follow, args.name, args.out, not args.no_time_gap_map)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

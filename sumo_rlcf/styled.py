@@ -14,10 +14,13 @@ driver with v_des = 35 m/s meets leaders up to 38.7 m/s around a mean of 17.5 m/
 
 ``StyledModel`` is the shipped pair (``load_model("styled")``): ``acceleration(..., T=, g_min=,
 b_comf=, v_des=, a_max=)`` takes the style per vehicle (scalars or ``(n,)`` arrays; default Table 3).
+A model packed by ``python -m sumo_rlcf.pack`` carries a time-gap map (``sumo_rlcf.time_gap_map``): the
+requested T is the time gap the driver keeps, and the policy is fed the T input that keeps it.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import replace
 
@@ -28,6 +31,7 @@ from sumo_rlcf.leader import OUParams, ou_speed_profile
 from sumo_rlcf.observation import FOLLOW_OBS_DIM, FREE_OBS_DIM, STYLE_FIELDS, StyleRanges, follow_observation
 from sumo_rlcf.policy import Model, Policy
 from sumo_rlcf.reward import RewardParams
+from sumo_rlcf.time_gap_map import TimeGapMap
 
 STYLE_UNITS = {"T": "s", "g_min": "m", "b_comf": "m/s^2", "v_des": "m/s", "a_max": "m/s^2", "gap_sd_frac": "of g_opt", "j_comf": "m/s^3"}
 
@@ -134,6 +138,31 @@ class StyledModel(Model):
             if free.style.bounds(k) != follow.style.bounds(k):
                 raise ValueError(f"free and follow policies were trained on different {k} ranges: "
                                  f"{free.style.bounds(k)} vs {follow.style.bounds(k)}")  # fmt: skip
+        tgm = self.meta.get("time_gap_map")
+        # sumo_rlcf.time_gap_map: requested time gap -> the policy's T input (None: the request is the input)
+        self.time_gap_map = TimeGapMap.from_dict(tgm) if tgm else None
+        if self.time_gap_map is not None and "T" not in follow.style.input_names:
+            raise ValueError("a time-gap map needs a policy that takes T as an input")
+
+    def without_time_gap_map(self) -> "StyledModel":
+        """This model feeding the requested T to its policy unchanged (what the time-gap map is measured on)."""
+        other = copy.copy(self)
+        other.meta = {k: v for k, v in self.meta.items() if k != "time_gap_map"}
+        other.time_gap_map = None
+        return other
+
+    def with_time_gap_map(self, tgm: TimeGapMap) -> "StyledModel":
+        """This model with the time-gap map ``tgm`` (recorded in its metadata when saved)."""
+        other = copy.copy(self)
+        other.meta = {**self.meta, "time_gap_map": tgm.to_dict()}
+        other.time_gap_map = tgm
+        return other
+
+    def policy_inputs(self, params: RewardParams) -> RewardParams:
+        """The style the policies are fed for drivers ``params`` (the requested style): T through the time-gap map."""
+        if self.time_gap_map is None:
+            return params
+        return replace(params, T=self.time_gap_map.policy_T(params.T, params.g_min, params.v_des))
 
     @property
     def style(self) -> StyleRanges:
@@ -200,7 +229,7 @@ class StyledModel(Model):
 
     def _accel_fn(self, params: RewardParams):
         """The styled arbitration for drivers ``params``, with this model's emergency brake."""
-        fn = styled_accel_fn(self.follow, self.free, params)
+        fn = styled_accel_fn(self.follow, self.free, self.policy_inputs(params))
         return lambda v, a, vl, g: self._braked(fn(v, a, vl, g), v, vl, g)
 
 

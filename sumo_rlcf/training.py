@@ -95,11 +95,13 @@ def model_gate(model: Model, limits: GateLimits = GateLimits()) -> GateResult:
     return evaluate_gate(model.acceleration, model.params, limits, check_free=True)
 
 
-def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | Path) -> tuple[Model, GateResult]:
+def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | Path,
+         time_gap_map: bool = True) -> tuple[Model, GateResult]:  # fmt: skip
     """Combine a free and a follow policy into a model file, with the gate's verdict in its metadata.
 
     ``follow_path`` may be a training run directory: its best checkpoint under
-    this free policy is chosen (:func:`reselect`).
+    this free policy is chosen (:func:`reselect`). A styled pair whose follow policy takes T gets its
+    time-gap map fitted (``sumo_rlcf.time_gap_map``) unless ``time_gap_map`` is False.
     """
     free = load_free_policy(free_path)
     if Path(follow_path).is_dir():
@@ -112,6 +114,10 @@ def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | P
         from sumo_rlcf.styled import StyledModel
 
         model = StyledModel(free, follow, name=name)
+        if time_gap_map and "T" in follow.style.input_names:
+            from sumo_rlcf.time_gap_map import fit_time_gap_map
+
+            model = model.with_time_gap_map(fit_time_gap_map(model))
     else:
         model = Model(free, follow, name=name)
     g = model_gate(model)

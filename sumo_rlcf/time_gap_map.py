@@ -1,0 +1,132 @@
+"""The time-gap map of a styled model: the requested time gap T -> the T input of its car-following policy.
+
+A style-conditioned policy trained with the paper's reward does not keep the reward's T behind fluctuating
+leaders: the safety and jerk terms pull the following gap away from g_opt = g_min + v T, by an amount that
+depends on the style (the shipped ``styled`` keeps 0.77-1.00 s for T 0.6 with g_min 1, and 1.59 s for T 2.5
+with g_min 5 at v_des 10, behind smooth synthetic leaders). A traffic engineer who sets a vType's ``tau``
+means the time gap the driver keeps, so a styled model can carry a measured map from the time gap it keeps to
+the T it is fed:
+
+1. ``fit_time_gap_map`` drives the model *without* the map behind smooth synthetic leaders
+   (``gate.smooth_leaders``, scaled by v_des / 15 as in the styled gate; a seed of its own, so neither the
+   training gate's leaders nor the measured NGSIM leaders of the issue-5 check are used) for every node of a
+   grid T input x g_min x v_des, and records the mean following time gap ``(g - g_min) / v``
+   (``gate.following_time_gap``'s regime: v > 5 m/s, leader slower than 0.9 v_des).
+2. ``policy_time_gap`` inverts it: per driver, the kept-time-gap curve over the T inputs is interpolated
+   bilinearly in (g_min, v_des) from its running maximum (monotone), and the smallest T input whose curve
+   reaches the requested T is taken, clipped to the trained T range (a time gap the policy does not keep
+   anywhere in its range gets the range's end).
+
+The reward, the calibration's objective and every check keep the *requested* style; only the policy's T input
+changes (``StyledModel`` applies the map in its one arbitration, so the SUMO controller, the calibration and
+the checks all drive the mapped model). ``python -m sumo_rlcf.pack`` fits the map for styled pairs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+MAP_SEED = 20261214
+"""Seed of the smooth leaders the map is measured behind (neither the training gate's 12346 nor measured data)."""
+MAP_GRID = {"T": 12, "g_min": 5, "v_des": 6}
+"""Nodes per axis of the fitted map, evenly spaced over each trained range."""
+
+
+@dataclass(frozen=True)
+class TimeGapMap:
+    """Kept time gap ``time_gap[i, j, k]`` (s) of the policy fed ``T_in[k]`` for drivers ``g_min[i]``, ``v_des[j]``."""
+
+    T_in: tuple[float, ...]
+    g_min: tuple[float, ...]
+    v_des: tuple[float, ...]
+    time_gap: tuple  # nested (len g_min, len v_des, len T_in); arrays and lists are converted
+    leaders: str = ""
+
+    def __post_init__(self) -> None:
+        tg = np.asarray(self.time_gap, dtype=float)
+        for name in ("T_in", "g_min", "v_des"):  # plain tuples of floats, so maps compare and serialise alike
+            object.__setattr__(self, name, tuple(float(x) for x in np.asarray(getattr(self, name), dtype=float).ravel()))
+        if tg.ndim == 3:
+            object.__setattr__(self, "time_gap", tuple(tuple(tuple(float(x) for x in r) for r in m) for m in tg))
+        shape = (len(self.g_min), len(self.v_des), len(self.T_in))
+        if tg.shape != shape:
+            raise ValueError(f"time-gap map: time_gap has shape {tg.shape}, the axes need {shape}")
+        for name in ("T_in", "g_min", "v_des"):
+            ax = np.asarray(getattr(self, name), dtype=float)
+            if ax.size < 2 or np.any(np.diff(ax) <= 0):
+                raise ValueError(f"time-gap map: axis {name} must hold at least two increasing values, got {ax.tolist()}")
+        if not np.all(np.isfinite(tg)):
+            raise ValueError("time-gap map: time_gap contains NaN or inf (a grid node without following-regime steps)")
+
+    def to_dict(self) -> dict:
+        return {"T_in": list(self.T_in), "g_min": list(self.g_min), "v_des": list(self.v_des),
+                "time_gap": np.asarray(self.time_gap).round(5).tolist(), "leaders": self.leaders}  # fmt: skip
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TimeGapMap":
+        return cls(d["T_in"], d["g_min"], d["v_des"], d["time_gap"], d.get("leaders", ""))
+
+    def policy_T(self, T, g_min, v_des) -> np.ndarray | float:
+        return policy_time_gap(T, g_min, v_des, np.asarray(self.T_in), np.asarray(self.g_min), np.asarray(self.v_des),
+                               np.asarray(self.time_gap, dtype=float))  # fmt: skip
+
+
+def _bilinear_weights(axis: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lower node index, upper node index and the upper node's weight of ``x`` on ``axis`` (clamped to its ends)."""
+    xc = np.clip(x, axis[0], axis[-1])
+    hi = np.clip(np.searchsorted(axis, xc, side="right"), 1, axis.size - 1)
+    lo = hi - 1
+    w = (xc - axis[lo]) / (axis[hi] - axis[lo])
+    return lo, hi, w
+
+
+def policy_time_gap(T, g_min, v_des, T_in: np.ndarray, g_axis: np.ndarray, v_axis: np.ndarray, kept: np.ndarray):
+    """The policy's T input for drivers who request the time gap ``T`` (s), given the kept time gaps ``kept``
+    ``(len g_axis, len v_axis, len T_in)`` of the policy fed ``T_in``. ``T``, ``g_min``, ``v_des``: scalars or
+    ``(n,)`` arrays (broadcast); returns the same shape, within ``[T_in[0], T_in[-1]]``."""
+    T, g, v = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (T, g_min, v_des)))
+    scalar = T.ndim == 0
+    T, g, v = (np.atleast_1d(x).ravel() for x in (T, g, v))
+    env = np.maximum.accumulate(kept, axis=-1)  # a monotone kept-gap curve per node
+    gl, gh, gw = _bilinear_weights(g_axis, g)
+    vl, vh, vw = _bilinear_weights(v_axis, v)
+    curve = ((1 - gw) * (1 - vw))[:, None] * env[gl, vl] + ((1 - gw) * vw)[:, None] * env[gl, vh] \
+        + (gw * (1 - vw))[:, None] * env[gh, vl] + (gw * vw)[:, None] * env[gh, vh]  # fmt: skip
+    # the smallest T input whose curve reaches T (a plateau's first node); below the curve: T_in[0], above: T_in[-1]
+    k = np.clip((curve < T[:, None]).sum(axis=1), 1, T_in.size - 1)
+    rows = np.arange(T.size)
+    c0, c1 = curve[rows, k - 1], curve[rows, k]
+    frac = np.where(c1 > c0, (T - c0) / np.where(c1 > c0, c1 - c0, 1.0), 0.0)  # flat: the plateau's first input
+    out = np.clip(T_in[k - 1] + np.clip(frac, 0.0, 1.0) * (T_in[k] - T_in[k - 1]), T_in[0], T_in[-1])
+    return float(out[0]) if scalar else out
+
+
+def fit_time_gap_map(model, grid: dict[str, int] | None = None, n_leaders: int = 40, duration_s: float = 120.0,
+                     seed: int = MAP_SEED) -> TimeGapMap:  # fmt: skip
+    """Measure the time gap ``model`` (a ``StyledModel``; any map it has is ignored) keeps behind smooth synthetic
+    leaders at every node of ``grid`` (nodes per axis, evenly over the trained ranges; default ``MAP_GRID``;
+    b_comf and a_max at the model's defaults)."""
+    from sumo_rlcf.gate import following_time_gap_rows, smooth_leaders
+    from sumo_rlcf.reward import RewardParams
+    from sumo_rlcf.simulate import follow_speed_profile
+    from sumo_rlcf.styled import params_rows
+
+    grid = MAP_GRID if grid is None else grid
+    raw = model.without_time_gap_map()
+    axes = {k: np.linspace(*raw.style.bounds(k), int(grid[k])) for k in ("T", "g_min", "v_des")}
+    T, G, V = (a.ravel() for a in np.meshgrid(axes["T"], axes["g_min"], axes["v_des"], indexing="ij"))
+    base = smooth_leaders(raw.params.dt, seed, n_leaders, duration_s)
+    L = base.shape[0]
+    rep = {k: np.repeat(x, L) for k, x in (("T", T), ("g_min", G), ("v_des", V))}
+    lv = np.tile(base, (T.size, 1)) * (rep["v_des"] / RewardParams().v_des)[:, None]
+    tr = follow_speed_profile(raw.with_style(**rep), lv, lv[:, 0], rep["g_min"] + rep["T"] * lv[:, 0], 0.0, raw.params.dt)
+    tg, cnt = following_time_gap_rows(tr, lv, params_rows(raw.style_params(None, **rep)))
+    if np.any(cnt.reshape(T.size, L).sum(axis=1) == 0):
+        raise ValueError("time-gap map: a grid node has no following-regime steps behind the smooth leaders")
+    # pooled over the leaders' following-regime steps, as gate.following_time_gap
+    num = (np.nan_to_num(tg) * cnt).reshape(T.size, L).sum(axis=1)
+    kept = (num / cnt.reshape(T.size, L).sum(axis=1)).reshape(axes["T"].size, axes["g_min"].size, axes["v_des"].size)
+    desc = f"gate.smooth_leaders(seed={seed}, n={n_leaders}, {duration_s:g} s) x v_des / {RewardParams().v_des:g}"
+    return TimeGapMap(axes["T"], axes["g_min"], axes["v_des"], np.moveaxis(kept, 0, -1), desc)

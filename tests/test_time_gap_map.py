@@ -1,0 +1,134 @@
+"""The time-gap map of a styled model (issue 5): requested time gap -> the policy's T input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sumo_rlcf.time_gap_map import TimeGapMap, fit_time_gap_map, policy_time_gap
+
+T_IN = np.linspace(0.6, 2.5, 5)
+G_AX = np.array([1.0, 5.0])
+V_AX = np.array([10.0, 35.0])
+
+
+def linear_table(slope: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """kept[i, j, k] = offset[i, j] + slope[i, j] * T_in[k]."""
+    return offset[..., None] + slope[..., None] * T_IN
+
+
+def test_policy_time_gap_inverts_a_linear_table_and_interpolates_between_nodes():
+    slope = np.array([[0.5, 1.0], [1.0, 1.0]])
+    offset = np.array([[0.5, 0.2], [0.0, 0.0]])
+    kept = linear_table(slope, offset)
+    # at a node: T_in = (T - offset) / slope
+    assert policy_time_gap(1.3, 1.0, 10.0, T_IN, G_AX, V_AX, kept) == pytest.approx(1.6)
+    assert policy_time_gap(1.2, 5.0, 35.0, T_IN, G_AX, V_AX, kept) == pytest.approx(1.2)
+    # between nodes the curve is interpolated bilinearly, then inverted: g 3, v 10 -> kept = 0.25 + 0.75 T_in
+    T = np.array([1.0, 1.6, 1.9])
+    np.testing.assert_allclose(policy_time_gap(T, 3.0, 10.0, T_IN, G_AX, V_AX, kept), (T - 0.25) / 0.75)
+    # arrays broadcast; out of reach: the trained range's ends
+    out = policy_time_gap(np.array([0.1, 5.0]), np.array([1.0, 1.0]), 10.0, T_IN, G_AX, V_AX, kept)
+    np.testing.assert_allclose(out, [0.6, 2.5])
+    # requests outside the map's g_min / v_des axes take the nearest edge
+    assert policy_time_gap(1.3, 0.5, 5.0, T_IN, G_AX, V_AX, kept) == pytest.approx(1.6)
+
+
+def test_policy_time_gap_takes_the_first_input_of_a_plateau_and_ignores_dips():
+    kept = np.zeros((2, 2, 5)) + np.array([1.0, 0.9, 1.0, 1.5, 2.0])  # a dip, then flat to 1.0, then rising
+    # 0.95 and 1.0 are first reached at T_in[0]; 1.25 halfway between T_in[2] and T_in[3]
+    np.testing.assert_allclose(policy_time_gap(np.array([0.95, 1.0, 1.25]), 2.0, 20.0, T_IN, G_AX, V_AX, kept),
+                               [T_IN[0], T_IN[0], 0.5 * (T_IN[2] + T_IN[3])])  # fmt: skip
+
+
+def test_time_gap_map_round_trips_and_rejects_bad_tables():
+    kept = linear_table(np.ones((2, 2)), np.zeros((2, 2)))
+    m = TimeGapMap(tuple(T_IN), tuple(G_AX), tuple(V_AX), kept.tolist(), "test")
+    again = TimeGapMap.from_dict(m.to_dict())
+    assert again.policy_T(1.7, 2.0, 20.0) == pytest.approx(m.policy_T(1.7, 2.0, 20.0)) == pytest.approx(1.7)
+    with pytest.raises(ValueError, match="shape"):
+        TimeGapMap(tuple(T_IN), tuple(G_AX), tuple(V_AX), kept[:, :, :3].tolist())
+    with pytest.raises(ValueError, match="increasing"):
+        TimeGapMap(tuple(T_IN[::-1]), tuple(G_AX), tuple(V_AX), kept.tolist())
+    bad = kept.copy()
+    bad[0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        TimeGapMap(tuple(T_IN), tuple(G_AX), tuple(V_AX), bad.tolist())
+
+
+@pytest.fixture(scope="module")
+def styled():
+    from sumo_rlcf.policy import load_model, shipped_models
+
+    if "styled" not in shipped_models():
+        pytest.skip("no shipped 'styled' model")
+    return load_model("styled")
+
+
+def test_mapped_model_feeds_the_mapped_T_and_keeps_the_requested_style(styled, tmp_path):
+    raw = styled.without_time_gap_map()
+    kept = linear_table(np.full((2, 2), 0.5), np.full((2, 2), 0.5))  # keeps 0.5 + 0.5 T_in: T 1.3 -> T_in 1.6
+    tgm = TimeGapMap(tuple(T_IN), tuple(G_AX), tuple(V_AX), kept.tolist())
+    mapped = raw.with_time_gap_map(tgm)
+    rng = np.random.default_rng(3)
+    v, a, vl, g = rng.uniform(5, 20, 6), rng.uniform(-1, 1, 6), rng.uniform(5, 20, 6), rng.uniform(5, 60, 6)
+    np.testing.assert_allclose(mapped.acceleration(v, a, vl, g, T=1.3, g_min=2.0, v_des=20.0),
+                               raw.acceleration(v, a, vl, g, T=1.6, g_min=2.0, v_des=20.0))  # fmt: skip
+    # the requested style is what the model's drivers are scored with
+    assert mapped.style_params(None, T=1.3).T == 1.3
+    path = tmp_path / "m.safetensors"
+    mapped.save(path)
+    from sumo_rlcf.policy import load_model
+
+    back = load_model(path)
+    assert back.time_gap_map == tgm
+    assert back.without_time_gap_map().time_gap_map is None and back.time_gap_map is not None
+
+
+def test_fitted_map_brings_the_kept_time_gap_to_the_request_behind_fresh_leaders(styled):
+    """Fit a coarse map on a few smooth leaders; behind leaders of another seed the mapped model keeps the
+    requested time gaps more closely than the raw policy where the raw one is off."""
+    from sumo_rlcf.gate import following_time_gap, smooth_leaders
+    from sumo_rlcf.simulate import follow_speed_profile
+
+    raw = styled.without_time_gap_map()
+    tgm = fit_time_gap_map(raw, {"T": 6, "g_min": 2, "v_des": 2}, n_leaders=6, duration_s=80.0)
+    kept = np.asarray(tgm.time_gap)
+    assert kept.shape == (2, 2, 6) and np.all(kept[:, :, -1] > kept[:, :, 0])  # longer T input, longer gap
+    mapped = raw.with_time_gap_map(tgm)
+    lv = smooth_leaders(raw.params.dt, 777, 6, 80.0) * 10.0 / 15.0
+    style = {"T": 1.0, "g_min": 5.0, "v_des": 10.0}  # a node of the coarse map; the raw policy keeps about 0.7 s
+    errs = {}
+    for name, m in (("raw", raw), ("mapped", mapped)):
+        tr = follow_speed_profile(m.with_style(**style), lv, lv[:, 0], 5.0 + 1.0 * lv[:, 0], 0.0, raw.params.dt)
+        tg, n = following_time_gap(tr, lv, m.style_params(None, **style))
+        assert n > 0 and not tr.collided.any()
+        errs[name] = abs(tg - 1.0)
+    assert errs["mapped"] < 0.05 < errs["raw"]
+
+
+def test_shipped_styled_model_carries_its_time_gap_map(styled):
+    assert styled.time_gap_map is not None and "smooth_leaders" in styled.time_gap_map.leaders
+    # where the policy keeps less than it is fed (g_min 5, v_des 10), the map feeds it more, within the trained range
+    t_in = styled.policy_inputs(styled.style_params(None, T=1.0, g_min=5.0, v_des=10.0)).T
+    assert 1.2 < t_in <= styled.style.bounds("T")[1]
+
+
+def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeypatch):
+    import sumo_rlcf.time_gap_map as tgm_mod
+    from test_styled import styled_linear_model
+
+    from sumo_rlcf.pack import main as pack_main
+    from sumo_rlcf.policy import load_model
+
+    monkeypatch.setattr(tgm_mod, "MAP_GRID", {"T": 3, "g_min": 2, "v_des": 2})
+    m = styled_linear_model()
+    m.free.save(tmp_path / "free.safetensors")
+    m.follow.save(tmp_path / "follow.safetensors")
+    args = ["--free", str(tmp_path / "free.safetensors"), "--follow", str(tmp_path / "follow.safetensors"), "--name", "s"]
+    pack_main([*args, "--out", str(tmp_path / "mapped.safetensors")])
+    pack_main([*args, "--out", str(tmp_path / "plain.safetensors"), "--no-time-gap-map"])
+    mapped, plain = load_model(tmp_path / "mapped.safetensors"), load_model(tmp_path / "plain.safetensors")
+    assert plain.time_gap_map is None and "time_gap_map" not in plain.meta
+    assert np.asarray(mapped.time_gap_map.time_gap).shape == (2, 2, 3)
+    assert mapped.meta["gate"] == plain.meta["gate"]  # the gate judges the policies, map or not
