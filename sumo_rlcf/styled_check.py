@@ -162,6 +162,8 @@ def dedicated_comparison(model, episodes: int = 1000, seed: int = 12345) -> list
         except ValueError as exc:
             out.append({"T": T, "dedicated": ref, "error": str(exc)})
             continue
+        if not model.emergency_brake:  # like with like
+            ded = ded.policies_only()
         p = ded.params
         prof, v0, g0 = ou_episodes(episodes, p, seed)
         style = {k: getattr(p, k) for k in model.style.names}
@@ -174,7 +176,7 @@ def dedicated_comparison(model, episodes: int = 1000, seed: int = 12345) -> list
 
 
 def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path | None = None, progress=print,
-              seed: int = 12345) -> dict:  # fmt: skip
+              seed: int = 12345, policies_only: bool = False) -> dict:  # fmt: skip
     from sumo_rlcf import load_model
     from sumo_rlcf.data import default_data_dir, measured_leaders
     from sumo_rlcf.policy import limit_blas_threads
@@ -184,6 +186,8 @@ def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path |
     model = load_model(model_name)
     if not getattr(model, "style", None):
         raise ValueError(f"{model_name} is not a style-conditioned model")
+    if policies_only:  # the two policies' own arbitration, without the emergency brake
+        model = model.policies_only()
     styles = grid_styles(model)
     progress(f"{len(styles)} styles x {episodes} OU episodes")
     coll = ou_collisions(model, styles, episodes, seed)
@@ -202,14 +206,17 @@ def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path |
     gains = string_stability(model, styles)
     res = {
         "model": model_name,
+        "emergency_brake": model.emergency_brake,
         "trained_range": model.trained_range(),
         "episodes_per_style": episodes,
         "seed": seed,
         "measured_leaders": len(platoons),
+        "time_gap_map": model.time_gap_map.leaders if model.time_gap_map is not None else None,
         "grid": [
-            {**c, **{f"measured_{k}": v for k, v in t.items() if k not in c}, "gain_max": g["gain_max"],
+            {**c, "policy_T": float(model.policy_inputs(model.style_params(None, **s)).T),
+             **{f"measured_{k}": v for k, v in t.items() if k not in c}, "gain_max": g["gain_max"],
              "gain_max_freq_hz": g["gain_max_freq_hz"]}
-            for c, t, g in itertools.zip_longest(coll, tgs, gains, fillvalue={})
+            for s, c, t, g in itertools.zip_longest(styles, coll, tgs, gains, fillvalue={})
         ],
         "dedicated": ded,
         "standstill_starts": starts,
@@ -242,7 +249,11 @@ def _atomic_write(path: Path, text: str) -> None:
 
 def report_md(res: dict) -> str:
     s = res["summary"]
-    lines = [f"# Styled model check: {res['model']}", "", f"Trained range: {res['trained_range']}.", "",
+    tgm = res.get("time_gap_map")
+    mapped = (f"Time-gap map (the policy is fed the T input that keeps the requested T, measured behind {tgm}): "
+              "column T input." if tgm else "No time-gap map: the policy is fed the requested T.")  # fmt: skip
+    brake = "" if res.get("emergency_brake", True) else " (the two policies alone, without the emergency brake)"
+    lines = [f"# Styled model check: {res['model']}{brake}", "", f"Trained range: {res['trained_range']}.", "", mapped, "",
              (f"* styles: {s['styles']}; with a collision in {res['episodes_per_style']} OU episodes: {s['styles_with_collisions']} "
               f"({s['total_collisions']} collisions)"),
              (f"* measured-leader time gap within 15 % of T: {s['time_gap_within_15pct']} of {s['styles']} styles "
@@ -250,10 +261,10 @@ def report_md(res: dict) -> str:
              f"* reward ratio styled / dedicated (target >= {REWARD_RATIO_TARGET}): min {s['min_reward_ratio']:.3f}",
              (f"* beyond the targets, string stable (max |G(f)| <= 1 at v0 = {' and '.join(f'{c:g}' for c in GAIN_SPEED_FRACTIONS)} v_des): "
               f"{s['string_stable_styles']} of {s['styles']} styles (largest |G| {s['max_gain']:.3f})"), "",
-             "| T s | g_min m | v_des m/s | OU collisions | OU min gap m | measured time gap s | rel. error | steps | max /G/ | at f Hz |",
-             "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+             "| T s | g_min m | v_des m/s | T input s | OU collisions | OU min gap m | measured time gap s | rel. error | steps | max /G/ | at f Hz |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in res["grid"]:
-        lines.append(f"| {r['T']:g} | {r['g_min']:g} | {r['v_des']:g} | {r['collisions']} | {r['min_gap_m']:.2f} | "
+        lines.append(f"| {r['T']:g} | {r['g_min']:g} | {r['v_des']:g} | {r.get('policy_T', r['T']):.2f} | {r['collisions']} | {r['min_gap_m']:.2f} | "
                      f"{r.get('measured_time_gap_s', float('nan')):.2f} | {r.get('measured_rel_err', float('nan')):.3f} | {r.get('measured_steps', 0)} | "
                      f"{r['gain_max']:.3f} | {r['gain_max_freq_hz']:g} |")  # fmt: skip
     lines += ["", "| T s | dedicated | dedicated return | styled return | ratio |", "|---|---|---|---|---|"]
@@ -320,12 +331,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=1000, help="OU episodes per style (default 1000)")
     ap.add_argument("--data", type=Path, help="measured data folder (default ../shared/data or SUMO_RLCF_DATA)")
     ap.add_argument("--seed", type=int, default=12345, help="seed of the OU episodes (default 12345)")
+    ap.add_argument("--policies-only", action="store_true",
+                    help="check the paper's arbitration of the two policies alone, without the emergency brake")
     args = ap.parse_args(argv)
     try:
         if args.episodes <= 0:
             raise ValueError("--episodes must be positive")
         res = run_check(
-            args.model, args.out, args.episodes, args.data, lambda m: print(m, file=sys.stderr, flush=True), args.seed
+            args.model, args.out, args.episodes, args.data, lambda m: print(m, file=sys.stderr, flush=True), args.seed,
+            args.policies_only,
         )
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
