@@ -21,11 +21,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-time-gap-map", action="store_true",
                     help="styled pairs: feed the requested T to the policy unchanged instead of fitting the time-gap map "
                          "(sumo_rlcf.time_gap_map: the T input that keeps the requested time gap)")
+    ap.add_argument("--follow-v-des", type=float, nargs=2, metavar=("LO", "HI"),
+                    help="styled pairs: feed the car-following policy v_des clipped into [LO, HI] m/s (default: "
+                         "sumo_rlcf.time_gap_map.FOLLOW_V_DES_BAND, 20 25)")
+    ap.add_argument("--own-v-des", action="store_true",
+                    help="styled pairs: feed the car-following policy each driver's own v_des")
     args = ap.parse_args(argv)
     from sumo_rlcf.training import pack
 
     try:
-        _, gate = pack(args.free, args.follow, args.name, args.out, not args.no_time_gap_map)
+        if args.own_v_des and args.follow_v_des:
+            raise ValueError("--own-v-des and --follow-v-des exclude each other")
+        band = None if args.own_v_des else (tuple(args.follow_v_des) if args.follow_v_des else "default")
+        _, gate = pack(args.free, args.follow, args.name, args.out, not args.no_time_gap_map, band)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -14,8 +14,10 @@ driver with v_des = 35 m/s meets leaders up to 38.7 m/s around a mean of 17.5 m/
 
 ``StyledModel`` is the shipped pair (``load_model("styled")``): ``acceleration(..., T=, g_min=,
 b_comf=, v_des=, a_max=)`` takes the style per vehicle (scalars or ``(n,)`` arrays; default Table 3).
-A model packed by ``python -m sumo_rlcf.pack`` carries a time-gap map (``sumo_rlcf.time_gap_map``): the
-requested T is the time gap the driver keeps, and the policy is fed the T input that keeps it.
+A model packed by ``python -m sumo_rlcf.pack`` feeds its car-following policy each driver's v_des clipped into a
+band (``time_gap_map.FOLLOW_V_DES_BAND``: the follow reward has no v_des, and the policy keeps its equilibrium
+best fed 20-25 m/s) and carries a time-gap map (``sumo_rlcf.time_gap_map``): the requested T is the time gap the
+driver keeps, and the policy is fed the T input that keeps it.
 """
 
 from __future__ import annotations
@@ -143,6 +145,20 @@ class StyledModel(Model):
         self.time_gap_map = TimeGapMap.from_dict(tgm) if tgm else None
         if self.time_gap_map is not None and "T" not in follow.style.input_names:
             raise ValueError("a time-gap map needs a policy that takes T as an input")
+        band = self.meta.get("follow_v_des")
+        # the v_des the car-following policy is fed, clipped into this band (None: each driver's own)
+        self.follow_v_des = None if band is None else check_follow_v_des(band, follow.style)
+
+    def with_follow_v_des(self, band: tuple[float, float] | None) -> "StyledModel":
+        """This model feeding its car-following policy v_des clipped into ``band`` (None: each driver's own);
+        the free policy keeps each driver's v_des. Any time-gap map is dropped (it was measured without)."""
+        other = self.without_time_gap_map()
+        other.meta = {k: v for k, v in other.meta.items() if k != "follow_v_des"}
+        other.follow_v_des = None
+        if band is not None:
+            other.follow_v_des = check_follow_v_des(band, self.follow.style)
+            other.meta["follow_v_des"] = list(other.follow_v_des)
+        return other
 
     def without_time_gap_map(self) -> "StyledModel":
         """This model feeding the requested T to its policy unchanged (what the time-gap map is measured on)."""
@@ -159,10 +175,14 @@ class StyledModel(Model):
         return other
 
     def policy_inputs(self, params: RewardParams) -> RewardParams:
-        """The style the policies are fed for drivers ``params`` (the requested style): T through the time-gap map."""
-        if self.time_gap_map is None:
-            return params
-        return replace(params, T=self.time_gap_map.policy_T(params.T, params.g_min, params.v_des))
+        """The style the car-following policy is fed for drivers ``params`` (the requested style): T through the
+        time-gap map, v_des clipped into the follow v_des band. The free policy is fed the request."""
+        out = params
+        if self.follow_v_des is not None:
+            out = replace(out, v_des=np.clip(params.v_des, *self.follow_v_des))
+        if self.time_gap_map is not None:
+            out = replace(out, T=self.time_gap_map.policy_T(params.T, params.g_min, params.v_des))
+        return out
 
     @property
     def style(self) -> StyleRanges:
@@ -229,8 +249,22 @@ class StyledModel(Model):
 
     def _accel_fn(self, params: RewardParams):
         """The styled arbitration for drivers ``params``, with this model's emergency brake."""
-        fn = styled_accel_fn(self.follow, self.free, self.policy_inputs(params))
+        fn = styled_accel_fn(self.follow, self.free, params, self.policy_inputs(params))
         return lambda v, a, vl, g: self._braked(fn(v, a, vl, g), v, vl, g)
+
+
+def check_follow_v_des(band, style: StyleRanges) -> tuple[float, float]:
+    """A follow v_des band ``(lo, hi)``, m/s, within the policy's trained v_des range; else ``ValueError``."""
+    try:
+        lo, hi = (float(x) for x in band)
+    except (TypeError, ValueError):
+        raise ValueError(f"follow v_des band must be two numbers (lo, hi) in m/s, got {band!r}") from None
+    if "v_des" not in style.input_names:
+        raise ValueError("a follow v_des band needs a car-following policy that takes v_des as an input")
+    vlo, vhi = style.bounds("v_des")
+    if not (vlo <= lo <= hi <= vhi):
+        raise ValueError(f"follow v_des band [{lo:g}, {hi:g}] m/s must lie within the trained v_des range [{vlo:g}, {vhi:g}] m/s")
+    return lo, hi
 
 
 def params_rows(params: RewardParams) -> RewardParams:
@@ -293,18 +327,21 @@ def ou_leaders(
     return prof, v0
 
 
-def styled_accel_fn(follow: Policy, free: Policy | None, params: RewardParams):
+def styled_accel_fn(follow: Policy, free: Policy | None, params: RewardParams, follow_params: RewardParams | None = None):
     """``accel_fn(speed, accel, leader_speed, gap)`` of the styled arbitration for drivers ``params`` (fields
     scalars or ``(n,)``): ``min(free, follow)`` as in the paper, except that with no leader within ``g_max``
-    the free policy alone drives.
+    the free policy alone drives. ``follow_params``: the style fed to the car-following policy, if not ``params``
+    (``StyledModel.policy_inputs``).
 
     The car-following policy observes ``g_max`` whether the leader is 200 m ahead or absent, and its reward
     pays nothing for starting from rest there (r_gap is 0 beyond ``g_lim = v T_lim + 2 g_min`` until
     ``v`` > 13 m/s): measured on 135 styles, the plain min left 68 of them standing on an empty road.
     """
 
+    fp = params if follow_params is None else follow_params
+
     def fn(v, a, vl, g):
-        acc = follow.drive(v, a, vl, g, params=params)
+        acc = follow.drive(v, a, vl, g, params=fp)
         if free is not None:
             a_free = free.drive(v, a, params=params)
             acc = np.where(np.asarray(g) >= params.g_max, a_free, np.minimum(acc, a_free))

@@ -212,6 +212,7 @@ def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path |
         "seed": seed,
         "measured_leaders": len(platoons),
         "time_gap_map": model.time_gap_map.leaders if model.time_gap_map is not None else None,
+        "follow_v_des": list(model.follow_v_des) if model.follow_v_des is not None else None,
         "grid": [
             {**c, "policy_T": float(model.policy_inputs(model.style_params(None, **s)).T),
              **{f"measured_{k}": v for k, v in t.items() if k not in c}, "gain_max": g["gain_max"],
@@ -252,6 +253,9 @@ def report_md(res: dict) -> str:
     tgm = res.get("time_gap_map")
     mapped = (f"Time-gap map (the policy is fed the T input that keeps the requested T, measured behind {tgm}): "
               "column T input." if tgm else "No time-gap map: the policy is fed the requested T.")  # fmt: skip
+    if res.get("follow_v_des"):
+        lo, hi = res["follow_v_des"]
+        mapped += f" The car-following policy is fed each driver's v_des clipped into [{lo:g}, {hi:g}] m/s."
     brake = "" if res.get("emergency_brake", True) else " (the two policies alone, without the emergency brake)"
     lines = [f"# Styled model check: {res['model']}{brake}", "", f"Trained range: {res['trained_range']}.", "", mapped, "",
              (f"* styles: {s['styles']}; with a collision in {res['episodes_per_style']} OU episodes: {s['styles_with_collisions']} "

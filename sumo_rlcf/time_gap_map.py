@@ -17,17 +17,25 @@ the T it is fed:
    reaches the requested T is taken, clipped to the trained T range (a time gap the policy does not keep
    anywhere in its range gets the range's end).
 
-The reward, the calibration's objective and every check keep the *requested* style; only the policy's T input
-changes (``StyledModel`` applies the map in its one arbitration, so the SUMO controller, the calibration and
+Before the map is measured, ``pack`` also clips the v_des the car-following policy is fed into
+``FOLLOW_V_DES_BAND`` (``equilibrium_errors`` measures why). The reward, the calibration's objective and every
+check keep the *requested* style; only the car-following policy's T and v_des inputs change (``StyledModel`` applies the map in its one arbitration, so the SUMO controller, the calibration and
 the checks all drive the mapped model). ``python -m sumo_rlcf.pack`` fits the map for styled pairs.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+FOLLOW_V_DES_BAND = (20.0, 25.0)
+"""The v_des fed to the car-following policy, m/s: each driver's own, clipped into this band (the free policy
+keeps the driver's own). The follow reward has no v_des, so the policy's v_des input only tells it which leaders
+to expect; but behind constant-speed leaders the shipped policy keeps its equilibrium time gap best when fed
+20-25 m/s, whatever the driver's v_des (``python -m sumo_rlcf.time_gap_map``: mean relative error of the
+equilibrium time gap 0.09-0.10 fed 20-25 m/s for drivers of v_des 10-35 m/s, against 0.27 for v_des 10 and 0.14
+for v_des 35 fed their own)."""
 MAP_SEED = 20261214
 """Seed of the smooth leaders the map is measured behind (neither the training gate's 12346 nor measured data)."""
 MAP_GRID = {"T": 12, "g_min": 5, "v_des": 6}
@@ -130,3 +138,76 @@ def fit_time_gap_map(model, grid: dict[str, int] | None = None, n_leaders: int =
     kept = (num / cnt.reshape(T.size, L).sum(axis=1)).reshape(axes["T"].size, axes["g_min"].size, axes["v_des"].size)
     desc = f"gate.smooth_leaders(seed={seed}, n={n_leaders}, {duration_s:g} s) x v_des / {RewardParams().v_des:g}"
     return TimeGapMap(axes["T"], axes["g_min"], axes["v_des"], np.moveaxis(kept, 0, -1), desc)
+
+
+EQ_T = (0.6, 1.0, 1.5, 2.0, 2.5)
+EQ_G_MIN = (1.0, 2.5, 5.0)
+EQ_SPEED_FRACTIONS = (0.5, 0.7, 0.9)
+
+
+def equilibrium_errors(model, driver_v_des: float, v_des_inputs, duration_s: float = 120.0) -> list[dict]:
+    """Per v_des fed to the car-following policy: the relative error ``|tg - T| / T`` of the time gap
+    ``(g - g_min) / v`` the model (no time-gap map) ends at behind constant-speed leaders, over T ``EQ_T`` x
+    g_min ``EQ_G_MIN`` x leader speed ``EQ_SPEED_FRACTIONS`` x ``driver_v_des`` (the free policy is fed
+    ``driver_v_des``), each follower started at g_min + T v_l: ``{"v_des_input", "mean", "max", "within_15pct",
+    "collisions"}``."""
+    import itertools
+
+    from sumo_rlcf.simulate import follow_speed_profile
+    from sumo_rlcf.styled import styled_accel_fn
+
+    raw = model.with_follow_v_des(None)
+    combos = list(itertools.product(EQ_T, EQ_G_MIN, EQ_SPEED_FRACTIONS))
+    T, G = np.array([c[0] for c in combos]), np.array([c[1] for c in combos])
+    vl = np.array([c[2] for c in combos]) * driver_v_des
+    p = raw.style_params(None, T=T, g_min=G, v_des=np.full(T.size, driver_v_des))
+    steps = int(round(duration_s / raw.params.dt))
+    out = []
+    for vin in v_des_inputs:
+        fp = replace(p, v_des=np.full(T.size, float(vin)))
+        arb = styled_accel_fn(raw.follow, raw.free, p, fp)
+        fn = lambda v, a, lv, g, arb=arb: raw._braked(arb(v, a, lv, g), v, lv, g)  # noqa: E731
+        tr = follow_speed_profile(fn, np.repeat(vl[:, None], steps + 1, axis=1), vl, G + T * vl, 0.0, raw.params.dt)
+        err = np.abs((tr.gap[:, -1] - G) / vl - T) / T
+        out.append({"v_des_input": float(vin), "mean": float(err.mean()), "max": float(err.max()),
+                    "within_15pct": float(np.mean(err <= 0.15)), "collisions": int(tr.collided.sum())})  # fmt: skip
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sumo_rlcf.time_gap_map [--model styled]``: the equilibrium table behind ``FOLLOW_V_DES_BAND``."""
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.time_gap_map", description=main.__doc__)
+    ap.add_argument("--model", default="styled", help="styled model (shipped name or path)")
+    ap.add_argument("--v-des", type=float, nargs="+", default=[10.0, 15.0, 20.0, 25.0, 30.0, 35.0],
+                    help="driver v_des values (rows), m/s")
+    ap.add_argument("--inputs", type=float, nargs="+", default=[10.0, 15.0, 20.0, 22.5, 25.0, 30.0, 35.0],
+                    help="v_des values fed to the car-following policy (columns), m/s")
+    args = ap.parse_args(argv)
+    from sumo_rlcf import load_model
+
+    try:
+        model = load_model(args.model)
+        if not getattr(model, "style", None):
+            raise ValueError(f"{args.model} is not a style-conditioned model")
+        lo, hi = model.style.bounds("v_des")
+        bad = [x for x in [*args.v_des, *args.inputs] if not lo <= x <= hi]
+        if bad:
+            raise ValueError(f"v_des {bad} outside the trained range [{lo:g}, {hi:g}] m/s")
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print("mean relative error of the equilibrium time gap behind constant-speed leaders "
+          f"(T {EQ_T} x g_min {EQ_G_MIN} x leader {EQ_SPEED_FRACTIONS} v_des); rows: driver v_des, columns: v_des fed "
+          "to the car-following policy")  # fmt: skip
+    print("driver v_des | " + " | ".join(f"{x:g}" for x in args.inputs))
+    for vd in args.v_des:
+        rows = equilibrium_errors(model, vd, args.inputs)
+        print(f"{vd:g} | " + " | ".join(f"{r['mean']:.3f}" + (f" ({r['collisions']} coll.)" if r["collisions"] else "") for r in rows))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -95,13 +95,15 @@ def model_gate(model: Model, limits: GateLimits = GateLimits()) -> GateResult:
     return evaluate_gate(model.acceleration, model.params, limits, check_free=True)
 
 
-def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | Path,
-         time_gap_map: bool = True) -> tuple[Model, GateResult]:  # fmt: skip
+def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | Path, time_gap_map: bool = True,
+         follow_v_des: tuple[float, float] | None | str = "default") -> tuple[Model, GateResult]:  # fmt: skip
     """Combine a free and a follow policy into a model file, with the gate's verdict in its metadata.
 
     ``follow_path`` may be a training run directory: its best checkpoint under
-    this free policy is chosen (:func:`reselect`). A styled pair whose follow policy takes T gets its
-    time-gap map fitted (``sumo_rlcf.time_gap_map``) unless ``time_gap_map`` is False.
+    this free policy is chosen (:func:`reselect`). A styled pair whose follow policy takes v_des feeds it
+    v_des clipped into ``follow_v_des`` (``"default"``: ``time_gap_map.FOLLOW_V_DES_BAND``; None: each driver's
+    own), and one that takes T gets its time-gap map fitted (``sumo_rlcf.time_gap_map``) unless ``time_gap_map``
+    is False.
     """
     free = load_free_policy(free_path)
     if Path(follow_path).is_dir():
@@ -113,10 +115,13 @@ def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | P
     if follow.style:
         from sumo_rlcf.styled import StyledModel
 
-        model = StyledModel(free, follow, name=name)
-        if time_gap_map and "T" in follow.style.input_names:
-            from sumo_rlcf.time_gap_map import fit_time_gap_map
+        from sumo_rlcf.time_gap_map import FOLLOW_V_DES_BAND, fit_time_gap_map
 
+        model = StyledModel(free, follow, name=name)
+        if follow_v_des == "default":
+            follow_v_des = FOLLOW_V_DES_BAND if "v_des" in follow.style.input_names else None
+        model = model.with_follow_v_des(follow_v_des)
+        if time_gap_map and "T" in follow.style.input_names:
             model = model.with_time_gap_map(fit_time_gap_map(model))
     else:
         model = Model(free, follow, name=name)

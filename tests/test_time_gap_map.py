@@ -109,9 +109,9 @@ def test_fitted_map_brings_the_kept_time_gap_to_the_request_behind_fresh_leaders
 
 def test_shipped_styled_model_carries_its_time_gap_map(styled):
     assert styled.time_gap_map is not None and "smooth_leaders" in styled.time_gap_map.leaders
-    # where the policy keeps less than it is fed (g_min 5, v_des 10), the map feeds it more, within the trained range
-    t_in = styled.policy_inputs(styled.style_params(None, T=1.0, g_min=5.0, v_des=10.0)).T
-    assert 1.2 < t_in <= styled.style.bounds("T")[1]
+    # where the policy keeps less than it is fed (g_min 5, v_des 20: 0.87 s for T 1), the map feeds it more
+    fed = styled.policy_inputs(styled.style_params(None, T=1.0, g_min=5.0, v_des=20.0))
+    assert 1.1 < fed.T <= styled.style.bounds("T")[1] and fed.v_des == 20.0
 
 
 def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeypatch):
@@ -127,8 +127,56 @@ def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeyp
     m.follow.save(tmp_path / "follow.safetensors")
     args = ["--free", str(tmp_path / "free.safetensors"), "--follow", str(tmp_path / "follow.safetensors"), "--name", "s"]
     pack_main([*args, "--out", str(tmp_path / "mapped.safetensors")])
-    pack_main([*args, "--out", str(tmp_path / "plain.safetensors"), "--no-time-gap-map"])
+    pack_main([*args, "--out", str(tmp_path / "plain.safetensors"), "--no-time-gap-map", "--own-v-des"])
+    pack_main([*args, "--out", str(tmp_path / "band.safetensors"), "--no-time-gap-map", "--follow-v-des", "12", "30"])
     mapped, plain = load_model(tmp_path / "mapped.safetensors"), load_model(tmp_path / "plain.safetensors")
     assert plain.time_gap_map is None and "time_gap_map" not in plain.meta
-    assert np.asarray(mapped.time_gap_map.time_gap).shape == (2, 2, 3)
+    assert plain.follow_v_des is None and "follow_v_des" not in plain.meta
+    assert np.asarray(mapped.time_gap_map.time_gap).shape == (2, 2, 3) and mapped.follow_v_des == (20.0, 25.0)
+    assert load_model(tmp_path / "band.safetensors").follow_v_des == (12.0, 30.0)
     assert mapped.meta["gate"] == plain.meta["gate"]  # the gate judges the policies, map or not
+    out = tmp_path / "bad.safetensors"
+    assert pack_main([*args, "--out", str(out), "--own-v-des", "--follow-v-des", "20", "25"]) == 2
+    assert pack_main([*args, "--out", str(out), "--follow-v-des", "5", "25"]) == 2
+    assert not out.exists()
+
+
+def test_follow_v_des_band_feeds_the_follow_policy_only(styled):
+    from dataclasses import replace
+
+    from sumo_rlcf.styled import styled_accel_fn
+
+    own = styled.with_follow_v_des(None)
+    banded = own.with_follow_v_des((20.0, 25.0))
+    assert banded.meta["follow_v_des"] == [20.0, 25.0] and "follow_v_des" not in own.meta
+    rng = np.random.default_rng(5)
+    v, a, vl, g = rng.uniform(3, 9, 5), rng.uniform(-1, 1, 5), rng.uniform(3, 9, 5), rng.uniform(5, 40, 5)
+    p = own.style_params(5, T=1.5, g_min=2.0, v_des=np.array([10.0, 15.0, 22.0, 30.0, 35.0]))
+    fed = replace(p, v_des=np.array([20.0, 20.0, 22.0, 25.0, 25.0]))
+    want = styled_accel_fn(own.follow, own.free, p, fed)(v, a, vl, g)  # the free policy keeps each driver's v_des
+    got = banded.without_time_gap_map().acceleration(v, a, vl, g, T=1.5, g_min=2.0, v_des=p.v_des)
+    np.testing.assert_allclose(got, np.minimum(want, got))  # the emergency brake may only lower it
+    np.testing.assert_allclose(got[np.abs(got - want) > 1e-12], [])  # and it does not act at these gaps
+    for bad, msg in (((5.0, 25.0), "within the trained v_des range"), ((25.0, 20.0), "within"), ("x", "two numbers")):
+        with pytest.raises(ValueError, match=msg):
+            own.with_follow_v_des(bad)
+
+
+def test_equilibrium_errors_show_why_the_band_is_fed(styled):
+    """Behind constant-speed leaders the shipped policy keeps its equilibrium time gap better fed v_des 20-25
+    than fed a v_des-10 driver's own (the reason for FOLLOW_V_DES_BAND)."""
+    from sumo_rlcf.time_gap_map import FOLLOW_V_DES_BAND, equilibrium_errors
+
+    rows = equilibrium_errors(styled, 10.0, [10.0, *FOLLOW_V_DES_BAND], duration_s=60.0)
+    assert [r["v_des_input"] for r in rows] == [10.0, 20.0, 25.0] and all(r["collisions"] == 0 for r in rows)
+    assert max(r["mean"] for r in rows[1:]) < 0.7 * rows[0]["mean"]
+    assert styled.follow_v_des == FOLLOW_V_DES_BAND
+
+
+def test_time_gap_map_cli_names_bad_input(capsys):
+    from sumo_rlcf.time_gap_map import main
+
+    assert main(["--model", "styled", "--v-des", "50"]) == 2
+    assert "outside the trained range" in capsys.readouterr().err
+    assert main(["--model", "default"]) == 2
+    assert "not a style-conditioned model" in capsys.readouterr().err
