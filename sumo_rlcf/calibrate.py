@@ -28,6 +28,11 @@ import numpy as np
 from sumo_rlcf.sumo.control import STYLE_ATTRS
 
 MODELS = ("styled", "idm", "both")
+STYLED_DE_GENERATIONS = 150
+"""Differential-evolution generations of the styled fit (the IDM's: ``calibration.DE_GENERATIONS``, 60). The
+policy's SSE(ln g) over its styles is rippled: on the human-driven OpenACC follower, 60 generations left the
+shipped model at 439.53 and 150 reached 416.97 before L-BFGS-B (README); the IDM's smooth objective ends at the
+same 433.36 from every start."""
 VTYPE_ATTRS = {k: attrs[-1] for k, attrs in STYLE_ATTRS.items() if attrs}
 """Style parameter -> the SUMO vType attribute written for it: the last of those ``sumo_rlcf.sumo.control`` reads
 (``maxSpeed`` for v_des); a style parameter without one is written as its ``rlcf.*`` param."""
@@ -38,7 +43,8 @@ def calibrate_styled(
     generations: int | None = None,
 ) -> dict:  # fmt: skip
     """Fit the style of a ``StyledModel`` to the measured first follower of ``platoon``: SSE(ln g), with the
-    optimiser of the IDM calibration (``calibration.minimise_sse_ln_gap``; ``generations`` None: its default)."""
+    optimiser of the IDM calibration (``calibration.minimise_sse_ln_gap``; ``generations`` None:
+    ``STYLED_DE_GENERATIONS``)."""
     from sumo_rlcf.calibration import measured_gap, minimise_sse_ln_gap
 
     data_gap = measured_gap(platoon)
@@ -50,7 +56,8 @@ def calibrate_styled(
         return replay_styled(platoon, model, {k: np.clip(x[:, i], *bounds[k]) for i, k in enumerate(names)}, x.shape[0])
 
     best, sse, starts = minimise_sse_ln_gap(
-        simulate_rows, data_gap, names, bounds, n_starts, n_screen, maxiter, seed, progress, generations
+        simulate_rows, data_gap, names, bounds, n_starts, n_screen, maxiter, seed, progress,
+        STYLED_DE_GENERATIONS if generations is None else generations,
     )
     best = {k: float(np.clip(v, *bounds[k])) for k, v in best.items()}
     crashed = bool((simulate_rows(np.array([[best[k] for k in names]]))[0] <= 0).any())
@@ -191,7 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--generations", type=int, default=None,
                     help="differential-evolution generations before L-BFGS-B, one batched simulation each "
-                         "(default 60; 0: L-BFGS-B from random starts only)")
+                         "(default: 60 for the IDM, 150 for the styled model, whose objective is rippled; "
+                         "0: L-BFGS-B from random starts only)")
     ap.add_argument("--starts", type=int, default=3,
                     help="L-BFGS-B starts per model: the first from the evolution's best, the others from the best of "
                          "48 random points (default 3)")  # fmt: skip
