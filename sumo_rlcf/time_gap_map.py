@@ -2,8 +2,8 @@
 
 A style-conditioned policy trained with the paper's reward does not keep the reward's T behind fluctuating
 leaders: the safety and jerk terms pull the following gap away from g_opt = g_min + v T, by an amount that
-depends on the style (the shipped ``styled`` keeps 0.77-1.00 s for T 0.6 with g_min 1, and 1.59 s for T 2.5
-with g_min 5 at v_des 10, behind smooth synthetic leaders). A traffic engineer who sets a vType's ``tau``
+depends on the style (the shipped ``styled``, fed each driver's own T and v_des, keeps 0.77-1.00 s for T 0.6
+with g_min 1, and 1.59 s for T 2.5 with g_min 5 at v_des 10, behind the NGSIM leaders of ``styled_check``). A traffic engineer who sets a vType's ``tau``
 means the time gap the driver keeps, so a styled model can carry a measured map from the time gap it keeps to
 the T it is fed:
 
@@ -19,8 +19,9 @@ the T it is fed:
 
 Before the map is measured, ``pack`` also clips the v_des the car-following policy is fed into
 ``FOLLOW_V_DES_BAND`` (``equilibrium_errors`` measures why). The reward, the calibration's objective and every
-check keep the *requested* style; only the car-following policy's T and v_des inputs change (``StyledModel`` applies the map in its one arbitration, so the SUMO controller, the calibration and
-the checks all drive the mapped model). ``python -m sumo_rlcf.pack`` fits the map for styled pairs.
+check keep the *requested* style; only the car-following policy's T and v_des inputs change
+(``StyledModel.policy_inputs``, in its one arbitration, so the SUMO controller, the calibration and the checks
+all drive the mapped model). ``python -m sumo_rlcf.pack`` fits the map for styled pairs.
 """
 
 from __future__ import annotations

@@ -114,7 +114,6 @@ def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | P
         raise ValueError(f"{follow_path} holds a {follow.kind} policy, not a car-following one")
     if follow.style:
         from sumo_rlcf.styled import StyledModel
-
         from sumo_rlcf.time_gap_map import FOLLOW_V_DES_BAND, fit_time_gap_map
 
         model = StyledModel(free, follow, name=name)
