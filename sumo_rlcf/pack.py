@@ -24,6 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--follow-v-des", type=float, nargs=2, metavar=("LO", "HI"),
                     help="styled pairs: feed the car-following policy v_des clipped into [LO, HI] m/s (default: "
                          "sumo_rlcf.time_gap_map.FOLLOW_V_DES_BAND, 20 25)")
+    ap.add_argument("--map-seed", type=int, help="styled pairs: seed of the smooth leaders the time-gap map is "
+                    "measured behind (default sumo_rlcf.time_gap_map.MAP_SEED)")
     ap.add_argument("--own-v-des", action="store_true",
                     help="styled pairs: feed the car-following policy each driver's own v_des")
     args = ap.parse_args(argv)
@@ -33,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.own_v_des and args.follow_v_des:
             raise ValueError("--own-v-des and --follow-v-des exclude each other")
         band = None if args.own_v_des else (tuple(args.follow_v_des) if args.follow_v_des else "default")
-        _, gate = pack(args.free, args.follow, args.name, args.out, not args.no_time_gap_map, band)
+        _, gate = pack(args.free, args.follow, args.name, args.out, not args.no_time_gap_map, band, args.map_seed)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -127,6 +127,7 @@ def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeyp
     m.follow.save(tmp_path / "follow.safetensors")
     args = ["--free", str(tmp_path / "free.safetensors"), "--follow", str(tmp_path / "follow.safetensors"), "--name", "s"]
     pack_main([*args, "--out", str(tmp_path / "mapped.safetensors")])
+    pack_main([*args, "--out", str(tmp_path / "seed1.safetensors"), "--map-seed", "1"])
     pack_main([*args, "--out", str(tmp_path / "plain.safetensors"), "--no-time-gap-map", "--own-v-des"])
     pack_main([*args, "--out", str(tmp_path / "band.safetensors"), "--no-time-gap-map", "--follow-v-des", "12", "30"])
     mapped, plain = load_model(tmp_path / "mapped.safetensors"), load_model(tmp_path / "plain.safetensors")
@@ -134,6 +135,8 @@ def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeyp
     assert plain.follow_v_des is None and "follow_v_des" not in plain.meta
     assert np.asarray(mapped.time_gap_map.time_gap).shape == (2, 2, 3) and mapped.follow_v_des == (20.0, 25.0)
     assert load_model(tmp_path / "band.safetensors").follow_v_des == (12.0, 30.0)
+    assert "seed=1," in load_model(tmp_path / "seed1.safetensors").time_gap_map.leaders
+    assert "seed=20261214," in mapped.time_gap_map.leaders
     assert mapped.meta["gate"] == plain.meta["gate"]  # the gate judges the policies, map or not
     out = tmp_path / "bad.safetensors"
     assert pack_main([*args, "--out", str(out), "--own-v-des", "--follow-v-des", "20", "25"]) == 2
