@@ -26,7 +26,7 @@ all drive the mapped model). ``python -m sumo_rlcf.pack`` fits the map for style
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -155,20 +155,17 @@ def equilibrium_errors(model, driver_v_des: float, v_des_inputs, duration_s: flo
     import itertools
 
     from sumo_rlcf.simulate import follow_speed_profile
-    from sumo_rlcf.styled import styled_accel_fn
 
-    raw = model.with_follow_v_des(None)
     combos = list(itertools.product(EQ_T, EQ_G_MIN, EQ_SPEED_FRACTIONS))
     T, G = np.array([c[0] for c in combos]), np.array([c[1] for c in combos])
     vl = np.array([c[2] for c in combos]) * driver_v_des
-    p = raw.style_params(None, T=T, g_min=G, v_des=np.full(T.size, driver_v_des))
-    steps = int(round(duration_s / raw.params.dt))
+    style = {"T": T, "g_min": G, "v_des": np.full(T.size, driver_v_des)}
+    steps = int(round(duration_s / model.params.dt))
     out = []
     for vin in v_des_inputs:
-        fp = replace(p, v_des=np.full(T.size, float(vin)))
-        arb = styled_accel_fn(raw.follow, raw.free, p, fp)
-        fn = lambda v, a, lv, g, arb=arb: raw._braked(arb(v, a, lv, g), v, lv, g)  # noqa: E731
-        tr = follow_speed_profile(fn, np.repeat(vl[:, None], steps + 1, axis=1), vl, G + T * vl, 0.0, raw.params.dt)
+        # a band [vin, vin] feeds every driver's follow policy vin (and drops the time-gap map)
+        fn = model.with_follow_v_des((vin, vin)).with_style(**style)
+        tr = follow_speed_profile(fn, np.repeat(vl[:, None], steps + 1, axis=1), vl, G + T * vl, 0.0, model.params.dt)
         err = np.abs((tr.gap[:, -1] - G) / vl - T) / T
         out.append({"v_des_input": float(vin), "mean": float(err.mean()), "max": float(err.max()),
                     "within_15pct": float(np.mean(err <= 0.15)), "collisions": int(tr.collided.sum())})  # fmt: skip
@@ -193,10 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         model = load_model(args.model)
         if not getattr(model, "style", None):
             raise ValueError(f"{args.model} is not a style-conditioned model")
-        lo, hi = model.style.bounds("v_des")
-        bad = [x for x in [*args.v_des, *args.inputs] if not lo <= x <= hi]
-        if bad:
-            raise ValueError(f"v_des {bad} outside the trained range [{lo:g}, {hi:g}] m/s")
+        table = {vd: equilibrium_errors(model, vd, args.inputs) for vd in args.v_des}  # before printing anything
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -204,8 +198,7 @@ def main(argv: list[str] | None = None) -> int:
           f"(T {EQ_T} x g_min {EQ_G_MIN} x leader {EQ_SPEED_FRACTIONS} v_des); rows: driver v_des, columns: v_des fed "
           "to the car-following policy")  # fmt: skip
     print("driver v_des | " + " | ".join(f"{x:g}" for x in args.inputs))
-    for vd in args.v_des:
-        rows = equilibrium_errors(model, vd, args.inputs)
+    for vd, rows in table.items():
         print(f"{vd:g} | " + " | ".join(f"{r['mean']:.3f}" + (f" ({r['collisions']} coll.)" if r["collisions"] else "") for r in rows))
     return 0
 
