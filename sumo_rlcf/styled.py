@@ -22,7 +22,6 @@ driver keeps, and the policy is fed the T input that keeps it.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from dataclasses import replace
 
@@ -149,30 +148,26 @@ class StyledModel(Model):
         # the v_des the car-following policy is fed, clipped into this band (None: each driver's own)
         self.follow_v_des = None if band is None else check_follow_v_des(band, follow.style)
 
+    def _with_meta(self, **changes) -> "StyledModel":
+        """This model with metadata entries replaced (None: removed); the time-gap map and the follow v_des band
+        are read from the metadata, as when loaded."""
+        meta = {**self.meta, **changes}
+        meta = {k: v for k, v in meta.items() if v is not None}
+        return StyledModel(self.free, self.follow, self.name, meta, self.emergency_brake)
+
     def with_follow_v_des(self, band: tuple[float, float] | None) -> "StyledModel":
         """This model feeding its car-following policy v_des clipped into ``band`` (None: each driver's own);
         the free policy keeps each driver's v_des. Any time-gap map is dropped (it was measured without)."""
-        other = self.without_time_gap_map()
-        other.meta = {k: v for k, v in other.meta.items() if k != "follow_v_des"}
-        other.follow_v_des = None
-        if band is not None:
-            other.follow_v_des = check_follow_v_des(band, self.follow.style)
-            other.meta["follow_v_des"] = list(other.follow_v_des)
-        return other
+        band = None if band is None else list(check_follow_v_des(band, self.follow.style))
+        return self._with_meta(follow_v_des=band, time_gap_map=None)
 
     def without_time_gap_map(self) -> "StyledModel":
         """This model feeding the requested T to its policy unchanged (what the time-gap map is measured on)."""
-        other = copy.copy(self)
-        other.meta = {k: v for k, v in self.meta.items() if k != "time_gap_map"}
-        other.time_gap_map = None
-        return other
+        return self._with_meta(time_gap_map=None)
 
     def with_time_gap_map(self, tgm: TimeGapMap) -> "StyledModel":
         """This model with the time-gap map ``tgm`` (recorded in its metadata when saved)."""
-        other = copy.copy(self)
-        other.meta = {**self.meta, "time_gap_map": tgm.to_dict()}
-        other.time_gap_map = tgm
-        return other
+        return self._with_meta(time_gap_map=tgm.to_dict())
 
     def policy_inputs(self, params: RewardParams) -> RewardParams:
         """The style the car-following policy is fed for drivers ``params`` (the requested style): T through the
