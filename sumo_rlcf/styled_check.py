@@ -73,24 +73,23 @@ def ou_collisions(model, styles, episodes: int, seed: int = 12345) -> list[dict]
 
 def measured_time_gaps(model, styles, platoons) -> list[dict]:
     """Per style: pooled following-regime time gap behind every measured leader (batched over styles)."""
-    from sumo_rlcf.gate import following_time_gap
-    from sumo_rlcf.simulate import Trajectory, follow
+    from sumo_rlcf.gate import following_time_gap_rows
+    from sumo_rlcf.simulate import follow
+    from sumo_rlcf.styled import params_rows
 
     n = len(styles)
     fn, arrays = _rows_fn(model, styles, 1)
     T, g_min = arrays["T"], arrays["g_min"]
+    rows = params_rows(model.style_params(None, **arrays))
     num, cnt, crashes = np.zeros(n), np.zeros(n), np.zeros(n, dtype=int)
     for pl in platoons:
         lx, lv = np.tile(pl.leader_pos, (n, 1)), np.tile(pl.leader_speed, (n, 1))
         v0 = lv[:, 0]
         tr = follow(fn, lx, lv, v0, g_min + T * v0, 0.0, pl.dt)
         crashes += tr.collided
-        for i, s in enumerate(styles):
-            row = Trajectory(*(x[i : i + 1] for x in (tr.pos, tr.speed, tr.accel, tr.gap)))
-            tg, k = following_time_gap(row, lv[i : i + 1], model.style_params(None, **s))
-            if k:
-                num[i] += tg * k
-                cnt[i] += k
+        tg, k = following_time_gap_rows(tr, lv, rows)
+        num += np.where(k > 0, tg, 0.0) * k
+        cnt += k
     out = []
     for i, s in enumerate(styles):
         tg = num[i] / cnt[i] if cnt[i] else float("nan")
