@@ -134,6 +134,25 @@ def test_a_cell_that_times_out_is_recorded(tmp_path):
     assert not list((out / "cells").glob(".*partial*"))
 
 
+def test_an_interruption_right_after_a_journal_write_keeps_the_cell_in_the_table(tmp_path, monkeypatch):
+    """Ctrl-C just after a cell's journal line was written (the window the subprocess test below can hit):
+    the table must still hold that cell, as the journal does."""
+    import sumo_rlcf.sweep.engine as engine
+
+    path = _sweep(tmp_path, GRID.replace("seed = [1, 2]", "seed = [1]"))
+    out = tmp_path / "out"
+    real_append = engine._append
+
+    def append_then_interrupt(out_dir, rec):
+        real_append(out_dir, rec)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(engine, "_append", append_then_interrupt)
+    assert main([str(path), "--out", str(out), "--workers", "1", "--no-progress"]) == 130
+    done, _ = load_journal(out)
+    assert len(done) == 1 and [r["cell"] for r in _table(out)] == [r.cell for r in done.values()]
+
+
 def test_an_interrupted_sweep_resumes_without_rerunning_finished_cells(tmp_path):
     path = _sweep(tmp_path, GRID)
     out = tmp_path / "out"

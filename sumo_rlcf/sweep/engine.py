@@ -191,6 +191,12 @@ def load_journal(out: Path) -> tuple[dict[str, Record], int]:
     return records, bad
 
 
+def _journalled(out: Path, rec: Record) -> bool:
+    """Is ``rec`` the journal's (readable) last record of its cell?"""
+    last = load_journal(out)[0].get(rec.key)
+    return last is not None and asdict(last) == json.loads(json.dumps(asdict(rec), sort_keys=True))
+
+
 def _append(out: Path, rec: Record) -> None:
     with (out / JOURNAL).open("a") as f:
         f.write(json.dumps(asdict(rec), sort_keys=True) + "\n")
@@ -302,6 +308,7 @@ def run_sweep(
         in_flight: dict[Future, Cell] = {}
         t0 = time.perf_counter()
         last_table = 0.0
+        appending: Record | None = None  # a record on its way into the journal (an interruption may fall in between)
         show = None if progress is None else not progress  # tqdm: disable=None shows only on a terminal
         bar = tqdm(total=len(cells), initial=reused, unit="cell", desc=sweep.name, disable=show)
         try:
@@ -318,8 +325,10 @@ def run_sweep(
                         todo.append(c)
                         continue
                     rec = _record(sweep, c, res, tries[c.key], out, inputs[c.key])
+                    appending = rec
                     _append(out, rec)
                     records[c.key] = rec
+                    appending = None
                     bar.update(1)
                     n_failed = sum(1 for r in records.values() if r.status != "ok")
                     if n_failed:
@@ -330,6 +339,8 @@ def run_sweep(
         except BaseException as exc:
             pool.close(cancel=True)
             bar.close()
+            if appending is not None and _journalled(out, appending):
+                records[appending.key] = appending  # in the journal just before the interruption: in the table too
             write_table(sweep, cells, records, out)
             if isinstance(exc, KeyboardInterrupt):
                 raise Interrupted(len(records), len(cells)) from None
