@@ -217,7 +217,9 @@ def evaluate_gate(
     from sumo_rlcf.validation.experiments import LeaderSet, accel_variance, run_platoon, steady_following
 
     lv_s = smooth_leaders(params.dt, seed + 1)
-    chain = run_platoon(accel_fn, LeaderSet.synthetic("smooth", lv_s), params, limits.platoon_followers)
+    # the gate's advisory starts the chain at the nominal gap, no warm-up: unchanged, so the shipped models' gate
+    # records (computed so) stay reproducible
+    chain = run_platoon(accel_fn, LeaderSet.synthetic("smooth", lv_s), params, limits.platoon_followers, warmup_s=0.0)
     tg_tr = chain.followers[0]
     tg, _ = following_time_gap(tg_tr, lv_s, params)
     figures["smooth_time_gap_s"] = tg

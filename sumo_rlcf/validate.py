@@ -106,8 +106,12 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
     rep.text(
         f"Model `{model.name}` (T = {p.T} s, g_min = {p.g_min} m, v_des = {p.v_des} m/s, b_comf = {p.b_comf} m/s^2). "
         f"IDM comparison: IDM with the same driver parameters {idm_p.to_dict()}, its acceleration clipped to "
-        f"[-9, a_max] m/s^2. All followers start in equilibrium behind their leader (speed v_l(0), gap g_min + T v_l(0), "
-        f"acceleration 0) and are simulated with the training kinematics (0.1 s steps). Statistics drop each run's first 2 s."
+        f"[-9, a_max] m/s^2. Every platoon first drives {ex.WARMUP_S:g} s behind its leader holding its initial speed, each "
+        f"follower started at speed v_l(0), gap g_min + T v_l(0), acceleration 0, so that the profile finds each follower "
+        f"settled in its own equilibrium (no model keeps g_min + T v exactly); the warm-up is not part of any statistic. "
+        f"Followers are simulated with the training kinematics (0.1 s steps). Statistics cover each profile from its "
+        f"first step (no start transient to drop) to its last, the same window for every vehicle, so a follower's "
+        f"response to the leader's last seconds is partly cut off."
         + (" QUICK MODE: reduced sizes, numbers not representative." if quick else "")
     )
     rep.text(f"Data: {root}. {ATTRIBUTION}")
@@ -351,19 +355,11 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
             style_models = {}
         ok, total = 0, 0
         crashes = 0
-        for order in itertools.permutations(style_models.values()):
+        for order in itertools.permutations(style_models.values()) if style_models else ():
             for k in real:
-                s = sets[k]
-                lxk = np.concatenate([np.zeros((s.speed.shape[0], 1)), np.cumsum(0.5 * (s.speed[:, 1:] + s.speed[:, :-1]) * p.dt, axis=1)], axis=1)
-                lvk, accs = s.speed, [np.diff(s.speed, axis=1) / p.dt]
-                v0 = s.speed[:, 0]
-                for m in order:
-                    tr = follow(m.acceleration, lxk, lvk, v0, m.params.g_min + m.params.T * v0)
-                    crashes += int((np.where(s.valid, tr.gap, np.inf) <= 0).any(axis=1).sum())
-                    accs.append(tr.accel[:, 1:])
-                    lxk, lvk = tr.pos, tr.speed
-                v = ex.masked_stat(np.stack(accs), s.valid[:, 1:])
-                dec = ex.strictly_decreasing(v)
+                r = ex.run_mixed_platoon([(m.acceleration, m.params) for m in order], sets[k])
+                crashes += r.n_collisions
+                dec = ex.strictly_decreasing(ex.accel_variance(r))
                 ok, total = ok + int(dec.sum()), total + dec.size
         if style_models:
             collisions["style platoons (all orders)"] = crashes

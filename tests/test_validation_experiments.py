@@ -41,6 +41,34 @@ def test_idm_platoon_attenuates_smooth_leader_and_variance_decreases():
     assert ex.strictly_decreasing(var).all()
 
 
+def test_platoons_start_the_profile_settled_in_their_own_equilibrium():
+    """The IDM near v_des keeps far more than g_min + T v: started there with no warm-up it brakes at once, after
+    the warm-up every follower enters the profile at its equilibrium (speed v_l(0), acceleration 0, equal gaps)."""
+    p = IDMParams(v_des=15.0, T=1.5, g_min=2.0)
+    ls = ex.LeaderSet.synthetic("const", np.full((1, 301), 13.0))
+    cold = ex.run_platoon(ex.idm_follower(p), ls, p, n_followers=3, warmup_s=0.0)
+    warm = ex.run_platoon(ex.idm_follower(p), ls, p, n_followers=3)
+    assert cold.followers[0].gap[0, 0] == pytest.approx(2.0 + 1.5 * 13.0) and cold.followers[0].accel[0, 1] < -0.5
+    for tr in warm.followers:
+        assert tr.speed.shape == (1, 301)
+        np.testing.assert_allclose(tr.speed[0], 13.0, atol=0.1)  # the IDM near v_des settles slowly
+        np.testing.assert_allclose(tr.accel[0], 0.0, atol=0.02)
+        assert tr.gap[0, 0] > 2.0 + 1.5 * 13.0 + 10.0  # s*(v) / sqrt(1 - (v / v_des)^4), not the nominal gap
+    np.testing.assert_allclose([tr.gap[0, 0] for tr in warm.followers], warm.followers[0].gap[0, 0], rtol=0.03)
+    assert warm.n_collisions == 0 and (ex.accel_variance(warm) < 1e-4).all()
+
+
+def test_mixed_platoon_drives_each_member_with_its_own_parameters_and_counts_warmup_collisions():
+    ls = ex.LeaderSet.synthetic("const", np.full((2, 101), 10.0))
+    a, b = IDMParams(T=1.0, g_min=2.0), IDMParams(T=2.0, g_min=4.0)
+    run = ex.run_mixed_platoon([(ex.idm_follower(a), a), (ex.idm_follower(b), b)], ls)
+    assert run.followers[1].gap[0, 0] > run.followers[0].gap[0, 0] + 5.0 and run.n_collisions == 0
+    ram = lambda v, acc, vl, g: np.full_like(v, 3.0)  # accelerates into the leader during the warm-up
+    assert ex.run_mixed_platoon([(ram, a)], ls).n_collisions == 2
+    with pytest.raises(ValueError, match="at least one follower"):
+        ex.run_mixed_platoon([], ls)
+
+
 def test_padded_steps_are_ignored():
     speed, valid = ex._pad([np.full(10, 5.0), np.arange(30.0)])
     assert speed.shape == (2, 30) and valid.sum() == 40 and speed[0, -1] == 5.0

@@ -3,8 +3,10 @@
 Followers are simulated with ``sumo_rlcf.simulate`` (the training kinematics);
 IDM followers use ``sumo_rlcf.idm.idm_acceleration`` clipped to
 ``[a_min, a_max] = [-9, a_max]`` m/s^2 (the same physical braking limit as the
-RL actor). Every platoon starts in equilibrium behind its leader: speed
-``v_l(0)``, gap ``g_min + T v_l(0)``, acceleration 0.
+RL actor). Every platoon first drives ``WARMUP_S`` behind its leader holding
+its initial speed, each follower started at speed ``v_l(0)``, gap
+``g_min + T v_l(0)``, acceleration 0; the warm-up is then cut off, so the
+measured profile finds every follower settled in its own equilibrium.
 """
 
 from __future__ import annotations
@@ -18,10 +20,18 @@ from sumo_rlcf.idm import IDMParams, idm_acceleration
 from sumo_rlcf.leader import OUParams, ou_speed_profile
 from sumo_rlcf.reward import RewardParams
 from sumo_rlcf.safety import time_to_collision
-from sumo_rlcf.simulate import AccelFn, Trajectory, platoon
+from sumo_rlcf.env import leader_positions
+from sumo_rlcf.simulate import AccelFn, Trajectory, follow, platoon
 
 A_MIN = -9.0
 """Physical braking limit of every simulated follower, m/s^2."""
+WARMUP_S = 60.0
+"""Seconds each platoon drives behind its leader at the leader's initial speed before the profile, cut off
+afterwards. No model keeps the reward's nominal gap g_min + T v exactly (the default RL model keeps 1.30-1.84 s
+for T = 1.5, the IDM s*(v) / sqrt(1 - (v / v_des)^4)), so a follower started there adjusts its gap in the first
+seconds, and each follower of a platoon does so again. Behind the 48 NGSIM chains (20-25 s each) the default
+model's acceleration variance grew along 6 platoons started so and along 1 after the warm-up (the IDM's: 5 and
+1): the start transient, not the leader, made the difference. Statistics are then about the leader only."""
 
 
 def idm_follower(params: IDMParams, a_min: float = A_MIN) -> AccelFn:
@@ -129,15 +139,23 @@ def ou_leaders(n: int, steps: int, seed: int, ou: OUParams | None = None, v_max0
 # -- platoons -----------------------------------------------------------------------------------------------------
 @dataclass
 class PlatoonRun:
-    """A chain of identical followers behind each leader of a :class:`LeaderSet`."""
+    """A chain of followers behind each leader of a :class:`LeaderSet` (trajectories from the profile's start)."""
 
     leaders: LeaderSet
     followers: list[Trajectory]
     params: RewardParams | IDMParams
+    """Of the followers (the first one's, in a mixed platoon)."""
+    warmup_s: float = 0.0
+    """Seconds driven before the profile (cut off); 0: the followers start the profile at the nominal gap."""
+    warmup_collided: list[np.ndarray] | None = None
+    """Per follower, ``(n_leaders,)``: did it collide during the warm-up (cut off from ``followers``)?"""
 
     @property
     def n_collisions(self) -> int:
-        return int(sum((np.where(self.leaders.valid, tr.gap, np.inf) <= 0).any(axis=1).sum() for tr in self.followers))
+        """Followers (over all leaders) that collided during the warm-up or the profile."""
+        warm = self.warmup_collided or [False] * len(self.followers)
+        return int(sum(((np.where(self.leaders.valid, tr.gap, np.inf) <= 0).any(axis=1) | w).sum()
+                       for tr, w in zip(self.followers, warm)))  # fmt: skip
 
     def accel(self) -> np.ndarray:
         """(n_positions, n_leaders, T-1) accelerations, leader first, m/s^2 (realized: speed differences)."""
@@ -156,11 +174,28 @@ class PlatoonRun:
         return np.where(self.leaders.valid, time_to_collision(tr.gap, tr.speed, ahead), np.inf)
 
 
-def run_platoon(accel_fn: AccelFn, leaders: LeaderSet, params, n_followers: int = 5) -> PlatoonRun:
-    """``n_followers`` followers behind every leader, starting in equilibrium (``v_l(0)``, ``g_min + T v_l(0)``)."""
+def run_platoon(accel_fn: AccelFn, leaders: LeaderSet, params, n_followers: int = 5, warmup_s: float = WARMUP_S) -> PlatoonRun:
+    """``n_followers`` identical followers behind every leader (see :func:`run_mixed_platoon`)."""
+    return run_mixed_platoon([(accel_fn, params)] * n_followers, leaders, warmup_s)
+
+
+def run_mixed_platoon(members: list[tuple[AccelFn, object]], leaders: LeaderSet, warmup_s: float = WARMUP_S) -> PlatoonRun:
+    """A chain of followers ``(accel_fn, params)``, first to last, behind every leader. Each is started at
+    ``v_l(0)``, ``g_min + T v_l(0)`` (its own ``params``) ``warmup_s`` before the profile, behind the vehicle
+    ahead while the leader holds ``v_l(0)``; the returned trajectories start with the profile."""
+    if not members:
+        raise ValueError("a platoon needs at least one follower")
+    n_w = int(round(warmup_s / DT_S))
     v0 = leaders.speed[:, 0]
-    trs = platoon(accel_fn, leaders.speed, n_followers, v0, params.g_min + params.T * v0)
-    return PlatoonRun(leaders, trs, params)
+    lv = np.concatenate([np.repeat(v0[:, None], n_w, axis=1), leaders.speed], axis=1)
+    lx = leader_positions(lv, np.zeros(lv.shape[0]), DT_S)
+    trs, warm = [], []
+    for fn, prm in members:
+        tr = follow(fn, lx, lv, v0, prm.g_min + prm.T * v0)
+        warm.append((tr.gap[:, : n_w + 1] <= 0).any(axis=1))
+        trs.append(Trajectory(tr.pos[:, n_w:], tr.speed[:, n_w:], tr.accel[:, n_w:], tr.gap[:, n_w:]))
+        lx, lv = tr.pos, tr.speed
+    return PlatoonRun(leaders, trs, members[0][1], n_w * DT_S, warm)
 
 
 def masked_stat(x: np.ndarray, valid: np.ndarray, fn=np.var, skip: int = 20) -> np.ndarray:
@@ -173,17 +208,29 @@ def masked_stat(x: np.ndarray, valid: np.ndarray, fn=np.var, skip: int = 20) -> 
     return out
 
 
-def accel_variance(run: PlatoonRun, skip: int = 20) -> np.ndarray:
-    """(n_positions, n_leaders) variance of the acceleration, (m/s^2)^2, leader at position 0."""
-    return masked_stat(run.accel(), run.leaders.valid[:, 1:], np.var, skip)
+START_TRANSIENT_STEPS = 20
+"""Steps (2 s) the statistics drop from a platoon started at the nominal gap without warm-up (the gate's
+advisory); after a warm-up there is no start transient, and dropping steps would only cut the leader's first
+disturbance while keeping the followers' later response to it."""
 
 
-def speed_std(run: PlatoonRun, skip: int = 20) -> np.ndarray:
-    """(n_positions, n_leaders) std of the speed about its mean (perturbation amplitude), m/s."""
-    return masked_stat(run.speeds(), run.leaders.valid, np.std, skip)
+def _skip(run: PlatoonRun, skip: int | None) -> int:
+    return skip if skip is not None else (0 if run.warmup_s > 0 else START_TRANSIENT_STEPS)
 
 
-def measured_accel_variance(leaders: LeaderSet, skip: int = 20) -> list[np.ndarray]:
+def accel_variance(run: PlatoonRun, skip: int | None = None) -> np.ndarray:
+    """(n_positions, n_leaders) variance of the acceleration, (m/s^2)^2, leader at position 0, over the profile
+    (``skip``: steps dropped at its start; default none after a warm-up, else ``START_TRANSIENT_STEPS``)."""
+    return masked_stat(run.accel(), run.leaders.valid[:, 1:], np.var, _skip(run, skip))
+
+
+def speed_std(run: PlatoonRun, skip: int | None = None) -> np.ndarray:
+    """(n_positions, n_leaders) std of the speed about its mean (perturbation amplitude), m/s (``skip`` as
+    :func:`accel_variance`)."""
+    return masked_stat(run.speeds(), run.leaders.valid, np.std, _skip(run, skip))
+
+
+def measured_accel_variance(leaders: LeaderSet, skip: int = 0) -> list[np.ndarray]:
     """Per leader: variance of the leader's and its measured followers' accelerations (speed differences)."""
     out = []
     for i, m in enumerate(leaders.measured_speed):
