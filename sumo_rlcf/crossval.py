@@ -13,7 +13,8 @@
    accumulated reward (eq. rt2 summed over steps) with the calibrated parameters.
 
 Writes ``crossval.json`` (keys ``idm_params``, ``sse_ln_gap``, ``accumulated_reward``, each objective as
-``{rl, idm}``), ``fig_5_5_crossval.png`` and, when training, the runs under ``DIR/train``. Training takes
+``{rl, idm}``; ``sse_ln_gap_reward_optimum``: SSE(ln g) of the reward's optimum gap g_min + v T at the measured
+follower's speed: how far the reward's own gap target lies from the measured gaps), ``fig_5_5_crossval.png`` and, when training, the runs under ``DIR/train``. Training takes
 ``--steps`` environment steps per policy (default: the shipped configs' 500k/300k, about 10-20 CPU minutes).
 """
 
@@ -112,14 +113,19 @@ def evaluate(model_fn, idm_params, reward_params, platoon) -> dict:
     """Both objective functions for the RL (``model_fn``) and IDM followers behind the measured leader."""
     from sumo_rlcf.calibration import sse_ln_gap
     from sumo_rlcf.gate import episode_return
+    from sumo_rlcf.reward import gap_shape
     from sumo_rlcf.simulate import follow
     from sumo_rlcf.validation.experiments import idm_follower
 
     lx, lv = platoon.leader_pos[None], platoon.leader_speed[None]
     v0, g0 = platoon.speed[1, :1], platoon.gap[0, :1]
     trs = {"rl": follow(model_fn, lx, lv, v0, g0), "idm": follow(idm_follower(idm_params), lx, lv, v0, g0)}
+    # a follower that always keeps the gap its reward pays most for (g_opt = g_min + v T) at the measured
+    # follower's speed: how far the reward's own target lies from the human's gaps
+    g_opt = gap_shape(platoon.speed[1], reward_params)[0]
     return {
         "sse_ln_gap": {k: float(sse_ln_gap(tr.gap[0], platoon.gap[0])) for k, tr in trs.items()},
+        "sse_ln_gap_reward_optimum": float(sse_ln_gap(g_opt, platoon.gap[0])),
         "accumulated_reward": {k: float(episode_return(tr, lv, reward_params)[0]) for k, tr in trs.items()},
         "collisions": {k: int(tr.collided[0]) for k, tr in trs.items()},
         "_trajectories": trs,
@@ -182,6 +188,9 @@ def table(cv: dict) -> str:
     lines = [f"{'':22s} {'RL agent':>12s} {'IDM':>12s}   paper RL / IDM"]
     for label, key, pr, pi in rows:
         lines.append(f"{label:22s} {cv[key]['rl']:12.2f} {cv[key]['idm']:12.2f}   {pr} / {pi}")
+    if "sse_ln_gap_reward_optimum" in cv:
+        lines.append(f"SSE(ln g) of g_min + v T at the measured follower's speed (the reward's optimum gap): "
+                     f"{cv['sse_ln_gap_reward_optimum']:.2f}")  # fmt: skip
     return "\n".join(lines)
 
 
@@ -197,6 +206,11 @@ def report_crossval(rep, cv: dict, cv_dir: Path, stage: Path) -> None:
     rep.table(["Table 5", "RL agent", "IDM", "paper RL / IDM"], [
         ["SSE(ln g)", cv["sse_ln_gap"]["rl"], cv["sse_ln_gap"]["idm"], "389.10 / 418.05"],
         ["accumulated reward", cv["accumulated_reward"]["rl"], cv["accumulated_reward"]["idm"], "6.86e3 / 6.73e3"]])  # fmt: skip
+    if "sse_ln_gap_reward_optimum" in cv:
+        rep.text(f"SSE(ln g) of a follower that keeps exactly the gap its reward pays most for, g_opt = g_min + v T at "
+                 f"the measured follower's speed: {cv['sse_ln_gap_reward_optimum']:.2f} (IDM {cv['sse_ln_gap']['idm']:.2f}): "
+                 "where it lies far above the IDM's, the reward's gap target itself, not the training, keeps the RL "
+                 "agent from the measured gaps.")  # fmt: skip
     gate = cv.get("rl_gate") or {}
     if gate.get("passed") is not None:
         rep.text(f"Quality gate of the calibrated RL model (sumo_rlcf.gate, with the calibrated parameters): "

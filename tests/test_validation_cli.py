@@ -91,7 +91,12 @@ def test_crossval_with_given_policy_writes_json(tmp_path, model_path, capsys):
         assert key in cv
     assert set(cv["sse_ln_gap"]) == {"rl", "idm"} and set(cv["accumulated_reward"]) == {"rl", "idm"}
     assert cv["sse_ln_gap"]["idm"] < 1.0  # the data was made by an IDM: calibration fits it
-    assert "SSE(ln g)" in capsys.readouterr().out
+    # the reference: the reward's optimum gap g_min + v T (calibrated parameters) at the measured follower's speed
+    d = np.genfromtxt(data, delimiter=",", names=True)
+    p = cv["idm_params"]
+    want = np.sum(np.log((p["g_min"] + p["T"] * d["speed_1"]) / d["gap_1"]) ** 2)
+    assert cv["sse_ln_gap_reward_optimum"] == pytest.approx(want, rel=1e-3)  # idm_params: 4 decimals
+    assert "the reward's optimum gap" in capsys.readouterr().out
     assert (out / "fig_5_5_crossval.png").is_file()
 
 
