@@ -26,6 +26,13 @@ def main(argv: list[str] | None = None) -> int:
                          "sumo_rlcf.time_gap_map.FOLLOW_V_DES_BAND, 20 25)")
     ap.add_argument("--map-seed", type=int, help="styled pairs: seed of the smooth leaders the time-gap map is "
                     "measured behind (default sumo_rlcf.time_gap_map.MAP_SEED)")
+    ap.add_argument("--map-t-above", type=int, metavar="N",
+                    help="styled pairs: T-input nodes of the time-gap map above the trained T range, at the spacing of "
+                         "its nodes within it (default sumo_rlcf.time_gap_map.MAP_T_ABOVE, 3: up to 3.02 s; 0: the "
+                         "trained range only)")
+    ap.add_argument("--map-t-below", type=int, default=0, metavar="N",
+                    help="styled pairs: T-input nodes below the trained T range, same spacing (default 0: the shipped "
+                         "policy keeps no smaller time gaps there at high v_des; an experiment)")
     ap.add_argument("--own-v-des", action="store_true",
                     help="styled pairs: feed the car-following policy each driver's own v_des")
     args = ap.parse_args(argv)
@@ -35,7 +42,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.own_v_des and args.follow_v_des:
             raise ValueError("--own-v-des and --follow-v-des exclude each other")
         band = None if args.own_v_des else (tuple(args.follow_v_des) if args.follow_v_des else "default")
-        _, gate = pack(args.free, args.follow, args.name, args.out, not args.no_time_gap_map, band, args.map_seed)
+        if args.no_time_gap_map and (args.map_t_above is not None or args.map_t_below or args.map_seed is not None):
+            raise ValueError("--map-t-above, --map-t-below and --map-seed set the time-gap map, which --no-time-gap-map "
+                             "turns off")
+        for flag, n in (("--map-t-above", args.map_t_above), ("--map-t-below", args.map_t_below)):
+            if n is not None and n < 0:
+                raise ValueError(f"{flag} must be >= 0, got {n}")
+        _, gate = pack(args.free, args.follow, args.name, args.out, not args.no_time_gap_map, band, args.map_seed,
+                       args.map_t_above, args.map_t_below)  # fmt: skip
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

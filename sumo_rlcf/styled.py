@@ -244,7 +244,12 @@ class StyledModel(Model):
 
     def _accel_fn(self, params: RewardParams):
         """The styled arbitration for drivers ``params``, with this model's emergency brake."""
-        fn = styled_accel_fn(self.follow, self.free, params, self.policy_inputs(params))
+        return self.accel_fn_fed(params, self.policy_inputs(params))
+
+    def accel_fn_fed(self, params: RewardParams, follow_params: RewardParams):
+        """The arbitration for drivers ``params`` whose car-following policy is fed ``follow_params`` instead of
+        ``policy_inputs(params)`` (what the time-gap map is measured with), with the emergency brake."""
+        fn = styled_accel_fn(self.follow, self.free, params, follow_params)
         return lambda v, a, vl, g: self._braked(fn(v, a, vl, g), v, vl, g)
 
 

@@ -14,19 +14,25 @@ the T it is fed:
    (``gate.following_time_gap``'s regime: v > 5 m/s, leader slower than 0.9 v_des).
 2. ``policy_time_gap`` inverts it: per driver, the kept-time-gap curve over the T inputs is interpolated
    bilinearly in (g_min, v_des) from its running maximum (monotone), and the smallest T input whose curve
-   reaches the requested T is taken, clipped to the trained T range (a time gap the policy does not keep
-   anywhere in its range gets the range's end).
+   reaches the requested T is taken, within the map's T inputs (a time gap the policy keeps at none of them
+   gets the nearest end).
 
-Before the map is measured, ``pack`` also clips the v_des the car-following policy is fed into
-``FOLLOW_V_DES_BAND`` (``equilibrium_errors`` measures why). The reward, the calibration's objective and every
-check keep the *requested* style; only the car-following policy's T and v_des inputs change
-(``StyledModel.policy_inputs``, in its one arbitration, so the SUMO controller, the calibration and the checks
-all drive the mapped model). ``python -m sumo_rlcf.pack`` fits the map for styled pairs.
+The T inputs reach above the trained T range (``MAP_T_ABOVE`` nodes, to 3.02 s against 2.5): fed 2.5, the shipped
+policy keeps 18-19 % less than 2.5 s with g_min 5 at v_des 10 and 20 behind the NGSIM leaders (``styled_check`` of
+``pack --map-t-above 0``), so no input of its range keeps that request. Above its range the kept time gap goes on
+growing smoothly with the input at every node of the map, so the map feeds what it measured there (those drivers
+are fed 2.92 s and keep 2.49 and 2.47 s behind NGSIM); requests stay within the trained range, and every check
+(``styled_check``: collisions, emergency brake, time gaps) drives the mapped model. Below the range it does not: fed 0.25 s with g_min 1 at v_des 35 the policy
+keeps 1.17 s behind the map's leaders, more than fed 0.6 s (0.98 s), and a map reaching down to 0.25 s (``pack
+--map-t-below 2``) feeds such drivers 0.25 s for T 1: they keep 0.52 s behind NGSIM (|G| 2.2) and collide once in
+1000 OU episodes despite the emergency brake. So by default the inputs start at the trained 0.6 s. The nodes
+within the trained range are those of a map without the extension (the fit measures each node on its own), so
+the extension changes nothing for requests the policy keeps within its range.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -40,7 +46,10 @@ for v_des 35 fed their own)."""
 MAP_SEED = 20261214
 """Seed of the smooth leaders the map is measured behind (neither the training gate's 12346 nor measured data)."""
 MAP_GRID = {"T": 12, "g_min": 5, "v_des": 6}
-"""Nodes per axis of the fitted map, evenly spaced over each trained range."""
+"""Nodes per axis of the fitted map, evenly spaced over each trained range (T: plus ``MAP_T_ABOVE``)."""
+MAP_T_ABOVE = 3
+"""T-input nodes continuing the trained range's node spacing above it (12 nodes over 0.6-2.5 s, then 2.67, 2.85
+and 3.02 s; ``pack --map-t-above N``, 0: the trained range only)."""
 
 
 @dataclass(frozen=True)
@@ -112,11 +121,27 @@ def policy_time_gap(T, g_min, v_des, T_in: np.ndarray, g_axis: np.ndarray, v_axi
     return float(out[0]) if scalar else out
 
 
+def t_input_axis(style, n_trained: int, n_above: int, n_below: int = 0) -> np.ndarray:
+    """The map's T inputs, s: ``n_trained`` nodes evenly over the trained T range, continued at the same spacing
+    by ``n_above`` nodes above it and ``n_below`` below it (all inputs must stay positive)."""
+    for name, n in (("above", n_above), ("below", n_below)):
+        if int(n) != n or n < 0:
+            raise ValueError(f"T-input nodes {name} the trained range must be a whole number >= 0, got {n!r}")
+    lo, hi = style.bounds("T")
+    step = (hi - lo) / (int(n_trained) - 1)
+    axis = lo + step * np.arange(-int(n_below), int(n_trained) + int(n_above))
+    if axis[0] <= 0:
+        raise ValueError(f"{int(n_below)} T-input nodes below the trained range reach {axis[0]:.3g} s: inputs must stay positive")
+    return axis
+
+
 def fit_time_gap_map(model, grid: dict[str, int] | None = None, n_leaders: int = 40, duration_s: float = 120.0,
-                     seed: int = MAP_SEED) -> TimeGapMap:  # fmt: skip
+                     seed: int = MAP_SEED, t_above: int = MAP_T_ABOVE, t_below: int = 0) -> TimeGapMap:  # fmt: skip
     """Measure the time gap ``model`` (a ``StyledModel``; any map it has is ignored) keeps behind smooth synthetic
-    leaders at every node of ``grid`` (nodes per axis, evenly over the trained ranges; default ``MAP_GRID``;
-    b_comf and a_max at the model's defaults)."""
+    leaders at every node of ``grid`` (nodes per axis evenly over the trained ranges, default ``MAP_GRID``; T
+    inputs continued by ``t_above`` nodes above the trained range and ``t_below`` below it; b_comf and a_max at the
+    model's defaults). The driver's requested T (the reward's, for the regime and the free policy) is the input
+    clipped into the trained range."""
     from sumo_rlcf.gate import following_time_gap_rows, smooth_leaders
     from sumo_rlcf.reward import RewardParams
     from sumo_rlcf.simulate import follow_speed_profile
@@ -124,14 +149,17 @@ def fit_time_gap_map(model, grid: dict[str, int] | None = None, n_leaders: int =
 
     grid = MAP_GRID if grid is None else grid
     raw = model.without_time_gap_map()
-    axes = {k: np.linspace(*raw.style.bounds(k), int(grid[k])) for k in ("T", "g_min", "v_des")}
+    axes = {k: np.linspace(*raw.style.bounds(k), int(grid[k])) for k in ("g_min", "v_des")}
+    axes = {"T": t_input_axis(raw.style, grid["T"], t_above, t_below), **axes}
     T, G, V = (a.ravel() for a in np.meshgrid(axes["T"], axes["g_min"], axes["v_des"], indexing="ij"))
     base = smooth_leaders(raw.params.dt, seed, n_leaders, duration_s)
     L = base.shape[0]
     rep = {k: np.repeat(x, L) for k, x in (("T", T), ("g_min", G), ("v_des", V))}
     lv = np.tile(base, (T.size, 1)) * (rep["v_des"] / RewardParams().v_des)[:, None]
-    tr = follow_speed_profile(raw.with_style(**rep), lv, lv[:, 0], rep["g_min"] + rep["T"] * lv[:, 0], 0.0, raw.params.dt)
-    tg, cnt = following_time_gap_rows(tr, lv, params_rows(raw.style_params(None, **rep)))
+    req = raw.style_params(None, **{**rep, "T": np.clip(rep["T"], *raw.style.bounds("T"))})
+    fn = raw.accel_fn_fed(req, replace(raw.policy_inputs(req), T=rep["T"]))
+    tr = follow_speed_profile(fn, lv, lv[:, 0], rep["g_min"] + rep["T"] * lv[:, 0], 0.0, raw.params.dt)
+    tg, cnt = following_time_gap_rows(tr, lv, params_rows(req))
     if np.any(cnt.reshape(T.size, L).sum(axis=1) == 0):
         raise ValueError("time-gap map: a grid node has no following-regime steps behind the smooth leaders")
     # pooled over the leaders' following-regime steps, as gate.following_time_gap

@@ -96,14 +96,17 @@ def model_gate(model: Model, limits: GateLimits = GateLimits()) -> GateResult:
 
 
 def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | Path, time_gap_map: bool = True,
-         follow_v_des: tuple[float, float] | None | str = "default", map_seed: int | None = None) -> tuple[Model, GateResult]:  # fmt: skip
+         follow_v_des: tuple[float, float] | None | str = "default", map_seed: int | None = None,
+         map_t_above: int | None = None, map_t_below: int = 0) -> tuple[Model, GateResult]:  # fmt: skip
     """Combine a free and a follow policy into a model file, with the gate's verdict in its metadata.
 
     ``follow_path`` may be a training run directory: its best checkpoint under
     this free policy is chosen (:func:`reselect`). A styled pair whose follow policy takes v_des feeds it
     v_des clipped into ``follow_v_des`` (``"default"``: ``time_gap_map.FOLLOW_V_DES_BAND``; None: each driver's
     own), and one that takes T gets its time-gap map fitted (``sumo_rlcf.time_gap_map``, behind smooth leaders of
-    ``map_seed``, default ``MAP_SEED``) unless ``time_gap_map`` is False.
+    ``map_seed``, default ``MAP_SEED``, with ``map_t_above`` T-input nodes above the trained range, default
+    ``MAP_T_ABOVE``, and ``map_t_below`` below it) unless
+    ``time_gap_map`` is False.
     """
     free = load_free_policy(free_path)
     if Path(follow_path).is_dir():
@@ -114,14 +117,16 @@ def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | P
         raise ValueError(f"{follow_path} holds a {follow.kind} policy, not a car-following one")
     if follow.style:
         from sumo_rlcf.styled import StyledModel
-        from sumo_rlcf.time_gap_map import FOLLOW_V_DES_BAND, MAP_SEED, fit_time_gap_map
+        from sumo_rlcf.time_gap_map import FOLLOW_V_DES_BAND, MAP_SEED, MAP_T_ABOVE, fit_time_gap_map
 
         model = StyledModel(free, follow, name=name)
         if follow_v_des == "default":
             follow_v_des = FOLLOW_V_DES_BAND if "v_des" in follow.style.input_names else None
         model = model.with_follow_v_des(follow_v_des)
         if time_gap_map and "T" in follow.style.input_names:
-            model = model.with_time_gap_map(fit_time_gap_map(model, seed=MAP_SEED if map_seed is None else map_seed))
+            above = MAP_T_ABOVE if map_t_above is None else map_t_above
+            model = model.with_time_gap_map(fit_time_gap_map(model, seed=MAP_SEED if map_seed is None else map_seed,
+                                                             t_above=above, t_below=map_t_below))  # fmt: skip
     else:
         model = Model(free, follow, name=name)
     g = model_gate(model)

@@ -85,26 +85,63 @@ def test_mapped_model_feeds_the_mapped_T_and_keeps_the_requested_style(styled, t
     assert back.without_time_gap_map().time_gap_map is None and back.time_gap_map is not None
 
 
-def test_fitted_map_brings_the_kept_time_gap_to_the_request_behind_fresh_leaders(styled):
-    """Fit a coarse map on a few smooth leaders; behind leaders of another seed the mapped model keeps the
-    requested time gaps more closely than the raw policy where the raw one is off."""
+def _time_gap_errors(models: dict, style: dict, seed: int, n: int) -> dict:
+    """Per model: |kept following time gap - T| behind ``n`` fresh smooth leaders (scaled to v_des), from
+    g_min + T v; no collision allowed."""
     from sumo_rlcf.gate import following_time_gap, smooth_leaders
     from sumo_rlcf.simulate import follow_speed_profile
 
+    dt = next(iter(models.values())).params.dt
+    lv = smooth_leaders(dt, seed, n, 80.0) * style["v_des"] / 15.0
+    errs = {}
+    for name, m in models.items():
+        tr = follow_speed_profile(m.with_style(**style), lv, lv[:, 0], style["g_min"] + style["T"] * lv[:, 0], 0.0, dt)
+        tg, k = following_time_gap(tr, lv, m.style_params(None, **style))
+        assert k > 0 and not tr.collided.any()
+        errs[name] = abs(tg - style["T"])
+    return errs
+
+
+def test_fitted_map_brings_the_kept_time_gap_to_the_request_behind_fresh_leaders(styled):
+    """Fit a coarse map on a few smooth leaders; behind leaders of another seed the mapped model keeps the
+    requested time gaps more closely than the raw policy where the raw one is off."""
     raw = styled.without_time_gap_map()
-    tgm = fit_time_gap_map(raw, {"T": 6, "g_min": 2, "v_des": 2}, n_leaders=6, duration_s=80.0)
+    tgm = fit_time_gap_map(raw, {"T": 6, "g_min": 2, "v_des": 2}, n_leaders=6, duration_s=80.0, t_above=0)
     kept = np.asarray(tgm.time_gap)
     assert kept.shape == (2, 2, 6) and np.all(kept[:, :, -1] > kept[:, :, 0])  # longer T input, longer gap
-    mapped = raw.with_time_gap_map(tgm)
-    lv = smooth_leaders(raw.params.dt, 777, 6, 80.0) * 10.0 / 15.0
     style = {"T": 1.0, "g_min": 5.0, "v_des": 10.0}  # a node of the coarse map; the raw policy keeps about 0.7 s
-    errs = {}
-    for name, m in (("raw", raw), ("mapped", mapped)):
-        tr = follow_speed_profile(m.with_style(**style), lv, lv[:, 0], 5.0 + 1.0 * lv[:, 0], 0.0, raw.params.dt)
-        tg, n = following_time_gap(tr, lv, m.style_params(None, **style))
-        assert n > 0 and not tr.collided.any()
-        errs[name] = abs(tg - 1.0)
+    errs = _time_gap_errors({"raw": raw, "mapped": raw.with_time_gap_map(tgm)}, style, 777, 6)
     assert errs["mapped"] < 0.05 < errs["raw"]
+
+
+def test_map_t_inputs_reach_above_the_trained_range_where_the_policy_needs_them(styled):
+    """With T-input nodes above the trained range (MAP_T_ABOVE), a driver asking for T 2.5 with g_min 5 at v_des 10
+    (the policy fed 2.5 keeps about 2.0 s) is fed more than 2.5, and keeps closer to 2.5 s; the nodes within the
+    range are those of the map without the extension."""
+    from sumo_rlcf.time_gap_map import t_input_axis
+
+    raw = styled.without_time_gap_map()
+    grid = {"T": 5, "g_min": 2, "v_des": 2}
+    tgm = fit_time_gap_map(raw, grid, n_leaders=4, duration_s=80.0, t_above=1)
+    inside = fit_time_gap_map(raw, grid, n_leaders=4, duration_s=80.0, t_above=0)
+    assert tgm.T_in == pytest.approx((0.6, 1.075, 1.55, 2.025, 2.5, 2.975)) and inside.T_in == pytest.approx(tgm.T_in[:5])
+    kept = np.asarray(tgm.time_gap)
+    np.testing.assert_allclose(kept[..., :5], np.asarray(inside.time_gap), rtol=1e-9, atol=1e-12)
+    assert np.all(np.diff(kept, axis=-1) > 0)  # the kept time gap keeps growing above the trained range
+    mapped = raw.with_time_gap_map(tgm)
+    style = {"T": 2.5, "g_min": 5.0, "v_des": 10.0}
+    fed = mapped.policy_inputs(mapped.style_params(None, **style)).T
+    assert 2.5 < fed <= 2.975
+    errs = _time_gap_errors({"raw": raw, "mapped": mapped}, style, 778, 4)
+    assert errs["mapped"] < 0.1 < errs["raw"]
+    for bad in (-1, 1.5):
+        with pytest.raises(ValueError, match="whole number >= 0"):
+            t_input_axis(styled.style, 12, bad)
+        with pytest.raises(ValueError, match="below the trained range must be a whole number"):
+            t_input_axis(styled.style, 12, 0, bad)
+    np.testing.assert_allclose(t_input_axis(styled.style, 12, 1, 2)[[0, 1, 2, -1]], [0.6 - 3.8 / 11, 0.6 - 1.9 / 11, 0.6, 2.5 + 1.9 / 11])
+    with pytest.raises(ValueError, match="must stay positive"):
+        t_input_axis(styled.style, 12, 0, 4)
 
 
 def test_shipped_styled_model_carries_its_time_gap_map(styled):
@@ -112,6 +149,9 @@ def test_shipped_styled_model_carries_its_time_gap_map(styled):
     # where the policy keeps less than it is fed (g_min 5, v_des 20: 0.87 s for T 1), the map feeds it more
     fed = styled.policy_inputs(styled.style_params(None, T=1.0, g_min=5.0, v_des=20.0))
     assert 1.1 < fed.T <= styled.style.bounds("T")[1] and fed.v_des == 20.0
+    # the timid end: inputs above the trained 2.5 s (MAP_T_ABOVE), none below its 0.6 s
+    assert styled.time_gap_map.T_in[0] == 0.6 and styled.time_gap_map.T_in[-1] == pytest.approx(0.6 + 14 * 1.9 / 11)
+    assert 2.5 < styled.policy_inputs(styled.style_params(None, T=2.5, g_min=5.0, v_des=10.0)).T <= 3.0
 
 
 def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeypatch):
@@ -133,7 +173,7 @@ def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeyp
     mapped, plain = load_model(tmp_path / "mapped.safetensors"), load_model(tmp_path / "plain.safetensors")
     assert plain.time_gap_map is None and "time_gap_map" not in plain.meta
     assert plain.follow_v_des is None and "follow_v_des" not in plain.meta
-    assert np.asarray(mapped.time_gap_map.time_gap).shape == (2, 2, 3) and mapped.follow_v_des == (20.0, 25.0)
+    assert np.asarray(mapped.time_gap_map.time_gap).shape == (2, 2, 6) and mapped.follow_v_des == (20.0, 25.0)
     assert load_model(tmp_path / "band.safetensors").follow_v_des == (12.0, 30.0)
     assert "seed=1," in load_model(tmp_path / "seed1.safetensors").time_gap_map.leaders
     assert "seed=20261214," in mapped.time_gap_map.leaders
@@ -141,7 +181,13 @@ def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeyp
     out = tmp_path / "bad.safetensors"
     assert pack_main([*args, "--out", str(out), "--own-v-des", "--follow-v-des", "20", "25"]) == 2
     assert pack_main([*args, "--out", str(out), "--follow-v-des", "5", "25"]) == 2
+    assert pack_main([*args, "--out", str(out), "--map-t-above", "-1"]) == 2
+    assert pack_main([*args, "--out", str(out), "--no-time-gap-map", "--map-t-above", "2"]) == 2
+    assert pack_main([*args, "--out", str(out), "--map-t-below", "9"]) == 2  # inputs below 0 s
     assert not out.exists()
+    pack_main([*args, "--out", str(tmp_path / "narrow.safetensors"), "--map-t-above", "0"])
+    assert load_model(tmp_path / "narrow.safetensors").time_gap_map.T_in == pytest.approx((0.6, 1.55, 2.5))
+    assert mapped.time_gap_map.T_in == pytest.approx((0.6, 1.55, 2.5, 3.45, 4.4, 5.35))
 
 
 def test_follow_v_des_band_feeds_the_follow_policy_only(styled):
