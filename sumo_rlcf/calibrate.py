@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 import xml.etree.ElementTree as ET
@@ -33,6 +34,13 @@ STYLED_DE_GENERATIONS = 150
 policy's SSE(ln g) over its styles is rippled: on the human-driven OpenACC follower, 60 generations left the
 shipped model at 439.53 and 150 reached 416.97 before L-BFGS-B (README); the IDM's smooth objective ends at the
 same 433.36 from every start."""
+STYLED_DE_RUNS = 3
+"""Differential evolutions of the styled fit, from seeds ``seed`` .. ``seed + 2`` (the IDM's:
+``calibration.DE_RUNS``, 1); L-BFGS-B polishes the best. Where one evolution ends depends on its path: with the
+map's T inputs extended above the trained range (which leaves the objective unchanged wherever the fit is
+decided) the shipped model's evolution of seed 0 ends at 445.84 on the human-driven OpenACC follower (the map
+within the trained range: 416.97), those of seeds 1 and 2 at 416.38 and 416.76, next to the earlier optimum
+(README)."""
 VTYPE_ATTRS = {k: attrs[-1] for k, attrs in STYLE_ATTRS.items() if attrs}
 """Style parameter -> the SUMO vType attribute written for it: the last of those ``sumo_rlcf.sumo.control`` reads
 (``maxSpeed`` for v_des); a style parameter without one is written as its ``rlcf.*`` param."""
@@ -40,7 +48,7 @@ VTYPE_ATTRS = {k: attrs[-1] for k, attrs in STYLE_ATTRS.items() if attrs}
 
 def calibrate_styled(
     platoon, model, n_starts: int = 3, n_screen: int = 48, maxiter: int = 40, seed: int = 0, progress=None,
-    generations: int | None = None,
+    generations: int | None = None, de_runs: int = STYLED_DE_RUNS, jobs: int = 1,
 ) -> dict:  # fmt: skip
     """Fit the style of a ``StyledModel`` to the measured first follower of ``platoon``: SSE(ln g), with the
     optimiser of the IDM calibration (``calibration.minimise_sse_ln_gap``; ``generations`` None:
@@ -57,7 +65,7 @@ def calibrate_styled(
 
     best, sse, starts = minimise_sse_ln_gap(
         simulate_rows, data_gap, names, bounds, n_starts, n_screen, maxiter, seed, progress,
-        STYLED_DE_GENERATIONS if generations is None else generations,
+        STYLED_DE_GENERATIONS if generations is None else generations, de_runs, jobs,
     )
     best = {k: float(np.clip(v, *bounds[k])) for k, v in best.items()}
     crashed = bool((simulate_rows(np.array([[best[k] for k in names]]))[0] <= 0).any())
@@ -103,12 +111,14 @@ def _atomic_write(path: Path, text: str) -> None:
 
 
 def run_calibration(data: Path, out: Path, which: str = "both", styled_model: str = "styled", n_starts: int = 3,
-                    maxiter: int = 40, progress=print, generations: int | None = None) -> dict:  # fmt: skip
+                    maxiter: int = 40, progress=print, generations: int | None = None, seed: int = 0,
+                    de_runs: int | None = None, jobs: int = 1) -> dict:  # fmt: skip
     """Calibrate the chosen models to ``data`` with the same optimiser (``generations`` of differential
-    evolution, default ``DE_GENERATIONS``, then ``n_starts`` L-BFGS-B runs); write ``calibration.json`` (and
-    the vType) into ``out``."""
+    evolution, default ``DE_GENERATIONS``, then ``n_starts`` L-BFGS-B runs; ``seed`` of the evolution and the
+    random starts; ``de_runs`` evolutions per model, default 1 for the IDM and ``STYLED_DE_RUNS`` for the styled
+    model, up to ``jobs`` at once); write ``calibration.json`` (and the vType) into ``out``."""
     from sumo_rlcf import load_model
-    from sumo_rlcf.calibration import calibrate_idm, simulate_idm
+    from sumo_rlcf.calibration import DE_RUNS, calibrate_idm, simulate_idm
     from sumo_rlcf.data import load_any
     from sumo_rlcf.policy import limit_blas_threads
 
@@ -116,7 +126,7 @@ def run_calibration(data: Path, out: Path, which: str = "both", styled_model: st
         raise ValueError(f"--model must be one of {MODELS}, got {which!r}")
     limit_blas_threads(1)
     pl = load_any(data)
-    result: dict = {"data": str(data), "platoon": pl.name, "steps": int(pl.time.size), "models": {}}
+    result: dict = {"data": str(data), "platoon": pl.name, "steps": int(pl.time.size), "seed": int(seed), "models": {}}
     model = None
     if which in ("styled", "both"):
         model = load_model(styled_model)
@@ -125,7 +135,8 @@ def run_calibration(data: Path, out: Path, which: str = "both", styled_model: st
     if which in ("idm", "both"):
         t0 = time.time()
         progress(f"calibrating IDM to {pl.name} ({pl.time.size} steps)")
-        cal = calibrate_idm(pl, n_starts=n_starts, maxiter=maxiter, progress=progress, generations=generations)
+        cal = calibrate_idm(pl, n_starts=n_starts, maxiter=maxiter, seed=seed, progress=progress, generations=generations,
+                            de_runs=DE_RUNS if de_runs is None else de_runs, jobs=jobs)  # fmt: skip
         x = np.array([[getattr(cal.params, k) for k in ("T", "g_min", "a_max", "b_comf", "v_des")]])
         crashed = bool(
             (
@@ -140,7 +151,9 @@ def run_calibration(data: Path, out: Path, which: str = "both", styled_model: st
         progress(
             f"calibrating the styled RL model {styled_model!r} to {pl.name} (trained range: {model.trained_range()})"
         )
-        res = calibrate_styled(pl, model, n_starts=n_starts, maxiter=maxiter, progress=progress, generations=generations)
+        res = calibrate_styled(pl, model, n_starts=n_starts, maxiter=maxiter, seed=seed, progress=progress,
+                               generations=generations, de_runs=STYLED_DE_RUNS if de_runs is None else de_runs,
+                               jobs=jobs)  # fmt: skip
         result["models"]["styled"] = {**res, "model": styled_model, "wall_s": time.time() - t0}
     out.mkdir(parents=True, exist_ok=True)
     if "styled" in result["models"]:
@@ -204,6 +217,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="L-BFGS-B starts per model: the first from the evolution's best, the others from the best of "
                          "48 random points (default 3)")  # fmt: skip
     ap.add_argument("--maxiter", type=int, default=40, help="L-BFGS-B iterations per start (default 40)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the first differential evolution and of the random "
+                    "starts (default 0)")
+    ap.add_argument("--de-runs", type=int, metavar="K", help="differential evolutions per model, from seeds SEED .. "
+                    "SEED+K-1, L-BFGS-B from the best (default: 1 for the IDM, 3 for the styled model, whose rippled "
+                    "objective makes one evolution's end depend on its path)")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                    help="evolutions run at once, in forked processes (default: the CPU count)")
     args = ap.parse_args(argv)
     log = lambda m: print(m, file=sys.stderr, flush=True)
     try:
@@ -213,8 +233,12 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("--starts and --maxiter must be positive")
         if args.generations is not None and args.generations < 0:
             raise ValueError(f"--generations must be >= 0, got {args.generations}")
+        if args.de_runs is not None and args.de_runs < 1:
+            raise ValueError(f"--de-runs must be >= 1, got {args.de_runs}")
+        if args.jobs < 1:
+            raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
         res = run_calibration(args.data, args.out, args.model, args.styled_model, args.starts, args.maxiter, log,
-                              args.generations)  # fmt: skip
+                              args.generations, args.seed, args.de_runs, args.jobs)  # fmt: skip
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -28,6 +28,11 @@ DE_GENERATIONS = 60
 """Generations of the differential evolution before the L-BFGS-B polish (0: L-BFGS-B multi-start only)."""
 DE_POPSIZE = 13
 """scipy's ``popsize``: 13 x 5 parameters = 65 members, one batched simulation per generation."""
+DE_RUNS = 1
+"""Differential evolutions per calibration (seeds ``seed, seed + 1, ...``, in parallel processes where ``jobs`` > 1);
+the L-BFGS-B polish starts from the best of them. One for the IDM, whose smooth objective ends at the same point
+from every start; ``calibrate.STYLED_DE_RUNS`` for a neural policy, whose rugged objective makes the end point of
+one evolution depend on its path."""
 MIN_GAP_FOR_LOG_M = 0.1
 """Simulated gaps are floored here inside the logarithm, so a collision costs a large but finite error, m."""
 
@@ -81,6 +86,8 @@ def calibrate_idm(
     bounds: dict[str, tuple[float, float]] = DEFAULT_BOUNDS,
     progress=None,
     generations: int | None = None,
+    de_runs: int = DE_RUNS,
+    jobs: int = 1,
 ) -> Calibration:
     """Calibrate IDM (T, g_min, a_max, b_comf, v_des) to the first follower of ``platoon`` (a ``data.Platoon``)
     with ``minimise_sse_ln_gap``."""
@@ -92,8 +99,31 @@ def calibrate_idm(
         return simulate_idm(x, lx, lv, v0, g0, platoon.dt).gap
 
     best, sse, results = minimise_sse_ln_gap(simulate_rows, data_gap, PARAM_NAMES, bounds, n_starts, n_screen, maxiter, seed, progress,
-                                             generations)  # fmt: skip
+                                             generations, de_runs, jobs)  # fmt: skip
     return Calibration(IDMParams(**best), sse, results, int(data_gap.size))
+
+
+_DE_JOB = None
+"""``(objective_rows, n_params, generations, progress)`` of the running ``minimise_sse_ln_gap``, read by
+``_de_run`` (in forked workers too: a closure need not be pickled)."""
+
+
+def _de_run(seed: int) -> tuple[np.ndarray, float, int, int]:
+    """One differential evolution of ``_DE_JOB`` on the unit box: ``(best u, its SSE, generations, evaluations)``."""
+    from scipy.optimize import differential_evolution
+
+    objective_rows, n, generations, progress = _DE_JOB
+
+    def report(intermediate_result) -> None:
+        gen = intermediate_result.nit
+        if progress and (gen % 10 == 0 or gen == generations):
+            progress(f"differential evolution (seed {seed}): generation {gen}/{generations}, best SSE(ln g) "
+                     f"{intermediate_result.fun:.2f}")  # fmt: skip
+
+    de = differential_evolution(lambda u: objective_rows(np.asarray(u).T), [(0.0, 1.0)] * n, maxiter=generations,
+                                popsize=DE_POPSIZE, tol=1e-8, seed=seed, polish=False, vectorized=True,
+                                updating="deferred", callback=report)  # fmt: skip
+    return np.asarray(de.x), float(de.fun), int(de.nit), int(de.nfev)
 
 
 def measured_gap(platoon) -> np.ndarray:
@@ -117,24 +147,27 @@ def minimise_sse_ln_gap(
     seed: int = 0,
     progress=None,
     generations: int | None = None,
+    de_runs: int = DE_RUNS,
+    jobs: int = 1,
 ) -> tuple[dict[str, float], float, list[dict]]:
     """Minimise SSE(ln g) over the parameters ``names`` inside ``bounds`` for any car-following model.
 
     ``simulate_rows(x)`` drives one follower per parameter row of ``x`` (n, len(names)) behind the
     measured leader and returns the simulated gaps (n, T+1).
 
-    1. ``generations`` (None: ``DE_GENERATIONS``) of scipy's differential evolution over the box
-       (``DE_POPSIZE``, Latin-hypercube start, one batched simulation per generation); skipped when 0.
+    1. ``de_runs`` differential evolutions of scipy (seeds ``seed``, ``seed + 1``, ...; up to ``jobs`` at once
+       in forked processes), ``generations`` each (None: ``DE_GENERATIONS``) over the box (``DE_POPSIZE``,
+       Latin-hypercube start, one batched simulation per generation); skipped when ``generations`` is 0.
     2. Bounded L-BFGS-B (forward differences, one batched simulation per gradient), ``n_starts`` runs: the
-       first from the evolution's best, the others from the best of ``n_screen`` random points (all from
+       first from the best evolution's best, the others from the best of ``n_screen`` random points (all from
        the screen when the evolution is skipped).
 
     The evolution matters for a neural policy: its SSE is rugged at the scale of the finite-difference step,
     so L-BFGS-B stops on a nearby ripple (the shipped styled model on the OpenACC follower: 445.8 from the
     best screened start, 427.5 after the evolution). Returns ``(best parameters, its SSE(ln g), records)``:
-    one record for the evolution (``"from": "differential evolution"``) and one per L-BFGS-B start.
+    one record per evolution (``"from": "differential evolution"``, with its ``"seed"``) and one per L-BFGS-B start.
     """
-    from scipy.optimize import differential_evolution, minimize
+    from scipy.optimize import minimize
 
     lo = np.array([bounds[k][0] for k in names])
     hi = np.array([bounds[k][1] for k in names])
@@ -155,20 +188,28 @@ def minimise_sse_ln_gap(
         return dict(zip(names, (lo + np.asarray(u) * (hi - lo)).round(4).tolist()))
 
     generations = DE_GENERATIONS if generations is None else int(generations)
+    if int(de_runs) < 1:
+        raise ValueError(f"the calibration needs at least one differential evolution run, got {de_runs}")
     results, starts = [], []
     if generations > 0:
+        seeds = [seed + i for i in range(int(de_runs))]
+        global _DE_JOB
+        _DE_JOB = (objective_rows, len(names), generations, progress)
+        try:
+            if jobs > 1 and len(seeds) > 1:
+                import multiprocessing
 
-        def report(intermediate_result) -> None:
-            gen = intermediate_result.nit
-            if progress and (gen % 10 == 0 or gen == generations):
-                progress(f"differential evolution: generation {gen}/{generations}, best SSE(ln g) {intermediate_result.fun:.2f}")
-
-        de = differential_evolution(lambda u: objective_rows(np.asarray(u).T), [(0.0, 1.0)] * len(names),
-                                    maxiter=generations, popsize=DE_POPSIZE, tol=1e-8, seed=seed, polish=False,
-                                    vectorized=True, updating="deferred", callback=report)  # fmt: skip
-        results.append({"from": "differential evolution", "params": to_params(de.x), "sse_ln_gap": float(de.fun),
-                        "generations": int(de.nit), "evaluations": int(de.nfev)})  # fmt: skip
-        starts.append(("differential evolution", de.x))
+                with multiprocessing.get_context("fork").Pool(min(int(jobs), len(seeds))) as pool:
+                    runs = pool.map(_de_run, seeds)
+            else:
+                runs = [_de_run(sd) for sd in seeds]
+        finally:
+            _DE_JOB = None
+        for sd, (x, fun, nit, nfev) in zip(seeds, runs):
+            results.append({"from": "differential evolution", "seed": sd, "params": to_params(x), "sse_ln_gap": fun,
+                            "generations": nit, "evaluations": nfev})  # fmt: skip
+        best_de = min(range(len(runs)), key=lambda i: runs[i][1])
+        starts.append((f"differential evolution (seed {seeds[best_de]})", runs[best_de][0]))
     rng = np.random.default_rng(seed)
     screen = rng.uniform(0.0, 1.0, (n_screen, len(names)))
     f_screen = objective_rows(screen)

@@ -274,6 +274,32 @@ def test_calibrate_cli_bad_input(tmp_path, capsys):
     assert not (tmp_path / "o" / "calibration.json").exists()
 
 
+def test_calibrate_cli_seed_reaches_the_optimiser(tmp_path):
+    """--seed draws the random starts (and the evolution) anew and is recorded in calibration.json."""
+    import json
+
+    from sumo_rlcf.calibrate import main
+    from sumo_rlcf.data import Platoon, write_canonical
+    from sumo_rlcf.idm import IDMParams
+    from sumo_rlcf.simulate import follow_speed_profile
+    from sumo_rlcf.validation.experiments import idm_follower
+
+    t = np.arange(0, 40.0, 0.1)
+    lv = 12.0 + 3.0 * np.sin(2 * np.pi * t / 20.0)
+    tr = follow_speed_profile(idm_follower(IDMParams(T=1.2)), lv[None], np.array([12.0]), np.array([20.0]))
+    csv = tmp_path / "p.csv"
+    write_canonical(Platoon("p", t, np.vstack([lv, tr.speed[0]]), tr.gap[:1], {}), csv)
+    starts = {}
+    for seed in (0, 3):
+        out = tmp_path / f"s{seed}"
+        args = ["--data", str(csv), "--model", "idm", "--generations", "0", "--starts", "1", "--maxiter", "2"]
+        assert main([*args, "--seed", str(seed), "--out", str(out)]) == 0
+        res = json.loads((out / "calibration.json").read_text())
+        assert res["seed"] == seed
+        starts[seed] = res["models"]["idm"]["starts"][0]["start"]
+    assert starts[0] != starts[3]
+
+
 def test_calibration_goes_into_the_validation_report(tmp_path):
     from sumo_rlcf.calibrate import report_calibration
     from sumo_rlcf.validation.report import Report

@@ -114,9 +114,19 @@ def test_calibration_optimiser_escapes_ripples_that_stop_lbfgsb():
     bounds = {"a": (-5.12, 5.12), "b": (-5.12, 5.12)}
     best, sse, records = minimise_sse_ln_gap(simulate_rows, data_gap, ("a", "b"), bounds, n_starts=2, seed=3)
     assert sse < 1e-4 and best == pytest.approx({"a": 0.3, "b": -0.6}, abs=1e-3)
-    assert [r["from"] for r in records] == ["differential evolution", "differential evolution", "best 1 of 48 random points"]
+    assert [r["from"] for r in records] == ["differential evolution", "differential evolution (seed 3)",
+                                            "best 1 of 48 random points"]  # fmt: skip
     _, sse_local, records_local = minimise_sse_ln_gap(simulate_rows, data_gap, ("a", "b"), bounds, n_starts=2, seed=3, generations=0)
     assert sse_local > 0.5 and all(r["from"].endswith("random points") for r in records_local)
+    # several evolutions from consecutive seeds, in forked processes or not: the same records, polished from the best
+    few = {"generations": 5, "n_starts": 1, "seed": 3}
+    _, _, seq = minimise_sse_ln_gap(simulate_rows, data_gap, ("a", "b"), bounds, de_runs=3, jobs=1, **few)
+    _, _, par = minimise_sse_ln_gap(simulate_rows, data_gap, ("a", "b"), bounds, de_runs=3, jobs=2, **few)
+    assert seq == par and [r.get("seed") for r in seq[:3]] == [3, 4, 5]
+    best_seed = min(seq[:3], key=lambda r: r["sse_ln_gap"])["seed"]
+    assert seq[3]["from"] == f"differential evolution (seed {best_seed})"
+    with pytest.raises(ValueError, match="at least one differential evolution"):
+        minimise_sse_ln_gap(simulate_rows, data_gap, ("a", "b"), bounds, de_runs=0)
 
 
 def test_calibration_rejects_platoon_without_follower():
