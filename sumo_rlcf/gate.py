@@ -31,7 +31,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from sumo_rlcf.dynamics import DT_S
-from sumo_rlcf.env import EnvConfig, leader_positions
+from sumo_rlcf.env import EnvConfig
 from sumo_rlcf.leader import OUParams, ou_speed_profile
 from sumo_rlcf.reward import RewardParams, follow_reward
 from sumo_rlcf.simulate import AccelFn, Trajectory, follow, follow_speed_profile
