@@ -154,22 +154,23 @@ def test_an_interruption_right_after_a_journal_write_keeps_the_cell_in_the_table
 
 
 def test_an_interrupted_sweep_resumes_without_rerunning_finished_cells(tmp_path):
-    # six cells, one worker: the Ctrl-C, sent as soon as the first cell is journalled, finds several still to run
-    # (with four, a clean-clone CI run once saw the sweep end before the signal)
-    path = _sweep(tmp_path, GRID.replace("seed = [1, 2]", "seed = [1, 2, 3]"))
+    path = _sweep(tmp_path, GRID)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "sumo_rlcf.sweep", str(path), "--out", str(out), "--workers", "1", "--no-progress"]
-    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # a shell without job control starts background commands with SIGINT ignored, and Python keeps an ignored
+    # SIGINT ignored: give the sweep the default disposition, as a terminal's Ctrl-C would find it
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not (out / JOURNAL).is_file():
-        time.sleep(0.02)
+        time.sleep(0.1)
     assert proc.poll() is None, "the sweep ended before it could be interrupted"
     proc.send_signal(signal.SIGINT)  # Ctrl-C while the second cell runs
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "--resume" in err
     done, _ = load_journal(out)
-    assert 1 <= len(done) < 6
+    assert 1 <= len(done) < 4
     assert len(_table(out)) == len(done)  # the table holds what finished
     first_logs = {p.name: p.stat().st_mtime_ns for p in (out / "logs").glob("*.log") if _cell(p) in _slugs(done)}
     # no --resume: refused, nothing touched
@@ -177,13 +178,13 @@ def test_an_interrupted_sweep_resumes_without_rerunning_finished_cells(tmp_path)
     assert main([str(path), "--out", str(out), "--resume", "--workers", "2", "--no-progress"]) == 0
     records, _ = load_journal(out)
     lines = (out / JOURNAL).read_text().splitlines()
-    assert len(records) == 6 and len(lines) == 6  # every cell recorded once: finished ones were not run again
+    assert len(records) == 4 and len(lines) == 4  # every cell recorded once: finished ones were not run again
     assert {p: (out / "logs" / p).stat().st_mtime_ns for p in first_logs} == first_logs
-    assert [r["status"] for r in _table(out)] == ["ok"] * 6
+    assert [r["status"] for r in _table(out)] == ["ok"] * 4
     # extending the sweep by a seed runs only the new cells
-    _sweep(tmp_path, GRID.replace("seed = [1, 2]", "seed = [1, 2, 3, 4]"))
+    _sweep(tmp_path, GRID.replace("seed = [1, 2]", "seed = [1, 2, 3]"))
     assert main([str(path), "--out", str(out), "--resume", "--workers", "2", "--no-progress"]) == 0
-    assert len((out / JOURNAL).read_text().splitlines()) == 8 and len(_table(out)) == 8
+    assert len((out / JOURNAL).read_text().splitlines()) == 6 and len(_table(out)) == 6
 
 
 def test_resume_reruns_a_cell_whose_model_changed(tmp_path, capsys):
