@@ -163,8 +163,8 @@ def minimise_sse_ln_gap(
        the screen when the evolution is skipped).
 
     The evolution matters for a neural policy: its SSE is rugged at the scale of the finite-difference step,
-    so L-BFGS-B stops on a nearby ripple (the shipped styled model on the OpenACC follower: 445.8 from the
-    best screened start, 427.5 after the evolution). Returns ``(best parameters, its SSE(ln g), records)``:
+    so L-BFGS-B stops on a nearby ripple (the shipped styled model on the OpenACC follower: 439.74 from the
+    best screened start, 416.32 from the best of its three evolutions). Returns ``(best parameters, its SSE(ln g), records)``:
     one record per evolution (``"from": "differential evolution"``, with its ``"seed"``) and one per L-BFGS-B start.
     """
     from scipy.optimize import minimize
@@ -196,9 +196,9 @@ def minimise_sse_ln_gap(
         global _DE_JOB
         _DE_JOB = (objective_rows, len(names), generations, progress)
         try:
-            if jobs > 1 and len(seeds) > 1:
-                import multiprocessing
+            import multiprocessing
 
+            if jobs > 1 and len(seeds) > 1 and "fork" in multiprocessing.get_all_start_methods():
                 with multiprocessing.get_context("fork").Pool(min(int(jobs), len(seeds))) as pool:
                     runs = pool.map(_de_run, seeds)
             else:
