@@ -176,8 +176,10 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
         "Real leaders: NGSIM I-80 chains (the lead car of each six-car chain, 20-25 s, measured followers 2-6 beside the RL ones) "
         "and the OpenACC AstaZero leaders cut into 120 s windows. The AstaZero leaders drive 16-28 m/s, above the model's "
         f"v_des = {p.v_des} m/s, where a follower simply drives free at v_des and falls behind; each window is therefore shifted "
-        f"down by a constant speed so that its maximum is {ex.SHIFT_TO_FRACTION_OF_V_DES} v_des (speeds clipped at 0). The shift keeps the leader's "
-        "accelerations exactly, which is what string stability and TTC depend on; the measured followers are shifted alike."
+        f"down by a constant speed so that its maximum is {ex.SHIFT_TO_FRACTION_OF_V_DES} v_des. The shift keeps the leader's "
+        "accelerations exactly, which is what string stability and TTC depend on, except where the shifted speed would be "
+        "negative: it is clipped at 0, so in windows whose speed range exceeds that maximum the shifted leader stops and "
+        "waits where the measured one slowed down. The measured followers are shifted alike."
     )
     if "NGSIM I-80" in sets:
         nl = sets["NGSIM I-80"]
