@@ -79,6 +79,27 @@ def follow_speed_profile(
     return follow(accel_fn, lx, lv, speed0, gap0, accel0, dt_s)
 
 
+def chain(
+    members: list[tuple[AccelFn, np.ndarray | float]],
+    leader_speed: np.ndarray,
+    speed0: np.ndarray,
+    dt_s: float = DT_S,
+) -> list[Trajectory]:
+    """A chain of followers ``(accel_fn, gap0)``, first to last, behind speed-profile leaders.
+
+    Each follower drives behind the realized trajectory of the one ahead, starting ``gap0`` behind it;
+    ``speed0`` and each ``gap0`` broadcast over leaders.
+    """
+    lv = np.atleast_2d(np.asarray(leader_speed, dtype=float))
+    lx = leader_positions(lv, np.zeros(lv.shape[0]), dt_s)
+    out = []
+    for accel_fn, gap0 in members:
+        tr = follow(accel_fn, lx, lv, speed0, gap0, 0.0, dt_s)
+        out.append(tr)
+        lx, lv = tr.pos, tr.speed
+    return out
+
+
 def platoon(
     accel_fn: AccelFn,
     leader_speed: np.ndarray,
@@ -87,16 +108,8 @@ def platoon(
     gap0: np.ndarray,
     dt_s: float = DT_S,
 ) -> list[Trajectory]:
-    """A chain of ``n_followers`` identical followers behind speed-profile leaders.
+    """A chain of ``n_followers`` identical followers behind speed-profile leaders (:func:`chain`).
 
-    Each follower drives behind the realized trajectory of the one ahead.
     ``speed0`` and ``gap0`` broadcast over leaders and followers.
     """
-    lv = np.atleast_2d(np.asarray(leader_speed, dtype=float))
-    lx = leader_positions(lv, np.zeros(lv.shape[0]), dt_s)
-    out = []
-    for _ in range(n_followers):
-        tr = follow(accel_fn, lx, lv, speed0, gap0, 0.0, dt_s)
-        out.append(tr)
-        lx, lv = tr.pos, tr.speed
-    return out
+    return chain([(accel_fn, gap0)] * n_followers, leader_speed, speed0, dt_s)

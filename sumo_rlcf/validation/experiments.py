@@ -20,8 +20,7 @@ from sumo_rlcf.idm import IDMParams, idm_acceleration
 from sumo_rlcf.leader import OUParams, ou_speed_profile
 from sumo_rlcf.reward import RewardParams
 from sumo_rlcf.safety import time_to_collision
-from sumo_rlcf.env import leader_positions
-from sumo_rlcf.simulate import AccelFn, Trajectory, follow, platoon
+from sumo_rlcf.simulate import AccelFn, Trajectory, chain, platoon
 
 A_MIN = -9.0
 """Physical braking limit of every simulated follower, m/s^2."""
@@ -188,13 +187,9 @@ def run_mixed_platoon(members: list[tuple[AccelFn, object]], leaders: LeaderSet,
     n_w = int(round(warmup_s / DT_S))
     v0 = leaders.speed[:, 0]
     lv = np.concatenate([np.repeat(v0[:, None], n_w, axis=1), leaders.speed], axis=1)
-    lx = leader_positions(lv, np.zeros(lv.shape[0]), DT_S)
-    trs, warm = [], []
-    for fn, prm in members:
-        tr = follow(fn, lx, lv, v0, prm.g_min + prm.T * v0)
-        warm.append((tr.gap[:, : n_w + 1] <= 0).any(axis=1))
-        trs.append(Trajectory(tr.pos[:, n_w:], tr.speed[:, n_w:], tr.accel[:, n_w:], tr.gap[:, n_w:]))
-        lx, lv = tr.pos, tr.speed
+    full = chain([(fn, prm.g_min + prm.T * v0) for fn, prm in members], lv, v0)
+    warm = [(tr.gap[:, : n_w + 1] <= 0).any(axis=1) for tr in full]
+    trs = [Trajectory(tr.pos[:, n_w:], tr.speed[:, n_w:], tr.accel[:, n_w:], tr.gap[:, n_w:]) for tr in full]
     return PlatoonRun(leaders, trs, members[0][1], n_w * DT_S, warm)
 
 
