@@ -99,6 +99,12 @@ class TrainConfig:
     """Stop this many evaluations after the gate first passed (0: run total_steps)."""
     free_policy: str = ""
     """Free-driving policy (policy or model file) arbitrated with the follow policy in the gate."""
+    init_policy: str = ""
+    """Start the actor (and its target) from this trained policy of the same kind, inputs and layer sizes (a policy
+    file, or a model file / shipped name for its half of that kind): a fine-tune. Empty: random weights."""
+    actor_warmup_steps: int = 0
+    """Environment steps at the start during which only the critics learn (the actor acts, frozen): a warm-started
+    actor is not steered by a fresh critic's gradients before that critic has learned its values."""
     algo: AlgoConfig = field(default_factory=AlgoConfig)
     reward: RewardParams = field(default_factory=RewardParams)
     leader: OUParams = field(default_factory=OUParams)
@@ -119,6 +125,8 @@ class TrainConfig:
         for name in ("total_steps", "n_envs", "eval_every", "eval_episodes"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.actor_warmup_steps < 0:
+            raise ValueError(f"actor_warmup_steps must be >= 0, got {self.actor_warmup_steps}")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -95,6 +95,10 @@ class StyleRanges:
     speed_scale: float = 0.0
     """If positive, the car-following observation divides speeds by this constant (m/s) instead of each
     driver's v_des (needed when v_des is hidden); 0: by v_des, as the paper."""
+    draw: dict[str, list[float]] = field(default_factory=dict)
+    """Training draws of a parameter from a wider range than the one its input is normalised over (the range
+    above, which stays what the model accepts): ``{name: [low, high]}`` containing that range, so inputs below
+    or above it are trained (e.g. T down to 0.35 s, fed by the time-gap map only). Empty: draw over the ranges."""
 
     def __post_init__(self) -> None:
         unknown = set(self.derived) - set(DERIVED_INPUTS)
@@ -109,6 +113,13 @@ class StyleRanges:
         not_drawn = [h for h in self.hidden if h not in self.names]
         if not_drawn:
             raise ValueError(f"hidden style parameters {not_drawn} need a range (drawn: {list(self.names)})")
+        for name, r in self.draw.items():
+            if name not in self.names:
+                raise ValueError(f"style draw range for {name!r}, which is not a style parameter here (drawn: {list(self.names)})")
+            lo, hi = self.bounds(name)
+            if len(r) != 2 or not (np.all(np.isfinite(r)) and 0 < r[0] <= lo and hi <= r[1]):
+                raise ValueError(f"style draw range {name}={list(r)} must be [low, high] with 0 < low, containing "
+                                 f"its input range [{lo:g}, {hi:g}]")  # fmt: skip
         if "v_des" in self.hidden and not self.speed_scale:
             raise ValueError("a policy blind to v_des (hidden = ['v_des']) needs a constant speed_scale for its observation")
 
@@ -147,6 +158,11 @@ class StyleRanges:
         lo, hi = getattr(self, name)
         return float(lo), float(hi)
 
+    def draw_bounds(self, name: str) -> tuple[float, float]:
+        """The range training draws ``name`` from: ``draw``'s if set, else the input range ``bounds``."""
+        lo, hi = self.draw.get(name, getattr(self, name))
+        return float(lo), float(hi)
+
     def normalize(self, params) -> np.ndarray:
         """Style inputs ``(n, k)`` (the ``input_names``) from parameters given as a ``RewardParams`` (fields scalars
         or ``(n,)``)."""
@@ -168,6 +184,8 @@ class StyleRanges:
                 out[k] = list(getattr(self, k))
         if self.speed_scale:
             out["speed_scale"] = float(self.speed_scale)
+        if self.draw:
+            out["draw"] = {k: [float(x) for x in v] for k, v in self.draw.items()}
         return out
 
     @classmethod
@@ -177,6 +195,8 @@ class StyleRanges:
         def value(k, v):
             if k in ("derived", "hidden"):
                 return list(map(str, v))
+            if k == "draw":
+                return {str(n): [float(x) for x in r] for n, r in dict(v).items()}
             return float(v) if k == "speed_scale" else [float(x) for x in v]
 
         return cls(**{k: value(k, v) for k, v in d.items()})

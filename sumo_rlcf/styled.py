@@ -60,7 +60,7 @@ class _StyleDraw:
     def _draw(self, mask: np.ndarray | None) -> None:
         idx = np.arange(self.n) if mask is None else np.flatnonzero(mask)
         for k in self.style.names:
-            lo, hi = self.style.bounds(k)
+            lo, hi = self.style.draw_bounds(k)
             self._values[k][idx] = self.rng.uniform(lo, hi, idx.size)
         self.params = style_params(self.base, {k: v.copy() for k, v in self._values.items()})
 

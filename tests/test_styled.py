@@ -157,6 +157,43 @@ def test_experimental_tolerance_config_trains_a_v_des_blind_policy_with_a_gap_to
         m.acceleration(v, np.zeros(2), v, g, gap_sd_frac=0.9)
 
 
+def test_fine_tune_starts_from_a_trained_actor_keeps_it_frozen_during_warm_up_and_draws_beyond_its_inputs(tmp_path):
+    """training/experiments/styled_follow_finetune_lowT.toml, a few thousand steps: the actor starts from the shipped
+    styled follow policy, stays exactly that while only the critics warm up, and T is drawn below the 0.6 s its input
+    is normalised over (README, 'Tried to close the time-gap target')."""
+    from sumo_rlcf.agents.td3 import TD3, save_run, train
+    from sumo_rlcf.config import load_config
+    from sumo_rlcf.policy import load_policy
+    from sumo_rlcf.styled import make_env
+    from sumo_rlcf.training import make_gate
+
+    shipped = load_model("styled").follow
+    cfg = load_config("training/experiments/styled_follow_finetune_lowT.toml", total_steps=960, eval_every=960,
+                      learning_starts=96, actor_warmup_steps=2000, free_policy="", eval_episodes=20)  # fmt: skip
+    assert cfg.style.bounds("T") == (0.6, 2.5) and cfg.style.draw_bounds("T") == (0.35, 2.5)
+    assert StyleRanges.from_dict(cfg.style.to_dict()) == cfg.style
+    env = make_env(replace(cfg, n_envs=256), 0)
+    env.reset()
+    assert np.min(env.params.T) < 0.6 and np.min(env.params.T) >= 0.35 and np.max(env.params.T) <= 2.5
+    res = train(cfg, make_gate(cfg), progress=False, log=None)
+    save_run(res, tmp_path)
+    pol = load_policy(tmp_path / "policy.safetensors")
+    assert pol.style == cfg.style and pol.meta["train_config"]["init_policy"] == "styled"
+    for (w, b), (w0, b0) in zip(pol.weights, shipped.weights):  # frozen: the shipped weights (to float32 rounding)
+        np.testing.assert_allclose(w, w0, atol=1e-6)
+        np.testing.assert_allclose(b, b0, atol=1e-6)
+    # a style-conditioned model accepts only the normalisation range; the map alone feeds below it
+    m = StyledModel(load_model("styled").free, pol, name="ft")
+    with pytest.raises(ValueError, match="outside the trained range"):
+        m.acceleration(np.array([10.0]), np.zeros(1), np.array([10.0]), np.array([20.0]), T=0.4)
+    with pytest.raises(ValueError, match="init_policy"):
+        TD3(replace(cfg, init_policy="T1.0"))  # a policy without the style inputs
+    with pytest.raises(ValueError, match="draw range"):
+        replace(cfg.style, draw={"T": [0.8, 2.5]})  # must contain the input range
+    with pytest.raises(ValueError, match="draw range"):
+        replace(cfg.style, draw={"j_comf": [1.0, 2.0]})
+
+
 def test_derived_inputs():
     s = replace(FOLLOW_STYLE, derived=["g_opt", "gap_err"])
     p = RewardParams(T=np.array([1.0, 2.0]), g_min=np.array([2.0, 4.0]))

@@ -71,10 +71,47 @@ class Actor(nn.Module):
         cut = torch.maximum(torch.minimum(u, kink), floor)
         return u + (cut - u).detach()
 
+    def load_policy(self, pol: Policy) -> None:
+        """Copy a trained policy's weights into this actor (same layer sizes; ``ValueError`` otherwise)."""
+        linears = [m for m in self.net if isinstance(m, nn.Linear)]
+        shapes = [tuple(m.weight.shape) for m in linears]
+        if [w.shape for w, _ in pol.weights] != shapes:
+            raise ValueError(f"init_policy has layers {[w.shape for w, _ in pol.weights]}, the actor {shapes} "
+                             "(observation size and actor_hidden must match)")  # fmt: skip
+        with torch.no_grad():
+            for m, (w, b) in zip(linears, pol.weights):
+                m.weight.copy_(torch.from_numpy(np.asarray(w, dtype=np.float32)))
+                m.bias.copy_(torch.from_numpy(np.asarray(b, dtype=np.float32)))
+
     def to_policy(self, kind: str, meta: dict) -> Policy:
         linears = [m for m in self.net if isinstance(m, nn.Linear)]
         weights = [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy()) for m in linears]
         return Policy(kind, weights, meta)
+
+
+def load_init_policy(cfg: TrainConfig) -> Policy:
+    """``cfg.init_policy``: a policy file, or the half of kind ``cfg.kind`` of a model (file or shipped name)."""
+    from sumo_rlcf.policy import load_model, load_policy
+
+    path = Path(cfg.init_policy)
+    try:
+        pol = load_policy(path) if path.is_file() else None
+    except ValueError:
+        pol = None
+    if pol is None:
+        try:
+            model = load_model(cfg.init_policy)
+        except (ValueError, FileNotFoundError) as exc:
+            raise ValueError(f"init_policy {cfg.init_policy!r} is neither a policy nor a model: {exc}") from None
+        pol = model.free if cfg.kind == "free" else model.follow
+    if pol.kind != cfg.kind:
+        raise ValueError(f"init_policy {cfg.init_policy!r} is a {pol.kind} policy, this run trains {cfg.kind}")
+    if pol.style.input_names != cfg.style.input_names or pol.style.derived != cfg.style.derived or any(
+        pol.style.bounds(k) != cfg.style.bounds(k) for k in cfg.style.input_names
+    ):
+        raise ValueError(f"init_policy {cfg.init_policy!r} takes the style inputs {pol.style.to_dict()}, this run "
+                         f"{cfg.style.to_dict()} (names, normalisation ranges and derived inputs must match)")  # fmt: skip
+    return pol
 
 
 def reward_features(kind: str, params: RewardParams):
@@ -277,6 +314,8 @@ class TD3:
         torch.manual_seed(cfg.seed)
         self.obs_dim = ENVS[cfg.kind].obs_dim + cfg.style.n_inputs
         self.actor = Actor(self.obs_dim, a.actor_hidden, cfg.reward.a_min, cfg.reward.a_max)
+        if cfg.init_policy:
+            self.actor.load_policy(load_init_policy(cfg))
         feats = reward_features(cfg.kind, cfg.reward) if a.reward_features else None
         self.critic = Critics(self.obs_dim, a.critic_hidden, a.n_critics, feats, batched=a.batched_critics)
         self.actor_t = copy.deepcopy(self.actor)
@@ -288,6 +327,8 @@ class TD3:
             net.requires_grad_(False)
         self.gen = torch.Generator().manual_seed(cfg.seed)
         self.n_updates = 0
+        self.actor_frozen = False
+        """True while only the critics learn (``TrainConfig.actor_warmup_steps``)."""
         self.floor_args = (cfg.reward.v_des, cfg.reward.dt, cfg.reward.a_min)
 
     def cuts(self, obs: torch.Tensor, actor: Actor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -324,6 +365,10 @@ class TD3:
         loss.backward()
         self.critic_opt.step()
         self.n_updates += 1
+        if self.actor_frozen:
+            if self.n_updates % a.policy_delay == 0:
+                polyak_update(self.critic.parameters(), self.critic_t.parameters(), a.tau)
+            return
         if self.n_updates % a.policy_delay == 0:
             u = self.actor(obs)
             floor, kink = self.cuts(obs, self.actor)
@@ -497,13 +542,14 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
         step += cfg.n_envs
         if bar is not None:
             bar.update(cfg.n_envs)
-        if step >= cfg.learning_starts:
+        if step >= cfg.learning_starts and len(buf):  # the n-step collector fills the buffer n_step steps late
             if a.lr_final_frac != 1.0:
                 frac = 1.0 - (1.0 - a.lr_final_frac) * decay_progress(step, cfg)
                 for opt, lr in ((agent.actor_opt, a.actor_lr), (agent.critic_opt, a.critic_lr)):
                     for group in opt.param_groups:
                         group["lr"] = lr * frac
             update_credit += cfg.updates_per_step
+            agent.actor_frozen = step < cfg.actor_warmup_steps
             while update_credit >= 1.0:
                 agent.update(buf)
                 update_credit -= 1.0
