@@ -1,0 +1,69 @@
+"""What the shipped styled model's T 0.6, g_min 1 drivers keep when its car-following policy is fed other inputs.
+
+``python training/experiments/styled_fed_inputs.py [--data DIR]``: for the drivers T 0.6 s, g_min 1 m at v_des
+10, 20 and 35 m/s (the three misses of the issue-5 time-gap target), the mean following time gap (g - g_min) / v
+behind the 48 NGSIM lead cars (``styled_check``'s measurement) and behind the time-gap map's smooth leaders
+(``time_gap_map.fit_time_gap_map``'s: ``gate.smooth_leaders`` scaled by v_des / 15), with the follow policy fed
+v_des 20 and 25 m/s and T inputs from 0.6 s down to 0.25 s, below the range it was trained on. Reads
+``../shared/data`` (or ``--data``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+
+import numpy as np
+
+from sumo_rlcf import load_model
+from sumo_rlcf.data import default_data_dir, measured_leaders
+from sumo_rlcf.gate import following_time_gap_rows, smooth_leaders
+from sumo_rlcf.simulate import follow, follow_speed_profile
+from sumo_rlcf.styled import params_rows
+from sumo_rlcf.time_gap_map import MAP_SEED
+
+T_INPUTS = (0.6, 0.5, 0.43, 0.35, 0.25)
+
+
+def pooled(num, cnt, tr, lv, rows):
+    tg, k = following_time_gap_rows(tr, lv, rows)
+    return num + np.where(k > 0, tg, 0.0) * k, cnt + k
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--data", help="measured data directory (default ../shared/data)")
+    args = ap.parse_args(argv)
+    model = load_model("styled").without_time_gap_map()
+    root = default_data_dir() if args.data is None else args.data
+    ngsim = [p for p in measured_leaders(root)[0] if p.meta.get("format") == "ngsim"]
+    if not ngsim:
+        raise SystemExit(f"no NGSIM chains under {root}")
+    cases = [(v, vf, t) for v in (10.0, 20.0, 35.0) for vf in (20.0, 25.0) for t in T_INPUTS]
+    n = len(cases)
+    driver = model.style_params(None, T=np.full(n, 0.6), g_min=np.full(n, 1.0), v_des=np.array([c[0] for c in cases]))
+    fed = replace(driver, v_des=np.array([c[1] for c in cases]), T=np.array([c[2] for c in cases]))
+    fn, rows = model.accel_fn_fed(driver, fed), params_rows(driver)
+    num, cnt = np.zeros(n), np.zeros(n)
+    for pl in ngsim:
+        lx, lv = np.tile(pl.leader_pos, (n, 1)), np.tile(pl.leader_speed, (n, 1))
+        tr = follow(fn, lx, lv, lv[:, 0], 1.0 + 0.6 * lv[:, 0], 0.0, pl.dt)
+        num, cnt = pooled(num, cnt, tr, lv, rows)
+    base = smooth_leaders(model.params.dt, MAP_SEED, 40, 120.0)
+    L = base.shape[0]
+    rep = lambda x: np.repeat(np.asarray(x, dtype=float), L)  # noqa: E731
+    d_rep = model.style_params(None, T=rep(driver.T), g_min=rep(driver.g_min), v_des=rep(driver.v_des))
+    f_rep = replace(d_rep, v_des=rep(fed.v_des), T=rep(fed.T))
+    lv = np.tile(base, (n, 1)) * (d_rep.v_des / 15.0)[:, None]
+    tr = follow_speed_profile(model.accel_fn_fed(d_rep, f_rep), lv, lv[:, 0], 1.0 + f_rep.T * lv[:, 0], 0.0, model.params.dt)
+    tg, k = following_time_gap_rows(tr, lv, params_rows(d_rep))
+    m_num = (np.nan_to_num(tg) * k).reshape(n, L).sum(axis=1)
+    m_tg = m_num / k.reshape(n, L).sum(axis=1)
+    print("driver v_des | fed v_des | fed T | time gap behind NGSIM | behind the map's leaders  (requested 0.6 s)")
+    for i, (v, vf, t) in enumerate(cases):
+        print(f"{v:12g} | {vf:9g} | {t:5.2f} | {num[i] / cnt[i]:21.3f} | {m_tg[i]:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
