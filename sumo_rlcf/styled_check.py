@@ -21,6 +21,7 @@ import itertools
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -73,14 +74,28 @@ def ou_collisions(model, styles, episodes: int, seed: int = 12345) -> list[dict]
 
 def measured_time_gaps(model, styles, platoons) -> list[dict]:
     """Per style: pooled following-regime time gap behind every measured leader (batched over styles)."""
+    fn, arrays = _rows_fn(model, styles, 1)
+    tgs, cnt, crashes = time_gaps_behind(fn, model.style_params(None, **arrays), platoons)
+    out = []
+    for i, s in enumerate(styles):
+        tg = tgs[i] if cnt[i] else float("nan")
+        out.append({**s, "time_gap_s": float(tg), "steps": int(cnt[i]), "collisions": int(crashes[i]),
+                    "rel_err": float(abs(tg - s["T"]) / s["T"]) if cnt[i] else float("nan")})  # fmt: skip
+    return out
+
+
+def time_gaps_behind(fn, drivers, platoons) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(time gap s, following-regime steps, collisions)``, each ``(n,)``, of ``fn`` (``accel_fn`` over ``n`` rows)
+    for the drivers ``drivers`` (``RewardParams``, fields scalars or ``(n,)``: the regime's v_des, g_min of the time
+    gap) behind every measured leader of ``platoons``, each started at ``g_min + T v_l(0)``; the time gap
+    ``(g - g_min) / v`` pooled over all leaders' following-regime steps (NaN for a row without any)."""
     from sumo_rlcf.gate import following_time_gap_rows
     from sumo_rlcf.simulate import follow
     from sumo_rlcf.styled import params_rows
 
-    n = len(styles)
-    fn, arrays = _rows_fn(model, styles, 1)
-    T, g_min = arrays["T"], arrays["g_min"]
-    rows = params_rows(model.style_params(None, **arrays))
+    T, g_min = np.broadcast_arrays(np.asarray(drivers.T, dtype=float), np.asarray(drivers.g_min, dtype=float))
+    n = T.size
+    rows = params_rows(replace(drivers, **{k: np.broadcast_to(getattr(drivers, k), (n,)) for k in ("T", "g_min", "v_des")}))
     num, cnt, crashes = np.zeros(n), np.zeros(n), np.zeros(n, dtype=int)
     for pl in platoons:
         lx, lv = np.tile(pl.leader_pos, (n, 1)), np.tile(pl.leader_speed, (n, 1))
@@ -90,12 +105,8 @@ def measured_time_gaps(model, styles, platoons) -> list[dict]:
         tg, k = following_time_gap_rows(tr, lv, rows)
         num += np.where(k > 0, tg, 0.0) * k
         cnt += k
-    out = []
-    for i, s in enumerate(styles):
-        tg = num[i] / cnt[i] if cnt[i] else float("nan")
-        out.append({**s, "time_gap_s": float(tg), "steps": int(cnt[i]), "collisions": int(crashes[i]),
-                    "rel_err": float(abs(tg - s["T"]) / s["T"]) if cnt[i] else float("nan")})  # fmt: skip
-    return out
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(cnt > 0, num / cnt, np.nan), cnt, crashes
 
 
 STANDSTILL_GAPS_M = (30.0, 100.0, 200.0, np.inf)

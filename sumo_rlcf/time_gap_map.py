@@ -32,7 +32,7 @@ the extension changes nothing for requests the policy keeps within its range.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -142,31 +142,49 @@ def fit_time_gap_map(model, grid: dict[str, int] | None = None, n_leaders: int =
     inputs continued by ``t_above`` nodes above the trained range and ``t_below`` below it; b_comf and a_max at the
     model's defaults). The driver's requested T (the reward's, for the regime and the free policy) is the input
     clipped into the trained range."""
-    from sumo_rlcf.gate import following_time_gap_rows, smooth_leaders
     from sumo_rlcf.reward import RewardParams
-    from sumo_rlcf.simulate import follow_speed_profile
-    from sumo_rlcf.styled import params_rows
 
     grid = MAP_GRID if grid is None else grid
     raw = model.without_time_gap_map()
     axes = {k: np.linspace(*raw.style.bounds(k), int(grid[k])) for k in ("g_min", "v_des")}
     axes = {"T": t_input_axis(raw.style, grid["T"], t_above, t_below), **axes}
     T, G, V = (a.ravel() for a in np.meshgrid(axes["T"], axes["g_min"], axes["v_des"], indexing="ij"))
-    base = smooth_leaders(raw.params.dt, seed, n_leaders, duration_s)
-    L = base.shape[0]
-    rep = {k: np.repeat(x, L) for k, x in (("T", T), ("g_min", G), ("v_des", V))}
-    lv = np.tile(base, (T.size, 1)) * (rep["v_des"] / RewardParams().v_des)[:, None]
-    req = raw.style_params(None, **{**rep, "T": np.clip(rep["T"], *raw.style.bounds("T"))})
-    fn = raw.accel_fn_fed(req, replace(raw.policy_inputs(req), T=rep["T"]))
-    tr = follow_speed_profile(fn, lv, lv[:, 0], rep["g_min"] + rep["T"] * lv[:, 0], 0.0, raw.params.dt)
-    tg, cnt = following_time_gap_rows(tr, lv, params_rows(req))
-    if np.any(cnt.reshape(T.size, L).sum(axis=1) == 0):
+    req = raw.style_params(None, T=np.clip(T, *raw.style.bounds("T")), g_min=G, v_des=V)
+    kept = smooth_leader_time_gaps(raw, req, replace(raw.policy_inputs(req), T=T), seed, n_leaders, duration_s)
+    if np.any(np.isnan(kept)):
         raise ValueError("time-gap map: a grid node has no following-regime steps behind the smooth leaders")
-    # pooled over the leaders' following-regime steps, as gate.following_time_gap
-    num = (np.nan_to_num(tg) * cnt).reshape(T.size, L).sum(axis=1)
-    kept = (num / cnt.reshape(T.size, L).sum(axis=1)).reshape(axes["T"].size, axes["g_min"].size, axes["v_des"].size)
+    kept = kept.reshape(axes["T"].size, axes["g_min"].size, axes["v_des"].size)
     desc = f"gate.smooth_leaders(seed={seed}, n={n_leaders}, {duration_s:g} s) x v_des / {RewardParams().v_des:g}"
     return TimeGapMap(axes["T"], axes["g_min"], axes["v_des"], np.moveaxis(kept, 0, -1), desc)
+
+
+def smooth_leader_time_gaps(model, drivers, fed, seed: int = MAP_SEED, n_leaders: int = 40,
+                            duration_s: float = 120.0) -> np.ndarray:  # fmt: skip
+    """Mean following time gap ``(g - g_min) / v``, s, per row of the drivers ``drivers`` (``RewardParams``, fields
+    scalars or ``(n,)``) whose car-following policy is fed ``fed`` (``StyledModel.accel_fn_fed``), behind the map's
+    leaders (``gate.smooth_leaders`` of ``seed``, scaled by each driver's v_des / 15), each started at
+    ``g_min + (fed T) v_l(0)``; pooled over the leaders' following-regime steps (as ``gate.following_time_gap``),
+    NaN for a row without any. ``(n,)``."""
+    from sumo_rlcf.gate import following_time_gap_rows, smooth_leaders
+    from sumo_rlcf.reward import RewardParams
+    from sumo_rlcf.simulate import follow_speed_profile
+    from sumo_rlcf.styled import params_rows
+
+    base = smooth_leaders(model.params.dt, seed, n_leaders, duration_s)
+    L = base.shape[0]
+    n = np.broadcast(*(np.asarray(getattr(p, k)) for p in (drivers, fed) for k in ("T", "g_min", "v_des"))).size
+
+    def rep(p):  # every driver's row once per leader
+        return replace(p, **{f.name: np.repeat(getattr(p, f.name), L) for f in fields(p) if np.ndim(getattr(p, f.name)) == 1})
+
+    d, f = rep(drivers), rep(fed)
+    lv = np.tile(base, (n, 1)) * np.broadcast_to(np.asarray(d.v_des) / RewardParams().v_des, (n * L,))[:, None]
+    tr = follow_speed_profile(model.accel_fn_fed(d, f), lv, lv[:, 0], d.g_min + f.T * lv[:, 0], 0.0, model.params.dt)
+    tg, cnt = following_time_gap_rows(tr, lv, params_rows(d))
+    num = (np.nan_to_num(tg) * cnt).reshape(n, L).sum(axis=1)
+    cnt = cnt.reshape(n, L).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(cnt > 0, num / cnt, np.nan)
 
 
 EQ_T = (0.6, 1.0, 1.5, 2.0, 2.5)

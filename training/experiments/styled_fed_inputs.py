@@ -17,17 +17,10 @@ import numpy as np
 
 from sumo_rlcf import load_model
 from sumo_rlcf.data import default_data_dir, measured_leaders
-from sumo_rlcf.gate import following_time_gap_rows, smooth_leaders
-from sumo_rlcf.simulate import follow, follow_speed_profile
-from sumo_rlcf.styled import params_rows
-from sumo_rlcf.time_gap_map import MAP_SEED
+from sumo_rlcf.styled_check import time_gaps_behind
+from sumo_rlcf.time_gap_map import smooth_leader_time_gaps
 
 T_INPUTS = (0.6, 0.5, 0.43, 0.35, 0.25)
-
-
-def pooled(num, cnt, tr, lv, rows):
-    tg, k = following_time_gap_rows(tr, lv, rows)
-    return num + np.where(k > 0, tg, 0.0) * k, cnt + k
 
 
 def main(argv=None) -> int:
@@ -43,25 +36,11 @@ def main(argv=None) -> int:
     n = len(cases)
     driver = model.style_params(None, T=np.full(n, 0.6), g_min=np.full(n, 1.0), v_des=np.array([c[0] for c in cases]))
     fed = replace(driver, v_des=np.array([c[1] for c in cases]), T=np.array([c[2] for c in cases]))
-    fn, rows = model.accel_fn_fed(driver, fed), params_rows(driver)
-    num, cnt = np.zeros(n), np.zeros(n)
-    for pl in ngsim:
-        lx, lv = np.tile(pl.leader_pos, (n, 1)), np.tile(pl.leader_speed, (n, 1))
-        tr = follow(fn, lx, lv, lv[:, 0], 1.0 + 0.6 * lv[:, 0], 0.0, pl.dt)
-        num, cnt = pooled(num, cnt, tr, lv, rows)
-    base = smooth_leaders(model.params.dt, MAP_SEED, 40, 120.0)
-    L = base.shape[0]
-    rep = lambda x: np.repeat(np.asarray(x, dtype=float), L)  # noqa: E731
-    d_rep = model.style_params(None, T=rep(driver.T), g_min=rep(driver.g_min), v_des=rep(driver.v_des))
-    f_rep = replace(d_rep, v_des=rep(fed.v_des), T=rep(fed.T))
-    lv = np.tile(base, (n, 1)) * (d_rep.v_des / 15.0)[:, None]
-    tr = follow_speed_profile(model.accel_fn_fed(d_rep, f_rep), lv, lv[:, 0], 1.0 + f_rep.T * lv[:, 0], 0.0, model.params.dt)
-    tg, k = following_time_gap_rows(tr, lv, params_rows(d_rep))
-    m_num = (np.nan_to_num(tg) * k).reshape(n, L).sum(axis=1)
-    m_tg = m_num / k.reshape(n, L).sum(axis=1)
+    behind_ngsim, _, _ = time_gaps_behind(model.accel_fn_fed(driver, fed), driver, ngsim)
+    behind_map = smooth_leader_time_gaps(model, driver, fed)
     print("driver v_des | fed v_des | fed T | time gap behind NGSIM | behind the map's leaders  (requested 0.6 s)")
-    for i, (v, vf, t) in enumerate(cases):
-        print(f"{v:12g} | {vf:9g} | {t:5.2f} | {num[i] / cnt[i]:21.3f} | {m_tg[i]:.3f}")
+    for (v, vf, t), tn, tm in zip(cases, behind_ngsim, behind_map):
+        print(f"{v:12g} | {vf:9g} | {t:5.2f} | {tn:21.3f} | {tm:.3f}")
     return 0
 
 
