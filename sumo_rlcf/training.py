@@ -11,19 +11,27 @@ from sumo_rlcf.gate import GateLimits, GateResult, evaluate_free_gate, evaluate_
 from sumo_rlcf.observation import follow_observation, free_observation
 from sumo_rlcf.policy import Model, Policy, load_model, load_policy
 
+KIND_WORDS = {"free": "free-driving", "follow": "car-following"}
 
-def load_free_policy(path: str | Path) -> Policy:
-    """A free-driving policy from a policy file or from the free half of a model (file or shipped name)."""
+
+def load_kind_policy(path: str | Path, kind: str) -> Policy:
+    """A policy of ``kind`` (``"free"`` or ``"follow"``) from a policy file or from that half of a model (file or
+    shipped name)."""
     p = Path(path)
     if p.is_file():
         try:
             pol = load_policy(p)
         except ValueError:
-            return load_model(p).free
-        if pol.kind != "free":
-            raise ValueError(f"{p} holds a {pol.kind} policy, not a free-driving one")
+            return getattr(load_model(p), kind)
+        if pol.kind != kind:
+            raise ValueError(f"{p} holds a {pol.kind} policy, not a {KIND_WORDS[kind]} one")
         return pol
-    return load_model(str(path)).free
+    return getattr(load_model(str(path)), kind)
+
+
+def load_free_policy(path: str | Path) -> Policy:
+    """A free-driving policy from a policy file or from the free half of a model (file or shipped name)."""
+    return load_kind_policy(path, "free")
 
 
 def arbitrated(free: Policy | None, follow: Policy):

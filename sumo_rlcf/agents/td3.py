@@ -90,22 +90,14 @@ class Actor(nn.Module):
 
 
 def load_init_policy(cfg: TrainConfig) -> Policy:
-    """``cfg.init_policy``: a policy file, or the half of kind ``cfg.kind`` of a model (file or shipped name)."""
-    from sumo_rlcf.policy import load_model, load_policy
+    """``cfg.init_policy``: a policy file, or the half of kind ``cfg.kind`` of a model (file or shipped name), with
+    the style inputs of ``cfg``."""
+    from sumo_rlcf.training import load_kind_policy
 
-    path = Path(cfg.init_policy)
     try:
-        pol = load_policy(path) if path.is_file() else None
-    except ValueError:
-        pol = None
-    if pol is None:
-        try:
-            model = load_model(cfg.init_policy)
-        except (ValueError, FileNotFoundError) as exc:
-            raise ValueError(f"init_policy {cfg.init_policy!r} is neither a policy nor a model: {exc}") from None
-        pol = model.free if cfg.kind == "free" else model.follow
-    if pol.kind != cfg.kind:
-        raise ValueError(f"init_policy {cfg.init_policy!r} is a {pol.kind} policy, this run trains {cfg.kind}")
+        pol = load_kind_policy(cfg.init_policy, cfg.kind)
+    except (ValueError, FileNotFoundError) as exc:
+        raise ValueError(f"init_policy {cfg.init_policy!r}: {exc}") from None
     if pol.style.input_names != cfg.style.input_names or pol.style.derived != cfg.style.derived or any(
         pol.style.bounds(k) != cfg.style.bounds(k) for k in cfg.style.input_names
     ):
