@@ -102,6 +102,11 @@ class TrainConfig:
     init_policy: str = ""
     """Start the actor (and its target) from this trained policy of the same kind, inputs and layer sizes (a policy
     file, or a model file / shipped name for its half of that kind): a fine-tune. Empty: random weights."""
+    init_agent: str = ""
+    """Continue an earlier run: actor, critics, their targets and both optimisers from an agent state that run wrote
+    beside a checkpoint (``checkpoints/step_N.agent.pt``), on a fresh replay buffer; kind, style inputs and layer
+    sizes must match, the learning rates are this config's. Unlike ``init_policy`` the critics keep what they
+    learned. Empty: nothing loaded."""
     actor_warmup_steps: int = 0
     """Environment steps at the start during which only the critics learn (the actor acts, frozen): a warm-started
     actor is not steered by a fresh critic's gradients before that critic has learned its values."""
@@ -125,6 +130,8 @@ class TrainConfig:
         for name in ("total_steps", "n_envs", "eval_every", "eval_episodes"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.init_policy and self.init_agent:
+            raise ValueError("init_policy and init_agent both set: init_agent already holds the actor")
         if self.actor_warmup_steps < 0:
             raise ValueError(f"actor_warmup_steps must be >= 0, got {self.actor_warmup_steps}")
 

@@ -110,7 +110,7 @@ def test_run_is_saved_with_checkpoints_and_can_be_reselected(tmp_path):
     save_run(res, tmp_path)
     assert (tmp_path / "policy.safetensors").is_file() and (tmp_path / "learning_curve.png").is_file()
     steps = sorted(p.name for p in (tmp_path / "checkpoints").iterdir())
-    assert steps == [f"step_{s:08d}.safetensors" for s in (400, 800, 1200, 1600)]
+    assert steps == sorted(f"step_{s:08d}{x}" for s in (400, 800, 1200, 1600) for x in (".safetensors", ".agent.pt"))
     free = TD3(TrainConfig(kind="free", algo=AlgoConfig(actor_hidden=[16]))).actor.to_policy(
         "free", {"reward_params": cfg.reward.to_dict()}
     )
@@ -126,3 +126,46 @@ def test_benchmark_finds_its_default_config_from_any_directory(tmp_path, monkeyp
     monkeypatch.chdir(tmp_path)
     assert benchmark.main(["--steps", "0"]) == 2  # the config was found and read: only the step cap is refused
     assert "total_steps must be positive" in capsys.readouterr().err
+
+
+def test_a_run_continues_from_the_agent_state_of_a_checkpoint_critics_included(tmp_path):
+    """``init_agent``: the four networks, both optimisers and the update count of a checkpoint, so a fine-tune does
+    not start from fresh critics; the learning rates are the new config's; another agent's state is refused."""
+    from dataclasses import replace
+
+    from sumo_rlcf.agents.td3 import save_run
+    from sumo_rlcf.policy import load_policy
+
+    cfg = TrainConfig(kind="follow", seed=1, total_steps=1600, n_envs=8, learning_starts=400, eval_every=800,
+                      eval_episodes=20, algo=AlgoConfig(critic_hidden=[16, 16]))  # fmt: skip
+    save_run(train(cfg, make_gate(cfg), progress=False, log=None), tmp_path)
+    state_file = tmp_path / "checkpoints" / "step_00000800.agent.pt"
+    saved = torch.load(state_file, weights_only=True)
+    cont = replace(cfg, init_agent=str(state_file), algo=replace(cfg.algo, actor_lr=1e-5))
+    agent = TD3(cont)
+    for name in ("actor", "actor_t", "critic", "critic_t"):
+        for k, v in getattr(agent, name).state_dict().items():
+            torch.testing.assert_close(v, saved[name][k], rtol=0, atol=0)
+    assert agent.n_updates == saved["n_updates"] > 0
+    assert agent.actor_opt.state_dict()["state"][0]["step"] == saved["actor_opt"]["state"][0]["step"]
+    assert agent.actor_opt.param_groups[0]["lr"] == 1e-5 and agent.critic_opt.param_groups[0]["lr"] == cfg.algo.critic_lr
+    ckpt = load_policy(tmp_path / "checkpoints" / "step_00000800.safetensors")
+    for (w, _), (w0, _) in zip(agent.actor.to_policy("follow", {}).weights, ckpt.weights):
+        np.testing.assert_array_equal(w, w0)
+    # continued with the actor frozen: the actor stays the checkpoint's, the critics go on learning from theirs
+    res = train(replace(cont, total_steps=800, actor_warmup_steps=10_000), make_gate(cfg), progress=False, log=None)
+    np.testing.assert_array_equal(res.best.weights[0][0], ckpt.weights[0][0])
+    after = res.agent_states[800]
+    assert after["n_updates"] > saved["n_updates"]
+    assert any(not torch.equal(after["critic"][k], v) for k, v in saved["critic"].items())
+    with pytest.raises(ValueError, match=r"critic_hidden \[16, 16\] there, \[32, 32\] here"):
+        TD3(replace(cont, algo=replace(cont.algo, critic_hidden=[32, 32])))
+    with pytest.raises(ValueError, match="kind 'follow' there"):
+        TD3(replace(cont, kind="free"))
+    with pytest.raises(ValueError, match="init_policy and init_agent"):
+        replace(cont, init_policy="default")
+    with pytest.raises(ValueError, match="no such file"):
+        TD3(replace(cfg, init_agent=str(tmp_path / "missing.agent.pt")))
+    (tmp_path / "junk.agent.pt").write_text("not an archive")
+    with pytest.raises(ValueError, match="not an agent state"):
+        TD3(replace(cfg, init_agent=str(tmp_path / "junk.agent.pt")))

@@ -106,6 +106,23 @@ def load_init_policy(cfg: TrainConfig) -> Policy:
     return pol
 
 
+AGENT_SUFFIX = ".agent.pt"
+
+
+def load_agent_state(path: str | Path) -> dict:
+    """An agent state written by ``save_run`` (``checkpoints/step_N.agent.pt``); ``ValueError`` if unreadable."""
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"init_agent {str(path)!r}: no such file (a run writes checkpoints/step_N{AGENT_SUFFIX})")
+    try:
+        state = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises its own error types for files that are not its archives
+        raise ValueError(f"init_agent {str(path)!r} is not an agent state: {exc}") from None
+    if not isinstance(state, dict) or "identity" not in state:
+        raise ValueError(f"init_agent {str(path)!r} is not an agent state (no 'identity' entry)")
+    return state
+
+
 def reward_features(kind: str, params: RewardParams):
     """Critic input features: the reward terms of the step, predicted from (observation, realized action).
 
@@ -294,6 +311,8 @@ class TrainResult:
     evals: list[dict] = field(default_factory=list)
     checkpoints: list[tuple[int, Policy]] = field(default_factory=list)
     """Every evaluated actor, so the choice can be redone with another gate (``training.reselect``)."""
+    agent_states: dict[int, dict] = field(default_factory=dict)
+    """``TD3.state`` at each checkpoint's step, so a run can be continued from any of them (``init_agent``)."""
     steps: int = 0
     wall_s: float = 0.0
     env_steps_per_s: float = 0.0
@@ -319,9 +338,38 @@ class TD3:
             net.requires_grad_(False)
         self.gen = torch.Generator().manual_seed(cfg.seed)
         self.n_updates = 0
+        if cfg.init_agent:
+            self.load_state(load_agent_state(cfg.init_agent))
         self.actor_frozen = False
         """True while only the critics learn (``TrainConfig.actor_warmup_steps``)."""
         self.floor_args = (cfg.reward.v_des, cfg.reward.dt, cfg.reward.a_min)
+
+    def identity(self) -> dict:
+        """What an agent state must share with this agent to be loaded into it."""
+        c, a = self.cfg, self.cfg.algo
+        return {"kind": c.kind, "obs_dim": self.obs_dim, "style": c.style.to_dict(), "actor_hidden": list(a.actor_hidden),
+                "critic_hidden": list(a.critic_hidden), "n_critics": a.n_critics, "batched_critics": a.batched_critics}  # fmt: skip
+
+    def state(self) -> dict:
+        """A copy of everything the updates carry from one step to the next, except the replay buffer: the four
+        networks, both optimisers and the update count (``save_run`` writes one beside each checkpoint)."""
+        nets = {k: getattr(self, k).state_dict() for k in ("actor", "actor_t", "critic", "critic_t", "actor_opt", "critic_opt")}
+        return copy.deepcopy({**nets, "n_updates": self.n_updates, "identity": self.identity()})
+
+    def load_state(self, state: dict) -> None:
+        """Continue from ``state`` (``TD3.state``); ``ValueError`` naming the difference if it belongs to another
+        kind of agent. The optimisers keep this config's learning rates."""
+        mine, theirs = self.identity(), state.get("identity", {})
+        diff = {k: (theirs.get(k), v) for k, v in mine.items() if theirs.get(k) != v}
+        if diff:
+            raise ValueError(f"init_agent {self.cfg.init_agent!r} belongs to another agent: "
+                             + "; ".join(f"{k} {t!r} there, {m!r} here" for k, (t, m) in diff.items()))  # fmt: skip
+        for k in ("actor", "actor_t", "critic", "critic_t", "actor_opt", "critic_opt"):
+            getattr(self, k).load_state_dict(state[k])
+        for opt, lr in ((self.actor_opt, self.cfg.algo.actor_lr), (self.critic_opt, self.cfg.algo.critic_lr)):
+            for group in opt.param_groups:
+                group["lr"] = lr
+        self.n_updates = int(state["n_updates"])
 
     def cuts(self, obs: torch.Tensor, actor: Actor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(floor, kink)`` of the realized scaled action per row: from the stored constants, or, for a
@@ -548,6 +596,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
         if step >= next_eval:
             next_eval += cfg.eval_every
             gate.submit(step, agent.actor.to_policy(cfg.kind, agent.policy_meta(step)))
+            result.agent_states[step] = agent.state()
         if gate.pending and record(gate.ready(wait=step >= cfg.total_steps)):
             break  # evaluations still running are dropped: training stopped before their checkpoints mattered
     gate.close()
@@ -560,7 +609,8 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
 
 
 def save_run(result: TrainResult, out: Path) -> None:
-    """Write the best policy, the evaluation log and the learning curve into ``out``."""
+    """Write the best policy, every checkpoint with its agent state (``step_N.agent.pt``), the evaluation log and the
+    learning curve into ``out``."""
     import json
 
     from sumo_rlcf.plots import learning_curve
@@ -571,6 +621,8 @@ def save_run(result: TrainResult, out: Path) -> None:
         result.best.save(out / "policy.safetensors")
     for step, pol in result.checkpoints:
         pol.save(out / "checkpoints" / f"step_{step:08d}.safetensors")
+        if step in result.agent_states:
+            torch.save(result.agent_states[step], out / "checkpoints" / f"step_{step:08d}{AGENT_SUFFIX}")
     (out / "train_log.json").write_text(
         json.dumps(
             {
