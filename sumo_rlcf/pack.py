@@ -30,9 +30,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="styled pairs: T-input nodes of the time-gap map above the trained T range, at the spacing of "
                          "its nodes within it (default sumo_rlcf.time_gap_map.MAP_T_ABOVE, 3: up to 3.02 s; 0: the "
                          "trained range only)")
-    ap.add_argument("--map-t-below", type=int, default=0, metavar="N",
-                    help="styled pairs: T-input nodes below the trained T range, same spacing (default 0: the shipped "
-                         "policy keeps no smaller time gaps there at high v_des; an experiment)")
+    ap.add_argument("--map-t-below", type=int, metavar="N",
+                    help="styled pairs: T-input nodes below the T range the policy takes requests in, same spacing "
+                         "(default: those within the range T was drawn from in training, [style.draw]; 0 for a "
+                         "policy trained without one)")
+    ap.add_argument("--map-leaders", choices=["shifted", "scaled"],
+                    help="styled pairs: how the time-gap map's smooth leaders meet each driver (default "
+                         "sumo_rlcf.time_gap_map.MAP_LEADERS, shifted: the same leaders for every driver, shifted up "
+                         "by 0, 5 and 10 m/s; scaled: speeds times v_des / 15, the first maps)")
     ap.add_argument("--own-v-des", action="store_true",
                     help="styled pairs: feed the car-following policy each driver's own v_des")
     args = ap.parse_args(argv)
@@ -42,14 +47,15 @@ def main(argv: list[str] | None = None) -> int:
         if args.own_v_des and args.follow_v_des:
             raise ValueError("--own-v-des and --follow-v-des exclude each other")
         band = None if args.own_v_des else (tuple(args.follow_v_des) if args.follow_v_des else "default")
-        if args.no_time_gap_map and (args.map_t_above is not None or args.map_t_below or args.map_seed is not None):
-            raise ValueError("--map-t-above, --map-t-below and --map-seed set the time-gap map, which --no-time-gap-map "
-                             "turns off")
+        if args.no_time_gap_map and (args.map_t_above is not None or args.map_t_below is not None or args.map_seed is not None
+                                     or args.map_leaders):  # fmt: skip
+            raise ValueError("--map-t-above, --map-t-below, --map-seed and --map-leaders set the time-gap map, which "
+                             "--no-time-gap-map turns off")
         for flag, n in (("--map-t-above", args.map_t_above), ("--map-t-below", args.map_t_below)):
             if n is not None and n < 0:
                 raise ValueError(f"{flag} must be >= 0, got {n}")
         _, gate = pack(args.free, args.follow, args.name, args.out, not args.no_time_gap_map, band, args.map_seed,
-                       args.map_t_above, args.map_t_below)  # fmt: skip
+                       args.map_t_above, args.map_t_below, args.map_leaders)  # fmt: skip
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -8,10 +8,11 @@ means the time gap the driver keeps, so a styled model can carry a measured map 
 the T it is fed:
 
 1. ``fit_time_gap_map`` drives the model *without* the map behind smooth synthetic leaders
-   (``gate.smooth_leaders``, scaled by v_des / 15 as in the styled gate; a seed of its own, so neither the
-   training gate's leaders nor the measured NGSIM leaders of the issue-5 check are used) for every node of a
-   grid T input x g_min x v_des, and records the mean following time gap ``(g - g_min) / v``
-   (``gate.following_time_gap``'s regime: v > 5 m/s, leader slower than 0.9 v_des).
+   (``gate.smooth_leaders``, met as ``MAP_LEADERS`` says: scaled by v_des / 15 as in the styled gate, or shifted
+   up in speed at their own accelerations; a seed of its own, so neither the training gate's leaders nor the
+   measured NGSIM leaders of the issue-5 check are used) for every node of a grid T input x g_min x v_des, and records the mean
+   following time gap ``(g - g_min) / v`` (``gate.following_time_gap``'s regime: v > 5 m/s, leader slower than
+   0.9 v_des).
 2. ``policy_time_gap`` inverts it: per driver, the kept-time-gap curve over the T inputs is interpolated
    bilinearly in (g_min, v_des) from its running maximum (monotone), and the smallest T input whose curve
    reaches the requested T is taken, within the map's T inputs (a time gap the policy keeps at none of them
@@ -19,15 +20,14 @@ the T it is fed:
 
 The T inputs reach above the trained T range (``MAP_T_ABOVE`` nodes, to 3.02 s against 2.5): fed 2.5, the shipped
 policy keeps 18-19 % less than 2.5 s with g_min 5 at v_des 10 and 20 behind the NGSIM leaders (``styled_check`` of
-``pack --map-t-above 0``), so no input of its range keeps that request. Above its range the kept time gap goes on
-growing smoothly with the input at every node of the map, so the map feeds what it measured there (those drivers
-are fed 2.92 s and keep 2.49 and 2.47 s behind NGSIM); requests stay within the trained range, and every check
-(``styled_check``: collisions, emergency brake, time gaps) drives the mapped model. Below the range it does not: fed 0.25 s with g_min 1 at v_des 35 the policy
-keeps 1.17 s behind the map's leaders, more than fed 0.6 s (0.98 s), and a map reaching down to 0.25 s (``pack
---map-t-below 2``) feeds such drivers 0.25 s for T 1: they keep 0.52 s behind NGSIM (|G| 2.2) and collide once in
-1000 OU episodes despite the emergency brake. So by default the inputs start at the trained 0.6 s. The nodes
-within the trained range are those of a map without the extension (the fit measures each node on its own), so
-the extension changes nothing for requests the policy keeps within its range.
+``pack --map-t-above 0``), so no input of its range keeps that request; above its range the kept time gap goes on
+growing smoothly with the input at every node, so the map feeds what it measured there. Below the range the inputs
+reach only as far as training drew T (``[style.draw]``, ``t_below_drawn``): none for the shipped policy, trained on
+0.6-2.5 s, which fed less keeps no smaller gaps at high v_des (fed 0.25 s with g_min 1 at v_des 35 it keeps 1.17 s
+behind the scaled leaders, more than fed 0.6 s); one node, 0.43 s, for a policy continued with T drawn down to
+0.35 s (``training/experiments/styled_follow_continue.toml``). Requests stay within the trained range, and every
+check (``styled_check``: collisions, emergency brake, time gaps) drives the mapped model. The nodes within the
+trained range are those of a map without the extensions (the fit measures each node on its own).
 """
 
 from __future__ import annotations
@@ -45,6 +45,20 @@ equilibrium time gap 0.09-0.10 fed 20-25 m/s for drivers of v_des 10-35 m/s, aga
 for v_des 35 fed their own)."""
 MAP_SEED = 20261214
 """Seed of the smooth leaders the map is measured behind (neither the training gate's 12346 nor measured data)."""
+MAP_LEADERS = "scaled"
+"""How the map's smooth leaders (``gate.smooth_leaders``: about 9 m/s, at most 13.5 m/s, |a| <= 2.1 m/s^2) meet a
+driver of desired speed v_des. ``"scaled"`` (the shipped map): speeds times v_des / 15, which also multiplies the
+accelerations, 2.3 times at v_des 35, leaders harsher than measured ones at any speed. ``"shifted"``: slowed, where
+v_des is low, until the fastest stays at or below the following regime's 0.9 v_des (speeds times min(1, 0.9 v_des /
+max)), and repeated shifted up by each of ``MAP_LEADER_SHIFTS_MPS`` that keeps it there: never faster accelerations
+than measured-like leaders, speeds up to the regime's limit, and no leader the driver cannot keep up with (whose
+catch-up gaps would count as following). Per follower-speed band the policies keep the same time gap behind the
+shifted leaders as behind the NGSIM leaders (``training/experiments/map_leaders_by_speed.py``); with the continued
+policy of ``training/experiments/styled_follow_continue.toml`` that map meets the issue-5 time-gap target, which
+the shipped model, calibrated with its scaled map, does not (README, sixth round)."""
+MAP_LEADER_SHIFTS_MPS = (0.0, 5.0, 10.0)
+"""Speed shifts of the ``"shifted"`` map leaders, m/s."""
+LEADER_SCHEMES = ("shifted", "scaled")
 MAP_GRID = {"T": 12, "g_min": 5, "v_des": 6}
 """Nodes per axis of the fitted map, evenly spaced over each trained range (T: plus ``MAP_T_ABOVE``)."""
 MAP_T_ABOVE = 3
@@ -135,54 +149,92 @@ def t_input_axis(style, n_trained: int, n_above: int, n_below: int = 0) -> np.nd
     return axis
 
 
-def fit_time_gap_map(model, grid: dict[str, int] | None = None, n_leaders: int = 40, duration_s: float = 120.0,
-                     seed: int = MAP_SEED, t_above: int = MAP_T_ABOVE, t_below: int = 0) -> TimeGapMap:  # fmt: skip
-    """Measure the time gap ``model`` (a ``StyledModel``; any map it has is ignored) keeps behind smooth synthetic
-    leaders at every node of ``grid`` (nodes per axis evenly over the trained ranges, default ``MAP_GRID``; T
-    inputs continued by ``t_above`` nodes above the trained range and ``t_below`` below it; b_comf and a_max at the
-    model's defaults). The driver's requested T (the reward's, for the regime and the free policy) is the input
-    clipped into the trained range."""
-    from sumo_rlcf.reward import RewardParams
+def t_below_drawn(style, n_trained: int) -> int:
+    """T-input nodes below the normalisation range, at the map's node spacing, that stay within the range T was
+    drawn from in training (``[style.draw]``; 0 when it was drawn over the input range only)."""
+    lo, hi = style.bounds("T")
+    step = (hi - lo) / (int(n_trained) - 1)
+    return int(np.floor((lo - style.draw_bounds("T")[0]) / step + 1e-9))
 
+
+def fit_time_gap_map(model, grid: dict[str, int] | None = None, n_leaders: int = 40, duration_s: float = 120.0,
+                     seed: int = MAP_SEED, t_above: int = MAP_T_ABOVE, t_below: int = 0,
+                     leaders: str = MAP_LEADERS) -> TimeGapMap:  # fmt: skip
+    """Measure the time gap ``model`` (a ``StyledModel``; any map it has is ignored) keeps behind smooth synthetic
+    leaders (``leaders``: ``MAP_LEADERS``) at every node of ``grid`` (nodes per axis evenly over the trained ranges,
+    default ``MAP_GRID``; T inputs continued by ``t_above`` nodes above the trained range and ``t_below`` below it;
+    b_comf and a_max at the model's defaults). The driver's requested T (the reward's, for the regime and the free
+    policy) is the input clipped into the trained range."""
     grid = MAP_GRID if grid is None else grid
     raw = model.without_time_gap_map()
     axes = {k: np.linspace(*raw.style.bounds(k), int(grid[k])) for k in ("g_min", "v_des")}
     axes = {"T": t_input_axis(raw.style, grid["T"], t_above, t_below), **axes}
     T, G, V = (a.ravel() for a in np.meshgrid(axes["T"], axes["g_min"], axes["v_des"], indexing="ij"))
     req = raw.style_params(None, T=np.clip(T, *raw.style.bounds("T")), g_min=G, v_des=V)
-    kept = smooth_leader_time_gaps(raw, req, replace(raw.policy_inputs(req), T=T), seed, n_leaders, duration_s)
+    kept = smooth_leader_time_gaps(raw, req, replace(raw.policy_inputs(req), T=T), seed, n_leaders, duration_s, leaders)
     if np.any(np.isnan(kept)):
         raise ValueError("time-gap map: a grid node has no following-regime steps behind the smooth leaders")
     kept = kept.reshape(axes["T"].size, axes["g_min"].size, axes["v_des"].size)
-    desc = f"gate.smooth_leaders(seed={seed}, n={n_leaders}, {duration_s:g} s) x v_des / {RewardParams().v_des:g}"
+    desc = f"gate.smooth_leaders(seed={seed}, n={n_leaders}, {duration_s:g} s) {leader_description(leaders)}"
     return TimeGapMap(axes["T"], axes["g_min"], axes["v_des"], np.moveaxis(kept, 0, -1), desc)
 
 
+def leader_description(leaders: str) -> str:
+    """How the map's leaders meet the drivers, in words (recorded in the map); ``ValueError`` for an unknown
+    scheme."""
+    from sumo_rlcf.reward import RewardParams
+
+    if leaders == "shifted":
+        shifts = ", ".join(f"{x:g}" for x in MAP_LEADER_SHIFTS_MPS)
+        return f"x min(1, 0.9 v_des / max) + each of {shifts} m/s keeping max <= 0.9 v_des"
+    if leaders == "scaled":
+        return f"x v_des / {RewardParams().v_des:g}"
+    raise ValueError(f"time-gap map leaders must be one of {LEADER_SCHEMES}, got {leaders!r}")
+
+
+def map_leader_rows(v_des: np.ndarray, base_max: float, leaders: str = MAP_LEADERS):
+    """``(driver index, speed factor, speed shift m/s)`` per leader set a driver of ``v_des`` (``(n,)``) meets under
+    the scheme ``leaders`` (``MAP_LEADERS``), for smooth leaders no faster than ``base_max``."""
+    from sumo_rlcf.reward import RewardParams
+
+    idx = np.arange(v_des.size)
+    if leaders == "scaled":
+        return idx, v_des / RewardParams().v_des, np.zeros(v_des.size)
+    top = 0.9 * v_des
+    scale = np.minimum(1.0, top / base_max)
+    rows = [(i, c, s) for s in MAP_LEADER_SHIFTS_MPS for i, c, t in zip(idx, scale, top) if base_max * c + s <= t + 1e-9]
+    i, c, s = (np.array(x) for x in zip(*rows))
+    order = np.argsort(i, kind="stable")
+    return i[order], c[order], s[order].astype(float)
+
+
 def smooth_leader_time_gaps(model, drivers, fed, seed: int = MAP_SEED, n_leaders: int = 40,
-                            duration_s: float = 120.0) -> np.ndarray:  # fmt: skip
+                            duration_s: float = 120.0, leaders: str = MAP_LEADERS) -> np.ndarray:  # fmt: skip
     """Mean following time gap ``(g - g_min) / v``, s, per row of the drivers ``drivers`` (``RewardParams``, fields
     scalars or ``(n,)``) whose car-following policy is fed ``fed`` (``StyledModel.accel_fn_fed``), behind the map's
-    leaders (``gate.smooth_leaders`` of ``seed``, scaled by each driver's v_des / 15), each started at
+    leaders (``gate.smooth_leaders`` of ``seed``, met as ``leaders`` says: ``MAP_LEADERS``), each started at
     ``g_min + (fed T) v_l(0)``; pooled over the leaders' following-regime steps (as ``gate.following_time_gap``),
     NaN for a row without any. ``(n,)``."""
     from sumo_rlcf.gate import following_time_gap_rows, smooth_leaders
-    from sumo_rlcf.reward import RewardParams
     from sumo_rlcf.simulate import follow_speed_profile
     from sumo_rlcf.styled import params_rows
 
+    leader_description(leaders)  # the scheme's check
     base = smooth_leaders(model.params.dt, seed, n_leaders, duration_s)
-    L = base.shape[0]
     n = np.broadcast(*(np.asarray(getattr(p, k)) for p in (drivers, fed) for k in ("T", "g_min", "v_des"))).size
+    row, scale, shift = map_leader_rows(np.broadcast_to(np.asarray(drivers.v_des, dtype=float), (n,)), base.max(), leaders)
+    L = base.shape[0]
+    row, scale, shift = np.repeat(row, L), np.repeat(scale, L), np.repeat(shift, L)  # every driver x shift, per leader
+    lv = np.tile(base, (row.size // L, 1)) * scale[:, None] + shift[:, None]
 
-    def rep(p):  # every driver's row once per leader
-        return replace(p, **{f.name: np.repeat(getattr(p, f.name), L) for f in fields(p) if np.ndim(getattr(p, f.name)) == 1})
+    def rep(p):  # each driver's row once per leader it meets
+        return replace(p, **{f.name: np.asarray(getattr(p, f.name))[row] for f in fields(p) if np.ndim(getattr(p, f.name)) == 1})
 
     d, f = rep(drivers), rep(fed)
-    lv = np.tile(base, (n, 1)) * np.broadcast_to(np.asarray(d.v_des) / RewardParams().v_des, (n * L,))[:, None]
     tr = follow_speed_profile(model.accel_fn_fed(d, f), lv, lv[:, 0], d.g_min + f.T * lv[:, 0], 0.0, model.params.dt)
     tg, cnt = following_time_gap_rows(tr, lv, params_rows(d))
-    num = (np.nan_to_num(tg) * cnt).reshape(n, L).sum(axis=1)
-    cnt = cnt.reshape(n, L).sum(axis=1)
+    num = np.bincount(row, np.nan_to_num(tg) * cnt, minlength=n)
+    cnt = np.bincount(row, cnt, minlength=n)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(cnt > 0, num / cnt, np.nan)
 

@@ -142,6 +142,13 @@ def test_map_t_inputs_reach_above_the_trained_range_where_the_policy_needs_them(
     np.testing.assert_allclose(t_input_axis(styled.style, 12, 1, 2)[[0, 1, 2, -1]], [0.6 - 3.8 / 11, 0.6 - 1.9 / 11, 0.6, 2.5 + 1.9 / 11])
     with pytest.raises(ValueError, match="must stay positive"):
         t_input_axis(styled.style, 12, 0, 4)
+    # pack's default: nodes below the input range only as far down as training drew T
+    from dataclasses import replace
+
+    from sumo_rlcf.time_gap_map import t_below_drawn
+
+    plain = replace(styled.style, draw={})
+    assert [t_below_drawn(replace(plain, draw=d), 12) for d in ({}, {"T": [0.35, 2.5]}, {"T": [0.25, 2.5]})] == [0, 1, 2]
 
 
 def test_shipped_styled_model_carries_its_time_gap_map(styled):
@@ -168,6 +175,7 @@ def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeyp
     args = ["--free", str(tmp_path / "free.safetensors"), "--follow", str(tmp_path / "follow.safetensors"), "--name", "s"]
     pack_main([*args, "--out", str(tmp_path / "mapped.safetensors")])
     pack_main([*args, "--out", str(tmp_path / "seed1.safetensors"), "--map-seed", "1"])
+    pack_main([*args, "--out", str(tmp_path / "shifted.safetensors"), "--map-leaders", "shifted"])
     pack_main([*args, "--out", str(tmp_path / "plain.safetensors"), "--no-time-gap-map", "--own-v-des"])
     pack_main([*args, "--out", str(tmp_path / "band.safetensors"), "--no-time-gap-map", "--follow-v-des", "12", "30"])
     mapped, plain = load_model(tmp_path / "mapped.safetensors"), load_model(tmp_path / "plain.safetensors")
@@ -176,13 +184,18 @@ def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeyp
     assert np.asarray(mapped.time_gap_map.time_gap).shape == (2, 2, 6) and mapped.follow_v_des == (20.0, 25.0)
     assert load_model(tmp_path / "band.safetensors").follow_v_des == (12.0, 30.0)
     assert "seed=1," in load_model(tmp_path / "seed1.safetensors").time_gap_map.leaders
-    assert "seed=20261214," in mapped.time_gap_map.leaders
-    assert mapped.meta["gate"] == plain.meta["gate"]  # the gate judges the policies, map or not
+    assert "seed=20261214," in mapped.time_gap_map.leaders and mapped.time_gap_map.leaders.endswith("x v_des / 15")
+    shifted = load_model(tmp_path / "shifted.safetensors").time_gap_map
+    assert "keeping max <= 0.9 v_des" in shifted.leaders and shifted.time_gap != mapped.time_gap_map.time_gap
+    # the gate judges the model as it drives: the map changes what the policy is fed, so the time gaps it measures
+    tg = [k for k in mapped.meta["gate"]["figures"] if k.startswith("time_gap_")]
+    assert tg and any(mapped.meta["gate"]["figures"][k] != plain.meta["gate"]["figures"][k] for k in tg)
     out = tmp_path / "bad.safetensors"
     assert pack_main([*args, "--out", str(out), "--own-v-des", "--follow-v-des", "20", "25"]) == 2
     assert pack_main([*args, "--out", str(out), "--follow-v-des", "5", "25"]) == 2
     assert pack_main([*args, "--out", str(out), "--map-t-above", "-1"]) == 2
     assert pack_main([*args, "--out", str(out), "--no-time-gap-map", "--map-t-above", "2"]) == 2
+    assert pack_main([*args, "--out", str(out), "--no-time-gap-map", "--map-leaders", "shifted"]) == 2
     assert pack_main([*args, "--out", str(out), "--map-t-below", "9"]) == 2  # inputs below 0 s
     assert not out.exists()
     pack_main([*args, "--out", str(tmp_path / "narrow.safetensors"), "--map-t-above", "0"])
@@ -229,3 +242,28 @@ def test_time_gap_map_cli_names_bad_input(capsys):
     assert "outside the trained range" in capsys.readouterr().err
     assert main(["--model", "default"]) == 2
     assert "not a style-conditioned model" in capsys.readouterr().err
+
+
+def test_map_leaders_keep_measured_like_accelerations_and_stay_within_the_following_regime():
+    """``"shifted"`` map leaders: a driver meets the smooth leaders slowed (low v_des) or shifted up by 0, 5 and 10
+    m/s, never sped up by a factor (which multiplies accelerations too), never faster than 0.9 v_des; ``"scaled"``
+    (``MAP_LEADERS``, the shipped map) is v_des / 15."""
+    from sumo_rlcf.gate import smooth_leaders
+    from sumo_rlcf.time_gap_map import leader_description, map_leader_rows
+
+    base = smooth_leaders(0.1, 3, 10, 60.0)
+    v_des = np.array([10.0, 15.0, 20.0, 25.0, 30.0, 35.0])
+    row, scale, shift = map_leader_rows(v_des, base.max(), "shifted")
+    assert np.all(np.diff(row) >= 0) and set(row) == set(range(6))
+    assert [int((row == i).sum()) for i in range(6)] == [1, 1, 1, 2, 3, 3]
+    assert np.all(scale <= 1.0) and np.all(base.max() * scale + shift <= 0.9 * v_des[row] + 1e-9)
+    assert scale[0] == pytest.approx(9.0 / base.max()) and list(shift[row == 5]) == [0.0, 5.0, 10.0]
+    accel = np.abs(np.diff(base, axis=1)).max() / 0.1
+    assert np.abs(np.diff(base[None] * scale[:, None, None], axis=2)).max() / 0.1 <= accel + 1e-12
+    row, scale, shift = map_leader_rows(v_des, base.max(), "scaled")
+    np.testing.assert_array_equal(row, np.arange(6))
+    np.testing.assert_allclose(scale, v_des / 15.0)
+    np.testing.assert_array_equal(shift, 0.0)
+    np.testing.assert_allclose(map_leader_rows(v_des, base.max())[1], v_des / 15.0)  # the default: MAP_LEADERS
+    with pytest.raises(ValueError, match="leaders must be one of"):
+        leader_description("stretched")

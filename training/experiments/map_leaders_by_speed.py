@@ -1,0 +1,85 @@
+"""Why a time-gap map should meet drivers with shifted leaders: the time gap a styled model's policy keeps, per speed
+band, behind the NGSIM lead cars and behind the map's smooth leaders under either scheme.
+
+``python training/experiments/map_leaders_by_speed.py [--model styled] [--data DIR]``: for drivers T 0.6 s with
+g_min 1 and 5 m at v_des 10 and 35 m/s, the car-following policy fed T inputs 0.43, 0.6 and 0.8 s (and v_des in the
+follow band, without the map), the mean following time gap (g - g_min) / v (v > 5 m/s, leader slower than 0.9
+v_des) over the steps whose follower speed lies in each band, behind the 48 NGSIM lead cars (``styled_check``'s),
+behind the map's leaders met ``"scaled"`` (speeds times v_des / 15: the shipped map) and met ``"shifted"``
+(``time_gap_map.MAP_LEADERS``' alternative). In brackets: hundreds of steps; "-" where a band has fewer than 100.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+
+import numpy as np
+
+from sumo_rlcf import load_model
+from sumo_rlcf.data import default_data_dir, measured_leaders
+from sumo_rlcf.gate import smooth_leaders
+from sumo_rlcf.simulate import follow, follow_speed_profile
+from sumo_rlcf.time_gap_map import FOLLOW_V_DES_BAND, MAP_SEED, map_leader_rows
+
+BANDS_MPS = (5.0, 8.0, 11.0, 14.0, 18.0, 24.0, 40.0)
+T_INPUTS = (0.6 - 1.9 / 11, 0.6, 0.8)
+
+
+def band_sums(tr, lv, g_min, v_des, out) -> None:
+    """Add ``(sum of time gaps, steps)`` per row and speed band of the following-regime steps of ``tr`` to ``out``
+    ``(n, bands, 2)``; ``g_min``, ``v_des`` ``(n,)``."""
+    sel = (tr.speed > 5.0) & (lv < 0.9 * v_des[:, None])
+    tg = (tr.gap - g_min[:, None]) / np.where(sel, tr.speed, 1.0)
+    for b, (lo, hi) in enumerate(zip(BANDS_MPS[:-1], BANDS_MPS[1:])):
+        m = sel & (tr.speed >= lo) & (tr.speed < hi)
+        out[:, b, 0] += np.where(m, tg, 0.0).sum(axis=1)
+        out[:, b, 1] += m.sum(axis=1)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--model", default="styled", help="styled model (shipped name or path)")
+    ap.add_argument("--data", help="measured data directory (default ../shared/data)")
+    args = ap.parse_args(argv)
+    model = load_model(args.model).without_time_gap_map()
+    root = default_data_dir() if args.data is None else args.data
+    ngsim = [p for p in measured_leaders(root)[0] if p.meta.get("format") == "ngsim"]
+    if not ngsim:
+        raise SystemExit(f"no NGSIM chains under {root}")
+    cases = [(g, v, t) for g in (1.0, 5.0) for v in (10.0, 35.0) for t in T_INPUTS]
+    n = len(cases)
+    drv = model.style_params(None, T=np.full(n, 0.6), g_min=np.array([c[0] for c in cases]),
+                             v_des=np.array([c[1] for c in cases]))  # fmt: skip
+    fed = replace(drv, v_des=np.clip(drv.v_des, *FOLLOW_V_DES_BAND), T=np.array([c[2] for c in cases]))
+    sums = {k: np.zeros((n, len(BANDS_MPS) - 1, 2)) for k in ("NGSIM", "scaled", "shifted")}
+    fn = model.accel_fn_fed(drv, fed)
+    for pl in ngsim:
+        lx, lv = np.tile(pl.leader_pos, (n, 1)), np.tile(pl.leader_speed, (n, 1))
+        band_sums(follow(fn, lx, lv, lv[:, 0], drv.g_min + fed.T * lv[:, 0], 0.0, pl.dt), lv, drv.g_min, drv.v_des,
+                  sums["NGSIM"])  # fmt: skip
+    base = smooth_leaders(model.params.dt, MAP_SEED)
+    for scheme in ("scaled", "shifted"):
+        row, scale, shift = map_leader_rows(drv.v_des, base.max(), scheme)
+        for i, c, s in zip(row, scale, shift):
+            d = model.style_params(None, T=np.full(len(base), 0.6), g_min=np.full(len(base), drv.g_min[i]),
+                                   v_des=np.full(len(base), drv.v_des[i]))  # fmt: skip
+            f = replace(d, v_des=np.full(len(base), fed.v_des[i]), T=np.full(len(base), fed.T[i]))
+            lv = base * c + s
+            tr = follow_speed_profile(model.accel_fn_fed(d, f), lv, lv[:, 0], d.g_min + f.T * lv[:, 0], 0.0, model.params.dt)
+            acc = np.zeros((len(base), len(BANDS_MPS) - 1, 2))
+            band_sums(tr, lv, d.g_min, d.v_des, acc)
+            sums[scheme][i] += acc.sum(axis=0)
+    print("mean following time gap s (hundreds of steps) per follower speed band, m/s: "
+          + "  ".join(f"{lo:g}-{hi:g}" for lo, hi in zip(BANDS_MPS[:-1], BANDS_MPS[1:])))  # fmt: skip
+    for i, (g, v, t) in enumerate(cases):
+        for k, a in sums.items():
+            cells = " ".join(f"{a[i, b, 0] / a[i, b, 1]:5.2f}({int(a[i, b, 1] // 100):3d})" if a[i, b, 1] >= 100 else f"{'-':>10s}"
+                             for b in range(len(BANDS_MPS) - 1))  # fmt: skip
+            label = f"T 0.6, g_min {g:g}, v_des {v:g}, fed {t:.2f}" if k == "NGSIM" else ""
+            print(f"{label:34s} {k:8s} {cells}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
