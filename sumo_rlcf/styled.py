@@ -351,14 +351,19 @@ def styled_accel_fn(follow: Policy, free: Policy | None, params: RewardParams, f
 
 
 def styled_follow_gate(follow: Policy, free: Policy | None, base: RewardParams, n_episodes: int = 300, seed: int = 12345,
-                       ou: OUParams = OUParams()):  # fmt: skip
+                       ou: OUParams = OUParams(), fed=None):  # fmt: skip
     """The training gate of a style-conditioned follow policy.
 
     Checks: no collision in ``n_episodes`` OU episodes with styles uniform over the trained ranges (the
     paper's unlagged process, scaled by v_des); the section 5.1 scenario at Table 3 without a collision;
     the mean following time gap behind smooth leaders within 15 % of T at each of ``TIME_GAP_STYLES``.
     Advisory: the 5.1 standstill gap within 1 m of g_min. Score: mean OU return.
+
+    ``fed(params) -> params``: what the car-following policy is fed for the requested styles (a packed model's
+    ``StyledModel.policy_inputs``: its time-gap map and follow v_des band); default the request itself, as in
+    training, where no map exists yet.
     """
+    feed = (lambda q: q) if fed is None else fed
     from sumo_rlcf.gate import GateResult, episode_return, external_leader_run, following_time_gap, smooth_leaders
     from sumo_rlcf.simulate import follow_speed_profile
 
@@ -367,14 +372,14 @@ def styled_follow_gate(follow: Policy, free: Policy | None, base: RewardParams, 
     p = draw_styles(rng, follow.style, base, n_episodes)
     prof, v0 = ou_leaders(rng, p, ou, EnvConfig().episode_steps)
     tr = follow_speed_profile(
-        styled_accel_fn(follow, free, p), prof, v0, np.full(n_episodes, EnvConfig().init_gap_m), 0.0, base.dt
+        styled_accel_fn(follow, free, p, feed(p)), prof, v0, np.full(n_episodes, EnvConfig().init_gap_m), 0.0, base.dt
     )
     figures["ou_collisions"] = float(tr.collided.sum())
     figures["ou_min_gap_m"] = float(tr.gap.min())
     figures["score"] = figures["ou_mean_return"] = float(episode_return(tr, prof, params_rows(p)).mean())
     checks["ou_no_collision"] = figures["ou_collisions"] == 0
 
-    t, _, ext = external_leader_run(styled_accel_fn(follow, free, base), base.dt)
+    t, _, ext = external_leader_run(styled_accel_fn(follow, free, base, feed(base)), base.dt)
     figures["external_min_gap_m"] = float(ext.gap.min())
     figures["standstill_gap_m"] = float(ext.gap[0, np.searchsorted(t, 29.95)])
     checks["external_no_collision"] = figures["external_min_gap_m"] > 0
@@ -386,7 +391,8 @@ def styled_follow_gate(follow: Policy, free: Policy | None, base: RewardParams, 
         ps = style_params(base, {"T": T, "v_des": v_des})
         lv_s = smooth * v_des / base.v_des
         start = lv_s[:, 0]
-        tr_s = follow_speed_profile(styled_accel_fn(follow, free, ps), lv_s, start, ps.g_min + T * start, 0.0, base.dt)
+        fn = styled_accel_fn(follow, free, ps, feed(ps))
+        tr_s = follow_speed_profile(fn, lv_s, start, ps.g_min + T * start, 0.0, base.dt)
         tg, _ = following_time_gap(tr_s, lv_s, ps)
         tag = f"T{T:g}_v{v_des:g}"
         figures[f"time_gap_{tag}"] = tg

@@ -95,17 +95,18 @@ def reselect(run_dir: str | Path, free: Policy, limits: GateLimits = GateLimits(
 
 
 def model_gate(model: Model, limits: GateLimits = GateLimits()) -> GateResult:
-    """The synthetic gate on a full arbitrated model (a style-conditioned one: ``styled_follow_gate``)."""
+    """The synthetic gate on a full arbitrated model (a style-conditioned one: ``styled_follow_gate`` of the model as
+    it drives, its policy fed through its time-gap map and follow v_des band)."""
     if model.follow.style:
         from sumo_rlcf.styled import styled_follow_gate
 
-        return styled_follow_gate(model.follow, model.free, model.params, limits.n_episodes)
+        return styled_follow_gate(model.follow, model.free, model.params, limits.n_episodes, fed=model.policy_inputs)
     return evaluate_gate(model.acceleration, model.params, limits, check_free=True)
 
 
 def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | Path, time_gap_map: bool = True,
          follow_v_des: tuple[float, float] | None | str = "default", map_seed: int | None = None,
-         map_t_above: int | None = None, map_t_below: int = 0) -> tuple[Model, GateResult]:  # fmt: skip
+         map_t_above: int | None = None, map_t_below: int | None = None, map_leaders: str | None = None) -> tuple[Model, GateResult]:  # fmt: skip
     """Combine a free and a follow policy into a model file, with the gate's verdict in its metadata.
 
     ``follow_path`` may be a training run directory: its best checkpoint under
@@ -113,7 +114,8 @@ def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | P
     v_des clipped into ``follow_v_des`` (``"default"``: ``time_gap_map.FOLLOW_V_DES_BAND``; None: each driver's
     own), and one that takes T gets its time-gap map fitted (``sumo_rlcf.time_gap_map``, behind smooth leaders of
     ``map_seed``, default ``MAP_SEED``, with ``map_t_above`` T-input nodes above the trained range, default
-    ``MAP_T_ABOVE``, and ``map_t_below`` below it) unless
+    ``MAP_T_ABOVE``, and ``map_t_below`` below it, default as far down as training drew T: ``t_below_drawn``;
+    ``map_leaders``: ``MAP_LEADERS`` by default) unless
     ``time_gap_map`` is False.
     """
     free = load_free_policy(free_path)
@@ -125,7 +127,8 @@ def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | P
         raise ValueError(f"{follow_path} holds a {follow.kind} policy, not a car-following one")
     if follow.style:
         from sumo_rlcf.styled import StyledModel
-        from sumo_rlcf.time_gap_map import FOLLOW_V_DES_BAND, MAP_SEED, MAP_T_ABOVE, fit_time_gap_map
+        from sumo_rlcf.time_gap_map import (FOLLOW_V_DES_BAND, MAP_GRID, MAP_LEADERS, MAP_SEED, MAP_T_ABOVE,
+                                            fit_time_gap_map, t_below_drawn)  # fmt: skip
 
         model = StyledModel(free, follow, name=name)
         if follow_v_des == "default":
@@ -133,8 +136,10 @@ def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | P
         model = model.with_follow_v_des(follow_v_des)
         if time_gap_map and "T" in follow.style.input_names:
             above = MAP_T_ABOVE if map_t_above is None else map_t_above
+            below = t_below_drawn(follow.style, MAP_GRID["T"]) if map_t_below is None else map_t_below
             model = model.with_time_gap_map(fit_time_gap_map(model, seed=MAP_SEED if map_seed is None else map_seed,
-                                                             t_above=above, t_below=map_t_below))  # fmt: skip
+                                                             t_above=above, t_below=below,
+                                                             leaders=map_leaders or MAP_LEADERS))  # fmt: skip
     else:
         model = Model(free, follow, name=name)
     g = model_gate(model)
