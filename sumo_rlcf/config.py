@@ -97,6 +97,10 @@ class TrainConfig:
     """OU episodes per gate evaluation."""
     stop_after_pass: int = 0
     """Stop this many evaluations after the gate first passed (0: run total_steps)."""
+    keep: str = "best"
+    """Which checkpoint becomes the run's ``policy.safetensors``: ``"best"``, the passing one with the highest gate
+    return (or the one passing most checks); ``"last"``, the final one whatever its gate says (a continuation whose
+    time gaps a time-gap map sets, which the training gate, feeding T unmapped, cannot judge)."""
     free_policy: str = ""
     """Free-driving policy (policy or model file) arbitrated with the follow policy in the gate."""
     init_policy: str = ""
@@ -130,6 +134,8 @@ class TrainConfig:
         for name in ("total_steps", "n_envs", "eval_every", "eval_episodes"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.keep not in ("best", "last"):
+            raise ValueError(f"keep must be 'best' or 'last', got {self.keep!r}")
         if self.init_policy and self.init_agent:
             raise ValueError("init_policy and init_agent both set: init_agent already holds the actor")
         if self.actor_warmup_steps < 0:

@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     if res.first_pass_step is not None:
         print(f"gate first passed after {res.first_pass_step} steps, {res.first_pass_wall_s:.1f} s")
     if g is not None:
-        print(f"best checkpoint: passed={g['passed']} checks={g['checks']}")
+        print(f"{'last' if cfg.keep == 'last' else 'best'} checkpoint: passed={g['passed']} checks={g['checks']}")
         print("figures: " + ", ".join(f"{k}={v:.3g}" for k, v in g["figures"].items()))
     print(f"wrote {args.out}/policy.safetensors, train_log.json, learning_curve.png")
     return 0 if (g is not None and g["passed"]) else 1

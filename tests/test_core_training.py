@@ -6,6 +6,7 @@ import torch
 
 from sumo_rlcf.agents.td3 import TD3, NStepCollector, ReplayBuffer, polyak_update, train
 from sumo_rlcf.config import AlgoConfig, TrainConfig, config_from_dict, load_config
+from sumo_rlcf.observation import StyleRanges
 from sumo_rlcf.training import make_gate
 
 
@@ -153,15 +154,21 @@ def test_a_run_continues_from_the_agent_state_of_a_checkpoint_critics_included(t
     for (w, _), (w0, _) in zip(agent.actor.to_policy("follow", {}).weights, ckpt.weights):
         np.testing.assert_array_equal(w, w0)
     # continued with the actor frozen: the actor stays the checkpoint's, the critics go on learning from theirs
-    res = train(replace(cont, total_steps=800, actor_warmup_steps=10_000), make_gate(cfg), progress=False, log=None)
+    res = train(replace(cont, total_steps=800, eval_every=400, actor_warmup_steps=10_000, keep="last"), make_gate(cfg),
+                progress=False, log=None)  # fmt: skip
+    assert [s for s, _ in res.checkpoints] == [400, 800] and res.best is res.checkpoints[-1][1]  # keep: the last
     np.testing.assert_array_equal(res.best.weights[0][0], ckpt.weights[0][0])
     after = res.agent_states[800]
     assert after["n_updates"] > saved["n_updates"]
     assert any(not torch.equal(after["critic"][k], v) for k, v in saved["critic"].items())
     with pytest.raises(ValueError, match=r"critic_hidden \[16, 16\] there, \[32, 32\] here"):
         TD3(replace(cont, algo=replace(cont.algo, critic_hidden=[32, 32])))
+    with pytest.raises(ValueError, match="style"):
+        TD3(replace(cont, style=StyleRanges(T=[0.6, 2.5])))
     with pytest.raises(ValueError, match="kind 'follow' there"):
         TD3(replace(cont, kind="free"))
+    with pytest.raises(ValueError, match="keep must be 'best' or 'last'"):
+        replace(cont, keep="first")
     with pytest.raises(ValueError, match="init_policy and init_agent"):
         replace(cont, init_policy="default")
     with pytest.raises(ValueError, match="no such file"):

@@ -188,6 +188,12 @@ def test_fine_tune_starts_from_a_trained_actor_keeps_it_frozen_during_warm_up_an
         m.acceleration(np.array([10.0]), np.zeros(1), np.array([10.0]), np.array([20.0]), T=0.4)
     with pytest.raises(ValueError, match="init_policy"):
         TD3(replace(cfg, init_policy="T1.0"))  # a policy without the style inputs
+    # the run continues from its agent state with another draw range (inputs unchanged), not with other inputs
+    state = str(tmp_path / "checkpoints" / "step_00000960.agent.pt")
+    cont = TD3(replace(cfg, init_policy="", init_agent=state, style=replace(cfg.style, draw={})))
+    np.testing.assert_array_equal(cont.actor.net[0].weight.detach().double().numpy(), pol.weights[0][0])
+    with pytest.raises(ValueError, match="belongs to another agent: style"):
+        TD3(replace(cfg, init_policy="", init_agent=state, style=replace(cfg.style, T=[0.5, 2.5])))
     with pytest.raises(ValueError, match="draw range"):
         replace(cfg.style, draw={"T": [0.8, 2.5]})  # must contain the input range
     with pytest.raises(ValueError, match="draw range"):

@@ -345,9 +345,11 @@ class TD3:
         self.floor_args = (cfg.reward.v_des, cfg.reward.dt, cfg.reward.a_min)
 
     def identity(self) -> dict:
-        """What an agent state must share with this agent to be loaded into it."""
+        """What an agent state must share with this agent to be loaded into it (the style's draw ranges may
+        differ: they change what training sees, not what the networks take)."""
         c, a = self.cfg, self.cfg.algo
-        return {"kind": c.kind, "obs_dim": self.obs_dim, "style": c.style.to_dict(), "actor_hidden": list(a.actor_hidden),
+        style = {k: v for k, v in c.style.to_dict().items() if k != "draw"}
+        return {"kind": c.kind, "obs_dim": self.obs_dim, "style": style, "actor_hidden": list(a.actor_hidden),
                 "critic_hidden": list(a.critic_hidden), "n_critics": a.n_critics, "batched_critics": a.batched_critics}  # fmt: skip
 
     def state(self) -> dict:
@@ -497,7 +499,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
 
     The best checkpoint is the passing one with the highest gate return
     (or, if none passed, the one passing most checks), as the paper kept its
-    best episode. ``background_gate`` (default: when the machine has at least
+    best episode; with ``cfg.keep == "last"`` the final one is kept instead. ``background_gate`` (default: when the machine has at least
     two cores) runs the gate in a second process while training goes on; the
     checkpoints, their gate results and the choice are the same either way,
     only the wall times at which results are known differ (and so the step at
@@ -535,11 +537,14 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
         background_gate = (os.cpu_count() or 1) >= 2
     gate = _Gate(gate_fn, background_gate)
 
+    last_gate = [None]
+
     def record(done) -> bool:
         """Book finished evaluations; True when ``stop_after_pass`` says stop."""
         nonlocal best_key, passes_since
         for at, policy, g in done:
             result.checkpoints.append((at, policy))
+            last_gate[0] = g.to_dict()
             wall = time.perf_counter() - t0
             rec = {"step": at, "wall_s": wall, "passed": g.passed, **{f"check_{k}": v for k, v in g.checks.items()}, **g.figures}
             result.evals.append(rec)
@@ -600,6 +605,8 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
         if gate.pending and record(gate.ready(wait=step >= cfg.total_steps)):
             break  # evaluations still running are dropped: training stopped before their checkpoints mattered
     gate.close()
+    if cfg.keep == "last" and result.checkpoints:
+        result.best, result.best_gate = result.checkpoints[-1][1], last_gate[0]
     if bar is not None:
         bar.close()
     result.steps = step
