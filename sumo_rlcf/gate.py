@@ -135,10 +135,23 @@ def episode_return(tr: Trajectory, leader_speed: np.ndarray, params: RewardParam
     return np.where(alive, r, 0.0).sum(axis=1)
 
 
+FOLLOWING_MIN_SPEED_MPS = 5.0
+"""Following regime of the time-gap checks: follower faster than this ..."""
+FOLLOWING_LEADER_FRAC = 0.9
+"""... and leader slower than this fraction of the follower's v_des (else the follower may be driving freely)."""
+
+
+def following_regime(speed, leader_speed, v_des) -> np.ndarray:
+    """Mask of the steps in the following regime of the time-gap checks (arrays broadcast; ``v_des`` may be
+    ``(n, 1)``): follower faster than ``FOLLOWING_MIN_SPEED_MPS``, leader slower than ``FOLLOWING_LEADER_FRAC`` v_des."""
+    return (np.asarray(speed) > FOLLOWING_MIN_SPEED_MPS) & (np.asarray(leader_speed) < FOLLOWING_LEADER_FRAC * np.asarray(v_des))
+
+
 def following_time_gap_rows(tr: Trajectory, leader_speed: np.ndarray, params: RewardParams) -> tuple[np.ndarray, np.ndarray]:
-    """Per row of ``tr``: the mean ``(g - g_min) / v`` over the following-regime steps (v > 5 m/s, leader slower
-    than 0.9 v_des; NaN where there are none) and how many steps there were. ``params`` fields may be ``(n, 1)``."""
-    sel = (tr.speed > 5.0) & (leader_speed < 0.9 * params.v_des)
+    """Per row of ``tr``: the mean ``(g - g_min) / v`` over the following-regime steps (``following_regime``: v > 5
+    m/s, leader slower than 0.9 v_des; NaN where there are none) and how many steps there were. ``params`` fields
+    may be ``(n, 1)``."""
+    sel = following_regime(tr.speed, leader_speed, params.v_des)
     tg = np.where(sel, (tr.gap - params.g_min) / np.where(sel, tr.speed, 1.0), 0.0)
     cnt = sel.sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):

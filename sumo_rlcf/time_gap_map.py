@@ -195,12 +195,13 @@ def leader_description(leaders: str) -> str:
 def map_leader_rows(v_des: np.ndarray, base_max: float, leaders: str = MAP_LEADERS):
     """``(driver index, speed factor, speed shift m/s)`` per leader set a driver of ``v_des`` (``(n,)``) meets under
     the scheme ``leaders`` (``MAP_LEADERS``), for smooth leaders no faster than ``base_max``."""
+    from sumo_rlcf.gate import FOLLOWING_LEADER_FRAC
     from sumo_rlcf.reward import RewardParams
 
     idx = np.arange(v_des.size)
     if leaders == "scaled":
         return idx, v_des / RewardParams().v_des, np.zeros(v_des.size)
-    top = 0.9 * v_des
+    top = FOLLOWING_LEADER_FRAC * v_des
     scale = np.minimum(1.0, top / base_max)
     rows = [(i, c, s) for s in MAP_LEADER_SHIFTS_MPS for i, c, t in zip(idx, scale, top) if base_max * c + s <= t + 1e-9]
     i, c, s = (np.array(x) for x in zip(*rows))

@@ -18,7 +18,7 @@ import numpy as np
 
 from sumo_rlcf import load_model
 from sumo_rlcf.data import default_data_dir, measured_leaders
-from sumo_rlcf.gate import smooth_leaders
+from sumo_rlcf.gate import following_regime, smooth_leaders
 from sumo_rlcf.simulate import follow, follow_speed_profile
 from sumo_rlcf.time_gap_map import FOLLOW_V_DES_BAND, MAP_SEED, map_leader_rows
 
@@ -29,7 +29,7 @@ T_INPUTS = (0.6 - 1.9 / 11, 0.6, 0.8)
 def band_sums(tr, lv, g_min, v_des, out) -> None:
     """Add ``(sum of time gaps, steps)`` per row and speed band of the following-regime steps of ``tr`` to ``out``
     ``(n, bands, 2)``; ``g_min``, ``v_des`` ``(n,)``."""
-    sel = (tr.speed > 5.0) & (lv < 0.9 * v_des[:, None])
+    sel = following_regime(tr.speed, lv, v_des[:, None])
     tg = (tr.gap - g_min[:, None]) / np.where(sel, tr.speed, 1.0)
     for b, (lo, hi) in enumerate(zip(BANDS_MPS[:-1], BANDS_MPS[1:])):
         m = sel & (tr.speed >= lo) & (tr.speed < hi)
