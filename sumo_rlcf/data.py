@@ -212,6 +212,12 @@ def measured_leaders(data_dir: str | Path | None = None) -> tuple[list[Platoon],
     return out, skipped
 
 
+def ngsim_leaders(data_dir: str | Path | None = None) -> list[Platoon]:
+    """The NGSIM I-80 chains among ``measured_leaders(data_dir)`` (the measured lead cars of the styled time-gap
+    checks)."""
+    return [p for p in measured_leaders(data_dir)[0] if p.meta.get("format") == "ngsim"]
+
+
 def write_canonical(platoon: Platoon, path: str | Path) -> None:
     """Write a platoon as canonical CSV (atomically)."""
     path = Path(path)

@@ -36,8 +36,9 @@ def main(argv: list[str] | None = None) -> int:
                          "policy trained without one)")
     ap.add_argument("--map-leaders", choices=["shifted", "scaled"],
                     help="styled pairs: how the time-gap map's smooth leaders meet each driver (default "
-                         "sumo_rlcf.time_gap_map.MAP_LEADERS, shifted: the same leaders for every driver, shifted up "
-                         "by 0, 5 and 10 m/s; scaled: speeds times v_des / 15, the first maps)")
+                         "sumo_rlcf.time_gap_map.MAP_LEADERS, scaled: speeds times v_des / 15, the shipped map; "
+                         "shifted: at their own accelerations, shifted up by 0, 5 and 10 m/s while at or below 0.9 "
+                         "v_des)")
     ap.add_argument("--own-v-des", action="store_true",
                     help="styled pairs: feed the car-following policy each driver's own v_des")
     args = ap.parse_args(argv)

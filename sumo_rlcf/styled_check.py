@@ -188,7 +188,7 @@ def dedicated_comparison(model, episodes: int = 1000, seed: int = 12345) -> list
 def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path | None = None, progress=print,
               seed: int = 12345, policies_only: bool = False) -> dict:  # fmt: skip
     from sumo_rlcf import load_model
-    from sumo_rlcf.data import default_data_dir, measured_leaders
+    from sumo_rlcf.data import default_data_dir, ngsim_leaders
     from sumo_rlcf.policy import limit_blas_threads
 
     limit_blas_threads(1)
@@ -202,11 +202,10 @@ def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path |
     progress(f"{len(styles)} styles x {episodes} OU episodes")
     coll = ou_collisions(model, styles, episodes, seed)
     root = default_data_dir() if data_dir is None else data_dir
-    platoons, _ = measured_leaders(root)
     # NGSIM only, as gate.full_gate: the OpenACC leaders drive 16-28 m/s, faster than most styles' v_des, so their
     # followers drive free, fall kilometres behind, and the 'following regime' (v > 5, v_l < 0.9 v_des) picks
     # up those free-driving steps whenever the leader slows (time gaps of 150 s for v_des 10)
-    platoons = [pl for pl in platoons if pl.meta.get("format") == "ngsim"]
+    platoons = ngsim_leaders(root)
     progress(f"time gaps behind {len(platoons)} measured NGSIM lead cars from {root}")
     tgs = measured_time_gaps(model, styles, platoons) if platoons else []
     progress("dedicated-policy comparison")

@@ -209,16 +209,15 @@ def map_leader_rows(v_des: np.ndarray, base_max: float, leaders: str = MAP_LEADE
     return i[order], c[order], s[order].astype(float)
 
 
-def smooth_leader_time_gaps(model, drivers, fed, seed: int = MAP_SEED, n_leaders: int = 40,
-                            duration_s: float = 120.0, leaders: str = MAP_LEADERS) -> np.ndarray:  # fmt: skip
-    """Mean following time gap ``(g - g_min) / v``, s, per row of the drivers ``drivers`` (``RewardParams``, fields
-    scalars or ``(n,)``) whose car-following policy is fed ``fed`` (``StyledModel.accel_fn_fed``), behind the map's
-    leaders (``gate.smooth_leaders`` of ``seed``, met as ``leaders`` says: ``MAP_LEADERS``), each started at
-    ``g_min + (fed T) v_l(0)``; pooled over the leaders' following-regime steps (as ``gate.following_time_gap``),
-    NaN for a row without any. ``(n,)``."""
-    from sumo_rlcf.gate import following_time_gap_rows, smooth_leaders
+def map_leader_runs(model, drivers, fed, seed: int = MAP_SEED, n_leaders: int = 40, duration_s: float = 120.0,
+                    leaders: str = MAP_LEADERS):  # fmt: skip
+    """The drivers ``drivers`` (``RewardParams``, fields scalars or ``(n,)``), their car-following policy fed ``fed``
+    (``StyledModel.accel_fn_fed``), each behind every map leader it meets (``gate.smooth_leaders`` of ``seed``, met
+    as ``leaders`` says: ``MAP_LEADERS``), started at ``g_min + (fed T) v_l(0)``, in one batched rollout:
+    ``(row, n, leader_speed, trajectory, rows)``, ``row`` the driver of each rollout row, ``n`` the number of drivers
+    and ``rows`` the drivers' parameters repeated per rollout row."""
+    from sumo_rlcf.gate import smooth_leaders
     from sumo_rlcf.simulate import follow_speed_profile
-    from sumo_rlcf.styled import params_rows
 
     leader_description(leaders)  # the scheme's check
     base = smooth_leaders(model.params.dt, seed, n_leaders, duration_s)
@@ -233,6 +232,19 @@ def smooth_leader_time_gaps(model, drivers, fed, seed: int = MAP_SEED, n_leaders
 
     d, f = rep(drivers), rep(fed)
     tr = follow_speed_profile(model.accel_fn_fed(d, f), lv, lv[:, 0], d.g_min + f.T * lv[:, 0], 0.0, model.params.dt)
+    return row, n, lv, tr, d
+
+
+def smooth_leader_time_gaps(model, drivers, fed, seed: int = MAP_SEED, n_leaders: int = 40,
+                            duration_s: float = 120.0, leaders: str = MAP_LEADERS) -> np.ndarray:  # fmt: skip
+    """Mean following time gap ``(g - g_min) / v``, s, per row of the drivers ``drivers`` (``RewardParams``, fields
+    scalars or ``(n,)``) whose car-following policy is fed ``fed``, behind the map's leaders (``map_leader_runs``);
+    pooled over the leaders' following-regime steps (as ``gate.following_time_gap``), NaN for a row without any.
+    ``(n,)``."""
+    from sumo_rlcf.gate import following_time_gap_rows
+    from sumo_rlcf.styled import params_rows
+
+    row, n, lv, tr, d = map_leader_runs(model, drivers, fed, seed, n_leaders, duration_s, leaders)
     tg, cnt = following_time_gap_rows(tr, lv, params_rows(d))
     num = np.bincount(row, np.nan_to_num(tg) * cnt, minlength=n)
     cnt = np.bincount(row, cnt, minlength=n)

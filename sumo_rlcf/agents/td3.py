@@ -537,14 +537,14 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
         background_gate = (os.cpu_count() or 1) >= 2
     gate = _Gate(gate_fn, background_gate)
 
-    last_gate = [None]
+    last_gate = None
 
     def record(done) -> bool:
         """Book finished evaluations; True when ``stop_after_pass`` says stop."""
-        nonlocal best_key, passes_since
+        nonlocal best_key, passes_since, last_gate
         for at, policy, g in done:
             result.checkpoints.append((at, policy))
-            last_gate[0] = g.to_dict()
+            last_gate = g.to_dict()
             wall = time.perf_counter() - t0
             rec = {"step": at, "wall_s": wall, "passed": g.passed, **{f"check_{k}": v for k, v in g.checks.items()}, **g.figures}
             result.evals.append(rec)
@@ -606,7 +606,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
             break  # evaluations still running are dropped: training stopped before their checkpoints mattered
     gate.close()
     if cfg.keep == "last" and result.checkpoints:
-        result.best, result.best_gate = result.checkpoints[-1][1], last_gate[0]
+        result.best, result.best_gate = result.checkpoints[-1][1], last_gate
     if bar is not None:
         bar.close()
     result.steps = step

@@ -17,10 +17,10 @@ from dataclasses import replace
 import numpy as np
 
 from sumo_rlcf import load_model
-from sumo_rlcf.data import default_data_dir, measured_leaders
-from sumo_rlcf.gate import following_regime, smooth_leaders
-from sumo_rlcf.simulate import follow, follow_speed_profile
-from sumo_rlcf.time_gap_map import FOLLOW_V_DES_BAND, MAP_SEED, map_leader_rows
+from sumo_rlcf.data import default_data_dir, ngsim_leaders
+from sumo_rlcf.gate import following_regime
+from sumo_rlcf.simulate import follow
+from sumo_rlcf.time_gap_map import FOLLOW_V_DES_BAND, map_leader_runs
 
 BANDS_MPS = (5.0, 8.0, 11.0, 14.0, 18.0, 24.0, 40.0)
 T_INPUTS = (0.6 - 1.9 / 11, 0.6, 0.8)
@@ -43,10 +43,9 @@ def main(argv=None) -> int:
     ap.add_argument("--data", help="measured data directory (default ../shared/data)")
     args = ap.parse_args(argv)
     model = load_model(args.model).without_time_gap_map()
-    root = default_data_dir() if args.data is None else args.data
-    ngsim = [p for p in measured_leaders(root)[0] if p.meta.get("format") == "ngsim"]
+    ngsim = ngsim_leaders(args.data)
     if not ngsim:
-        raise SystemExit(f"no NGSIM chains under {root}")
+        raise SystemExit(f"no NGSIM chains under {args.data or default_data_dir()}")
     cases = [(g, v, t) for g in (1.0, 5.0) for v in (10.0, 35.0) for t in T_INPUTS]
     n = len(cases)
     drv = model.style_params(None, T=np.full(n, 0.6), g_min=np.array([c[0] for c in cases]),
@@ -58,18 +57,11 @@ def main(argv=None) -> int:
         lx, lv = np.tile(pl.leader_pos, (n, 1)), np.tile(pl.leader_speed, (n, 1))
         band_sums(follow(fn, lx, lv, lv[:, 0], drv.g_min + fed.T * lv[:, 0], 0.0, pl.dt), lv, drv.g_min, drv.v_des,
                   sums["NGSIM"])  # fmt: skip
-    base = smooth_leaders(model.params.dt, MAP_SEED)
     for scheme in ("scaled", "shifted"):
-        row, scale, shift = map_leader_rows(drv.v_des, base.max(), scheme)
-        for i, c, s in zip(row, scale, shift):
-            d = model.style_params(None, T=np.full(len(base), 0.6), g_min=np.full(len(base), drv.g_min[i]),
-                                   v_des=np.full(len(base), drv.v_des[i]))  # fmt: skip
-            f = replace(d, v_des=np.full(len(base), fed.v_des[i]), T=np.full(len(base), fed.T[i]))
-            lv = base * c + s
-            tr = follow_speed_profile(model.accel_fn_fed(d, f), lv, lv[:, 0], d.g_min + f.T * lv[:, 0], 0.0, model.params.dt)
-            acc = np.zeros((len(base), len(BANDS_MPS) - 1, 2))
-            band_sums(tr, lv, d.g_min, d.v_des, acc)
-            sums[scheme][i] += acc.sum(axis=0)
+        row, _, lv, tr, d = map_leader_runs(model, drv, fed, leaders=scheme)
+        acc = np.zeros((row.size, len(BANDS_MPS) - 1, 2))
+        band_sums(tr, lv, d.g_min, d.v_des, acc)
+        np.add.at(sums[scheme], row, acc)
     print("mean following time gap s (hundreds of steps) per follower speed band, m/s: "
           + "  ".join(f"{lo:g}-{hi:g}" for lo, hi in zip(BANDS_MPS[:-1], BANDS_MPS[1:])))  # fmt: skip
     for i, (g, v, t) in enumerate(cases):

@@ -18,7 +18,7 @@ from dataclasses import replace
 import numpy as np
 
 from sumo_rlcf import load_model
-from sumo_rlcf.data import default_data_dir, measured_leaders
+from sumo_rlcf.data import default_data_dir, ngsim_leaders
 from sumo_rlcf.styled_check import time_gaps_behind
 from sumo_rlcf.time_gap_map import smooth_leader_time_gaps
 
@@ -34,10 +34,9 @@ def main(argv=None) -> int:
     ap.add_argument("--data", help="measured data directory (default ../shared/data)")
     args = ap.parse_args(argv)
     model = load_model(args.model).without_time_gap_map()
-    root = default_data_dir() if args.data is None else args.data
-    ngsim = [p for p in measured_leaders(root)[0] if p.meta.get("format") == "ngsim"]
+    ngsim = ngsim_leaders(args.data)
     if not ngsim:
-        raise SystemExit(f"no NGSIM chains under {root}")
+        raise SystemExit(f"no NGSIM chains under {args.data or default_data_dir()}")
     cases = [(v, vf, t) for v in (10.0, 20.0, 35.0) for vf in (20.0, 25.0) for t in T_INPUTS]
     n = len(cases)
     driver = model.style_params(None, T=np.full(n, 0.6), g_min=np.full(n, 1.0), v_des=np.array([c[0] for c in cases]))
