@@ -111,6 +111,16 @@ class TrainConfig:
     beside a checkpoint (``checkpoints/step_N.agent.pt``), on a fresh replay buffer; kind, style inputs and layer
     sizes must match, the learning rates are this config's. Unlike ``init_policy`` the critics keep what they
     learned. Empty: nothing loaded."""
+    anchor_policy: str = ""
+    """Keep the actor near this trained policy (same kind, style inputs and layer sizes; a policy file, or a model
+    file / shipped name for its half of that kind): the actor loss adds ``anchor_weight * mean|Q| * mean(w (a -
+    a_anchor)^2)`` over the realized actions of the sampled states (see ``agents.td3.TD3.anchor_loss``), so a
+    continuation can change some styles (``anchor_T``) and leave the others as they were. Empty: no anchor."""
+    anchor_weight: float = 0.0
+    """Weight of the anchor term (relative to the critic's mean magnitude); > 0 with ``anchor_policy``."""
+    anchor_T: list[float] = field(default_factory=list)
+    """``[T0, T1]``: the anchor holds rows whose style T is at least T1, not those at most T0, linearly between
+    (a style-conditioned run with a T input). Empty: every row."""
     actor_warmup_steps: int = 0
     """Environment steps at the start during which only the critics learn (the actor acts, frozen): a warm-started
     actor is not steered by a fresh critic's gradients before that critic has learned its values."""
@@ -140,6 +150,16 @@ class TrainConfig:
             raise ValueError("init_policy and init_agent both set: init_agent already holds the actor")
         if self.actor_warmup_steps < 0:
             raise ValueError(f"actor_warmup_steps must be >= 0, got {self.actor_warmup_steps}")
+        if bool(self.anchor_policy) != (self.anchor_weight > 0):
+            raise ValueError(f"anchor_policy {self.anchor_policy!r} and anchor_weight {self.anchor_weight}: set both "
+                             "(a policy and a positive weight) or neither")  # fmt: skip
+        if self.anchor_T:
+            if not self.anchor_policy:
+                raise ValueError("anchor_T set without anchor_policy")
+            if len(self.anchor_T) != 2 or not self.anchor_T[0] < self.anchor_T[1]:
+                raise ValueError(f"anchor_T must be [T0, T1] with T0 < T1, got {self.anchor_T!r}")
+            if "T" not in self.style.input_names:
+                raise ValueError("anchor_T needs a style-conditioned run with a T input ([style] T = [..])")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -6,6 +6,8 @@ import torch
 
 from sumo_rlcf.agents.td3 import TD3, NStepCollector, ReplayBuffer, polyak_update, train
 from sumo_rlcf.config import AlgoConfig, TrainConfig, config_from_dict, load_config
+from sumo_rlcf.env import ENVS
+from sumo_rlcf.reward import RewardParams
 from sumo_rlcf.observation import StyleRanges
 from sumo_rlcf.training import make_gate
 
@@ -176,3 +178,54 @@ def test_a_run_continues_from_the_agent_state_of_a_checkpoint_critics_included(t
     (tmp_path / "junk.agent.pt").write_text("not an archive")
     with pytest.raises(ValueError, match="not an agent state"):
         TD3(replace(cfg, init_agent=str(tmp_path / "junk.agent.pt")))
+
+
+def test_an_anchor_holds_the_actor_near_a_policy_where_its_style_weight_says(tmp_path):
+    """``anchor_policy``: the actor loss adds a behaviour-cloning term toward a frozen policy, so an actor learning
+    at a high rate stays near it; ``anchor_T`` ramps the term over the style's T."""
+    from dataclasses import replace
+
+    cfg = TrainConfig(kind="follow", seed=1, total_steps=3200, n_envs=8, learning_starts=400, eval_every=3200,
+                      eval_episodes=20, algo=AlgoConfig(critic_hidden=[16, 16], actor_lr=1e-3))  # fmt: skip
+    start = TD3(cfg)  # a fresh actor, whose actions are not yet cut at the floor or the a_max kink
+    ckpt = str(tmp_path / "anchor.safetensors")
+    start.actor.to_policy("follow", {"reward_params": cfg.reward.to_dict()}).save(ckpt)
+    env, seen = ENVS["follow"](64, seed=0), []
+    o = env.reset()
+    for k in range(300):  # states the anchor policy drives into, as the buffer holds
+        o = env.step(start.act(o))[0]
+        seen += [o] if k % 10 == 0 else []
+    obs = torch.from_numpy(np.concatenate(seen).astype(np.float32))
+
+    def realized(policy=None) -> torch.Tensor:
+        if policy is not None:
+            start.actor.load_policy(policy)
+        with torch.no_grad():  # the realized actions, which the anchor compares
+            return start.actor.realized(start.actor(obs), *start.cuts(obs, start.actor))
+
+    before = realized()
+    moved = {w: float((realized(train(replace(cfg, init_policy=ckpt, anchor_policy=ckpt if w else "", anchor_weight=w),
+                                     make_gate(cfg), progress=False, log=None).best) - before).abs().mean())
+             for w in (0.0, 100.0)}  # fmt: skip
+    assert moved[100.0] < 0.3 * moved[0.0], moved
+    # the ramp over T, on a style-conditioned agent
+    styled = TrainConfig(kind="follow", style=StyleRanges(T=[0.6, 2.5]), anchor_policy="x", anchor_weight=1.0,
+                         anchor_T=[0.5, 0.7])  # fmt: skip
+    agent = TD3.__new__(TD3)
+    agent.cfg = styled
+    o = torch.zeros(4, ENVS["follow"].obs_dim + 1)
+    o[:, -1] = torch.from_numpy(styled.style.normalize(RewardParams(T=np.array([0.4, 0.6, 0.65, 2.0])))[:, 0])
+    torch.testing.assert_close(agent.anchor_weights(o)[:, 0], torch.tensor([0.0, 0.5, 0.75, 1.0]))
+    for bad, match in [
+        (dict(anchor_policy=ckpt), "set both"),
+        (dict(anchor_weight=1.0), "set both"),
+        (dict(anchor_T=[0.5, 0.7]), "anchor_T set without anchor_policy"),
+        (dict(anchor_policy=ckpt, anchor_weight=1.0, anchor_T=[0.7, 0.5]), "T0 < T1"),
+        (dict(anchor_policy=ckpt, anchor_weight=1.0, anchor_T=[0.5, 0.7]), "needs a style-conditioned run"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            replace(cfg, **bad)
+    with pytest.raises(ValueError, match="anchor_policy has layers"):
+        TD3(replace(cfg, anchor_policy=ckpt, anchor_weight=1.0, algo=replace(cfg.algo, actor_hidden=[8])))
+    with pytest.raises(ValueError, match="anchor_policy .* takes the style inputs"):
+        TD3(replace(cfg, anchor_policy=ckpt, anchor_weight=1.0, style=StyleRanges(T=[0.6, 2.5])))

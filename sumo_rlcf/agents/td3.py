@@ -71,12 +71,13 @@ class Actor(nn.Module):
         cut = torch.maximum(torch.minimum(u, kink), floor)
         return u + (cut - u).detach()
 
-    def load_policy(self, pol: Policy) -> None:
-        """Copy a trained policy's weights into this actor (same layer sizes; ``ValueError`` otherwise)."""
+    def load_policy(self, pol: Policy, field: str = "init_policy") -> None:
+        """Copy a trained policy's weights into this actor (same layer sizes; ``ValueError`` naming ``field``
+        otherwise)."""
         linears = [m for m in self.net if isinstance(m, nn.Linear)]
         shapes = [tuple(m.weight.shape) for m in linears]
         if [w.shape for w, _ in pol.weights] != shapes:
-            raise ValueError(f"init_policy has layers {[w.shape for w, _ in pol.weights]}, the actor {shapes} "
+            raise ValueError(f"{field} has layers {[w.shape for w, _ in pol.weights]}, the actor {shapes} "
                              "(observation size and actor_hidden must match)")  # fmt: skip
         with torch.no_grad():
             for m, (w, b) in zip(linears, pol.weights):
@@ -89,19 +90,20 @@ class Actor(nn.Module):
         return Policy(kind, weights, meta)
 
 
-def load_init_policy(cfg: TrainConfig) -> Policy:
-    """``cfg.init_policy``: a policy file, or the half of kind ``cfg.kind`` of a model (file or shipped name), with
-    the style inputs of ``cfg``."""
+def load_init_policy(cfg: TrainConfig, field: str = "init_policy") -> Policy:
+    """``cfg.init_policy`` (or the policy another ``field`` of ``cfg`` names, e.g. ``anchor_policy``): a policy
+    file, or the half of kind ``cfg.kind`` of a model (file or shipped name), with the style inputs of ``cfg``."""
     from sumo_rlcf.training import load_kind_policy
 
+    path = getattr(cfg, field)
     try:
-        pol = load_kind_policy(cfg.init_policy, cfg.kind)
+        pol = load_kind_policy(path, cfg.kind)
     except (ValueError, FileNotFoundError) as exc:
-        raise ValueError(f"init_policy {cfg.init_policy!r}: {exc}") from None
+        raise ValueError(f"{field} {path!r}: {exc}") from None
     if pol.style.input_names != cfg.style.input_names or pol.style.derived != cfg.style.derived or any(
         pol.style.bounds(k) != cfg.style.bounds(k) for k in cfg.style.input_names
     ):
-        raise ValueError(f"init_policy {cfg.init_policy!r} takes the style inputs {pol.style.to_dict()}, this run "
+        raise ValueError(f"{field} {path!r} takes the style inputs {pol.style.to_dict()}, this run "
                          f"{cfg.style.to_dict()} (names, normalisation ranges and derived inputs must match)")  # fmt: skip
     return pol
 
@@ -340,6 +342,12 @@ class TD3:
         self.n_updates = 0
         if cfg.init_agent:
             self.load_state(load_agent_state(cfg.init_agent))
+        self.anchor = None
+        """Frozen actor the actor loss keeps this one near (``TrainConfig.anchor_policy``), or None."""
+        if cfg.anchor_policy:
+            self.anchor = Actor(self.obs_dim, a.actor_hidden, cfg.reward.a_min, cfg.reward.a_max)
+            self.anchor.load_policy(load_init_policy(cfg, "anchor_policy"), "anchor_policy")
+            self.anchor.requires_grad_(False)
         self.actor_frozen = False
         """True while only the critics learn (``TrainConfig.actor_warmup_steps``)."""
         self.floor_args = (cfg.reward.v_des, cfg.reward.dt, cfg.reward.a_min)
@@ -417,11 +425,35 @@ class TD3:
             q = self.critic.single(self.critic.inputs(obs, self.actor.realized(u, floor, kink)), 0)
             sat = (u - kink).clamp(min=0.0) + (floor - u).clamp(min=0.0)
             actor_loss = -q.mean() + a.saturation_penalty * (sat**2).mean()
+            if self.anchor is not None:
+                actor_loss = actor_loss + self.anchor_loss(obs, u, q, floor, kink)
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.actor_opt.step()
             polyak_update(self.actor.parameters(), self.actor_t.parameters(), a.tau)
             polyak_update(self.critic.parameters(), self.critic_t.parameters(), a.tau)
+
+    def anchor_weights(self, obs: torch.Tensor) -> torch.Tensor:
+        """Per row, how much the anchor holds (``TrainConfig.anchor_T``): 0 at style T <= anchor_T[0], 1 at T >=
+        anchor_T[1], linear between; all 1 without anchor_T."""
+        c = self.cfg
+        if not c.anchor_T:
+            return torch.ones(obs.shape[0], 1)
+        col = ENVS[c.kind].obs_dim + c.style.input_names.index("T")
+        t = c.style.denormalize(obs[:, col : col + 1], "T")
+        lo, hi = c.anchor_T
+        return ((t - lo) / (hi - lo)).clamp(0.0, 1.0)
+
+    def anchor_loss(self, obs, u, q, floor, kink) -> torch.Tensor:
+        """``anchor_weight * mean|Q| * mean(w (a - a_anchor)^2)`` over realized actions (in units of |a_min|), w
+        from ``anchor_weights``: a behaviour-cloning term toward the anchor (as TD3+BC, Fujimoto & Gu 2021, holds a
+        policy near its data), scaled by the critic's magnitude so that its weight does not depend on the reward's
+        units."""
+        with torch.no_grad():
+            a0 = self.actor.realized(self.anchor(obs), floor, kink)
+        diff = self.actor.realized(u, floor, kink) - a0
+        w = self.anchor_weights(obs)
+        return self.cfg.anchor_weight * q.abs().mean().detach() * (w * diff**2).mean()
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
