@@ -34,6 +34,26 @@ def test_vehicle_stats_match_numpy():
         assert s["min_gap"] == pytest.approx(g[:, i].min()) and s["min_ttc"] == pytest.approx(g[:, i].min() / 2)
 
 
+def test_mean_following_time_gap_counts_only_the_following_regime_of_named_drivers():
+    st = VehicleStats(0.1)
+    a, b, c = st.new_slot(), st.new_slot(), st.new_slot()
+    st.set_driver(a, 2.0, 20.0)
+    st.set_driver(b, 1.0, 10.0)  # c: no driver named, no time gap
+    slots = np.array([a, b, c])
+    z = np.zeros(3)
+    st.update(slots, np.array([10.0, 8.0, 10.0]), z, np.array([12.0, 9.0, 12.0]), z, np.array([9.0, 8.0, 9.0]))
+    # a at 4 m/s (not above 5), b behind a leader at 9.5 m/s (not below 0.9 v_des): neither counts
+    st.update(slots, np.array([4.0, 8.0, 10.0]), z, np.array([6.0, 9.0, 12.0]), z, np.array([4.0, 9.5, 9.0]))
+    # a without a leader does not count either
+    st.update(slots, np.array([10.0, 6.0, 10.0]), z, np.array([np.inf, 7.0, 12.0]), z, np.array([np.nan, 5.0, 9.0]))
+    sa, sb, sc = (st.summary(s) for s in (a, b, c))
+    assert sa["mean_time_gap"] == pytest.approx(1.0) and sa["time_gap_steps"] == 1  # (12 - 2) / 10
+    assert sb["mean_time_gap"] == pytest.approx((1.0 + 1.0) / 2) and sb["time_gap_steps"] == 2  # (9 - 1) / 8, (7 - 1) / 6
+    assert sc["mean_time_gap"] is None and sc["time_gap_steps"] == 0
+    st.update(slots, np.ones(3), z, np.ones(3), z)  # without leader speeds: no time gap step
+    assert st.summary(b)["time_gap_steps"] == 2
+
+
 def test_no_jerk_across_a_teleport():
     st = VehicleStats(0.1)
     s = st.new_slot()

@@ -173,6 +173,8 @@ def test_two_driver_styles_in_one_scenario(tmp_path):
     veh = res["metrics"]["vehicles"]
     assert veh["S"]["policy"].endswith("slow.safetensors") and veh["F"]["policy"].endswith("fast.safetensors")
     assert veh["P"]["role"] == "profile" and veh["P"]["profile_end"] == pytest.approx(20.1, abs=0.15)
+    assert veh["P"]["time_gap_steps"] == 0 and veh["P"]["mean_time_gap"] is None  # a scripted vehicle has no driver
+    assert veh["S"]["time_gap_steps"] > 0 and veh["S"]["mean_time_gap"] > 0  # S follows P below 0.9 of its v_des
     assert {r["controlled"] for r in rows_of(traj, "P")} == {"0"}
 
 

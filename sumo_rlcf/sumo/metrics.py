@@ -39,6 +39,10 @@ class VehicleStats:
             ("prev_a", np.nan),
             ("min_gap", np.inf),
             ("min_ttc", np.inf),
+            ("tg_sum", 0.0),
+            ("tg_n", 0.0),
+            ("ref_g_min", np.nan),
+            ("ref_v_des", np.nan),
         ):
             grow(name, fill)
 
@@ -48,8 +52,23 @@ class VehicleStats:
         self._n += 1
         return self._n - 1
 
-    def update(self, slots: np.ndarray, speed: np.ndarray, accel: np.ndarray, gap: np.ndarray, ttc: np.ndarray) -> None:
-        """One step for the vehicles in ``slots``: m/s, realized m/s^2, bumper gap m, TTC s."""
+    def set_driver(self, slot: int, g_min_m: float, v_des_mps: float) -> None:
+        """The driver's minimum gap and desired speed, which the mean following time gap of ``slot`` is measured
+        with (a vehicle without them has none)."""
+        self.ref_g_min[slot], self.ref_v_des[slot] = g_min_m, v_des_mps
+
+    def update(self, slots: np.ndarray, speed: np.ndarray, accel: np.ndarray, gap: np.ndarray, ttc: np.ndarray,
+               leader_speed: np.ndarray | None = None) -> None:  # fmt: skip
+        """One step for the vehicles in ``slots``: m/s, realized m/s^2, bumper gap m, TTC s; with ``leader_speed``
+        (m/s, NaN: no leader) also the time gap ``(g - g_min) / v`` of the drivers ``set_driver`` named, in the
+        following regime of the time-gap checks (``gate.following_regime``)."""
+        if leader_speed is not None:
+            from sumo_rlcf.gate import following_regime
+
+            g_min = self.ref_g_min[slots]
+            sel = following_regime(speed, leader_speed, self.ref_v_des[slots]) & np.isfinite(gap) & np.isfinite(g_min)
+            self.tg_sum[slots] += np.where(sel, (gap - np.nan_to_num(g_min)) / np.where(sel, speed, 1.0), 0.0)
+            self.tg_n[slots] += sel
         self.steps[slots] += 1
         self.sum_a[slots] += accel
         self.sum_a2[slots] += accel * accel
@@ -78,6 +97,8 @@ class VehicleStats:
             "peak_jerk": float(self.peak_jerk[slot]),
             "min_gap": _finite(self.min_gap[slot]),
             "min_ttc": _finite(self.min_ttc[slot]),
+            "mean_time_gap": float(self.tg_sum[slot] / self.tg_n[slot]) if self.tg_n[slot] else None,
+            "time_gap_steps": int(self.tg_n[slot]),
         }
 
 

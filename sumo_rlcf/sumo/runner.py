@@ -324,6 +324,9 @@ class Controller:
             )
         role = "profile" if speeds is not None else self.mode
         self.vehicles[vid] = _Vehicle(self.stats.new_slot(), vtype, policy, speeds, k, sim.min_gap_m(vid), role, t, style=style)
+        if policy is not None and speeds is None:  # its mean following time gap, with the RL driver's g_min and v_des
+            p = self.models[policy].params
+            self.stats.set_driver(self.vehicles[vid].slot, (style or {}).get("g_min", p.g_min), (style or {}).get("v_des", p.v_des))
         prof = self._profiles.get(spec) if spec else None
         if isinstance(prof, CsvProfile):
             self.vehicles[vid].profile_file = str(prof.path)
@@ -429,7 +432,7 @@ class Controller:
             sim.set_speeds(set_ids, np.concatenate(set_v))
 
         ttc = time_to_collision(gap, v, vl)
-        self.stats.update(self._slots, v, a, gap, ttc)
+        self.stats.update(self._slots, v, a, gap, ttc, vl)
         if self._series_idx.size:
             s = self._series_idx
             self._series.append((t, self._slots[s], v[s], a[s], gap[s]))
