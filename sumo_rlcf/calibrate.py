@@ -32,13 +32,13 @@ MODELS = ("styled", "idm", "both")
 STYLED_DE_GENERATIONS = 150
 """Differential-evolution generations of the styled fit (the IDM's: ``calibration.DE_GENERATIONS``, 60). The
 policy's SSE(ln g) over its styles is rippled: on the human-driven OpenACC follower, 60 generations left the
-shipped model at 439.53 and 150 reached 416.97 before L-BFGS-B (README); the IDM's smooth objective ends at the
+first styled model at 439.53 and 150 reached 416.97 before L-BFGS-B (README); the IDM's smooth objective ends at the
 same 433.36 from every start."""
 STYLED_DE_RUNS = 3
 """Differential evolutions of the styled fit, from seeds ``seed`` .. ``seed + 2`` (the IDM's:
 ``calibration.DE_RUNS``, 1); L-BFGS-B polishes the best. Where one evolution ends depends on its path: with the
 map's T inputs extended above the trained range (which leaves the objective unchanged wherever the fit is
-decided) the shipped model's evolution of seed 0 ends at 445.84 on the human-driven OpenACC follower (the map
+decided) the first styled model's evolution of seed 0 ends at 445.84 on the human-driven OpenACC follower (the map
 within the trained range: 416.97), those of seeds 1 and 2 at 416.38 and 416.76, next to the earlier optimum
 (README)."""
 VTYPE_ATTRS = {k: attrs[-1] for k, attrs in STYLE_ATTRS.items() if attrs}

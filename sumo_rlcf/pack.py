@@ -32,13 +32,13 @@ def main(argv: list[str] | None = None) -> int:
                          "trained range only)")
     ap.add_argument("--map-t-below", type=int, metavar="N",
                     help="styled pairs: T-input nodes below the T range the policy takes requests in, same spacing "
-                         "(default: those within the range T was drawn from in training, [style.draw]; 0 for a "
-                         "policy trained without one)")
+                         "(default: those within the range T was drawn from in training, [style.draw], and that "
+                         "range's lower end; none for a policy trained without one)")
     ap.add_argument("--map-leaders", choices=["shifted", "scaled"],
                     help="styled pairs: how the time-gap map's smooth leaders meet each driver (default "
-                         "sumo_rlcf.time_gap_map.MAP_LEADERS, scaled: speeds times v_des / 15, the shipped map; "
-                         "shifted: at their own accelerations, shifted up by 0, 5 and 10 m/s while at or below 0.9 "
-                         "v_des)")
+                         "sumo_rlcf.time_gap_map.MAP_LEADERS, shifted: at their own accelerations, shifted up by 0, "
+                         "5 and 10 m/s while at or below 0.9 v_des, the shipped map; scaled: speeds times v_des / 15, "
+                         "the first styled model's)")
     ap.add_argument("--own-v-des", action="store_true",
                     help="styled pairs: feed the car-following policy each driver's own v_des")
     args = ap.parse_args(argv)

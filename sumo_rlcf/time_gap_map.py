@@ -8,8 +8,8 @@ means the time gap the driver keeps, so a styled model can carry a measured map 
 the T it is fed:
 
 1. ``fit_time_gap_map`` drives the model *without* the map behind smooth synthetic leaders
-   (``gate.smooth_leaders``, met as ``MAP_LEADERS`` says: scaled by v_des / 15 as in the styled gate, or shifted
-   up in speed at their own accelerations; a seed of its own, so neither the training gate's leaders nor the
+   (``gate.smooth_leaders``, met as ``MAP_LEADERS`` says: shifted up in speed at their own accelerations, or
+   scaled by v_des / 15 as in the styled gate; a seed of its own, so neither the training gate's leaders nor the
    measured NGSIM leaders of the issue-5 check are used) for every node of a grid T input x g_min x v_des, and records the mean
    following time gap ``(g - g_min) / v`` (``gate.following_time_gap``'s regime: v > 5 m/s, leader slower than
    0.9 v_des).
@@ -22,10 +22,11 @@ The T inputs reach above the trained T range (``MAP_T_ABOVE`` nodes, to 3.02 s a
 policy keeps 18-19 % less than 2.5 s with g_min 5 at v_des 10 and 20 behind the NGSIM leaders (``styled_check`` of
 ``pack --map-t-above 0``), so no input of its range keeps that request; above its range the kept time gap goes on
 growing smoothly with the input at every node, so the map feeds what it measured there. Below the range the inputs
-reach only as far as training drew T (``[style.draw]``, ``t_below_drawn``): none for the shipped policy, trained on
+reach only as far as training drew T (``[style.draw]``: the ``t_below_drawn`` nodes, then the lowest T drawn,
+``t_floor_drawn``): none for the first styled policy, trained on
 0.6-2.5 s, which fed less keeps no smaller gaps at high v_des (fed 0.25 s with g_min 1 at v_des 35 it keeps 1.17 s
-behind the scaled leaders, more than fed 0.6 s); one node, 0.43 s, for a policy continued with T drawn down to
-0.35 s (``training/experiments/styled_follow_continue.toml``). Requests stay within the trained range, and every
+behind the scaled leaders, more than fed 0.6 s); 0.43 s and 0.35 s for a policy continued with T drawn down to
+0.35 s (``training/experiments/styled_follow_continue.toml``, ``training/styled_follow_anchor.toml``). Requests stay within the trained range, and every
 check (``styled_check``: collisions, emergency brake, time gaps) drives the mapped model. The nodes within the
 trained range are those of a map without the extensions (the fit measures each node on its own).
 """
@@ -45,17 +46,17 @@ equilibrium time gap 0.09-0.10 fed 20-25 m/s for drivers of v_des 10-35 m/s, aga
 for v_des 35 fed their own)."""
 MAP_SEED = 20261214
 """Seed of the smooth leaders the map is measured behind (neither the training gate's 12346 nor measured data)."""
-MAP_LEADERS = "scaled"
+MAP_LEADERS = "shifted"
 """How the map's smooth leaders (``gate.smooth_leaders``: about 9 m/s, at most 13.5 m/s, |a| <= 2.1 m/s^2) meet a
-driver of desired speed v_des. ``"scaled"`` (the shipped map): speeds times v_des / 15, which also multiplies the
-accelerations, 2.3 times at v_des 35, leaders harsher than measured ones at any speed. ``"shifted"``: slowed, where
-v_des is low, until the fastest stays at or below the following regime's 0.9 v_des (speeds times min(1, 0.9 v_des /
-max)), and repeated shifted up by each of ``MAP_LEADER_SHIFTS_MPS`` that keeps it there: never faster accelerations
-than measured-like leaders, speeds up to the regime's limit, and no leader the driver cannot keep up with (whose
-catch-up gaps would count as following). Per follower-speed band the policies keep the same time gap behind the
-shifted leaders as behind the NGSIM leaders (``training/experiments/map_leaders_by_speed.py``); with the continued
-policy of ``training/experiments/styled_follow_continue.toml`` that map meets the issue-5 time-gap target, which
-the shipped model, calibrated with its scaled map, does not (README, sixth round)."""
+driver of desired speed v_des. ``"shifted"`` (the shipped map): slowed, where v_des is low, until the fastest stays
+at or below the following regime's 0.9 v_des (speeds times min(1, 0.9 v_des / max)), and repeated shifted up by
+each of ``MAP_LEADER_SHIFTS_MPS`` that keeps it there: never faster accelerations than measured-like leaders, speeds
+up to the regime's limit, and no leader the driver cannot keep up with (whose catch-up gaps would count as
+following). ``"scaled"`` (the first styled model's map, README fifth round): speeds times v_des / 15, which also
+multiplies the accelerations, 2.3 times at v_des 35, leaders harsher than measured ones at any speed. Per
+follower-speed band the policies keep the same time gap behind the shifted leaders as behind the NGSIM leaders
+(``training/experiments/map_leaders_by_speed.py``), and not behind the scaled ones at high v_des (README, sixth
+round)."""
 MAP_LEADER_SHIFTS_MPS = (0.0, 5.0, 10.0)
 """Speed shifts of the ``"shifted"`` map leaders, m/s."""
 LEADER_SCHEMES = ("shifted", "scaled")
@@ -135,15 +136,20 @@ def policy_time_gap(T, g_min, v_des, T_in: np.ndarray, g_axis: np.ndarray, v_axi
     return float(out[0]) if scalar else out
 
 
-def t_input_axis(style, n_trained: int, n_above: int, n_below: int = 0) -> np.ndarray:
+def t_input_axis(style, n_trained: int, n_above: int, n_below: int = 0, floor: float | None = None) -> np.ndarray:
     """The map's T inputs, s: ``n_trained`` nodes evenly over the trained T range, continued at the same spacing
-    by ``n_above`` nodes above it and ``n_below`` below it (all inputs must stay positive)."""
+    by ``n_above`` nodes above it and ``n_below`` below it, and preceded by ``floor`` if given (below them all;
+    all inputs must stay positive)."""
     for name, n in (("above", n_above), ("below", n_below)):
         if int(n) != n or n < 0:
             raise ValueError(f"T-input nodes {name} the trained range must be a whole number >= 0, got {n!r}")
     lo, hi = style.bounds("T")
     step = (hi - lo) / (int(n_trained) - 1)
     axis = lo + step * np.arange(-int(n_below), int(n_trained) + int(n_above))
+    if floor is not None:
+        if not floor < axis[0]:
+            raise ValueError(f"T-input floor {floor:.3g} s must lie below the lowest node, {axis[0]:.3g} s")
+        axis = np.concatenate([[float(floor)], axis])
     if axis[0] <= 0:
         raise ValueError(f"{int(n_below)} T-input nodes below the trained range reach {axis[0]:.3g} s: inputs must stay positive")
     return axis
@@ -157,18 +163,29 @@ def t_below_drawn(style, n_trained: int) -> int:
     return int(np.floor((lo - style.draw_bounds("T")[0]) / step + 1e-9))
 
 
+def t_floor_drawn(style, n_trained: int) -> float | None:
+    """The lowest T training drew (``[style.draw]``), as one more T input below the ``t_below_drawn`` nodes, where
+    it lies below them (None where it is one of them, or T was drawn over the input range only): the map then
+    reaches every input the policy was trained on."""
+    lo, hi = style.bounds("T")
+    step = (hi - lo) / (int(n_trained) - 1)
+    floor = style.draw_bounds("T")[0]
+    return floor if floor < lo - step * t_below_drawn(style, n_trained) - 1e-6 else None
+
+
 def fit_time_gap_map(model, grid: dict[str, int] | None = None, n_leaders: int = 40, duration_s: float = 120.0,
                      seed: int = MAP_SEED, t_above: int = MAP_T_ABOVE, t_below: int = 0,
-                     leaders: str = MAP_LEADERS) -> TimeGapMap:  # fmt: skip
+                     leaders: str = MAP_LEADERS, t_floor: float | None = None) -> TimeGapMap:  # fmt: skip
     """Measure the time gap ``model`` (a ``StyledModel``; any map it has is ignored) keeps behind smooth synthetic
     leaders (``leaders``: ``MAP_LEADERS``) at every node of ``grid`` (nodes per axis evenly over the trained ranges,
-    default ``MAP_GRID``; T inputs continued by ``t_above`` nodes above the trained range and ``t_below`` below it;
+    default ``MAP_GRID``; T inputs continued by ``t_above`` nodes above the trained range and ``t_below`` below it,
+    down to ``t_floor`` if given;
     b_comf and a_max at the model's defaults). The driver's requested T (the reward's, for the regime and the free
     policy) is the input clipped into the trained range."""
     grid = MAP_GRID if grid is None else grid
     raw = model.without_time_gap_map()
     axes = {k: np.linspace(*raw.style.bounds(k), int(grid[k])) for k in ("g_min", "v_des")}
-    axes = {"T": t_input_axis(raw.style, grid["T"], t_above, t_below), **axes}
+    axes = {"T": t_input_axis(raw.style, grid["T"], t_above, t_below, t_floor), **axes}
     T, G, V = (a.ravel() for a in np.meshgrid(axes["T"], axes["g_min"], axes["v_des"], indexing="ij"))
     req = raw.style_params(None, T=np.clip(T, *raw.style.bounds("T")), g_min=G, v_des=V)
     kept = smooth_leader_time_gaps(raw, req, replace(raw.policy_inputs(req), T=T), seed, n_leaders, duration_s, leaders)

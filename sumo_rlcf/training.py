@@ -114,7 +114,8 @@ def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | P
     v_des clipped into ``follow_v_des`` (``"default"``: ``time_gap_map.FOLLOW_V_DES_BAND``; None: each driver's
     own), and one that takes T gets its time-gap map fitted (``sumo_rlcf.time_gap_map``, behind smooth leaders of
     ``map_seed``, default ``MAP_SEED``, with ``map_t_above`` T-input nodes above the trained range, default
-    ``MAP_T_ABOVE``, and ``map_t_below`` below it, default as far down as training drew T: ``t_below_drawn``;
+    ``MAP_T_ABOVE``, and ``map_t_below`` below it, default as far down as training drew T: the ``t_below_drawn``
+    nodes and the lowest T drawn, ``t_floor_drawn``;
     ``map_leaders``: ``MAP_LEADERS`` by default) unless
     ``time_gap_map`` is False.
     """
@@ -128,7 +129,7 @@ def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | P
     if follow.style:
         from sumo_rlcf.styled import StyledModel
         from sumo_rlcf.time_gap_map import (FOLLOW_V_DES_BAND, MAP_GRID, MAP_LEADERS, MAP_SEED, MAP_T_ABOVE,
-                                            fit_time_gap_map, t_below_drawn)  # fmt: skip
+                                            fit_time_gap_map, t_below_drawn, t_floor_drawn)  # fmt: skip
 
         model = StyledModel(free, follow, name=name)
         if follow_v_des == "default":
@@ -137,9 +138,10 @@ def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | P
         if time_gap_map and "T" in follow.style.input_names:
             above = MAP_T_ABOVE if map_t_above is None else map_t_above
             below = t_below_drawn(follow.style, MAP_GRID["T"]) if map_t_below is None else map_t_below
+            floor = t_floor_drawn(follow.style, MAP_GRID["T"]) if map_t_below is None else None
             model = model.with_time_gap_map(fit_time_gap_map(model, seed=MAP_SEED if map_seed is None else map_seed,
                                                              t_above=above, t_below=below,
-                                                             leaders=map_leaders or MAP_LEADERS))  # fmt: skip
+                                                             leaders=map_leaders or MAP_LEADERS, t_floor=floor))  # fmt: skip
     else:
         model = Model(free, follow, name=name)
     g = model_gate(model)

@@ -145,10 +145,16 @@ def test_map_t_inputs_reach_above_the_trained_range_where_the_policy_needs_them(
     # pack's default: nodes below the input range only as far down as training drew T
     from dataclasses import replace
 
-    from sumo_rlcf.time_gap_map import t_below_drawn
+    from sumo_rlcf.time_gap_map import t_below_drawn, t_floor_drawn
 
     plain = replace(styled.style, draw={})
-    assert [t_below_drawn(replace(plain, draw=d), 12) for d in ({}, {"T": [0.35, 2.5]}, {"T": [0.25, 2.5]})] == [0, 1, 2]
+    draws = ({}, {"T": [0.35, 2.5]}, {"T": [0.25, 2.5]}, {"T": [0.6 - 1.9 / 11, 2.5]})
+    assert [t_below_drawn(replace(plain, draw=d), 12) for d in draws] == [0, 1, 2, 1]
+    # ... and then down to the lowest T drawn, where that is not a node already
+    assert [t_floor_drawn(replace(plain, draw=d), 12) for d in draws] == [None, 0.35, 0.25, None]
+    np.testing.assert_allclose(t_input_axis(styled.style, 12, 0, 1, 0.35)[:3], [0.35, 0.6 - 1.9 / 11, 0.6])
+    with pytest.raises(ValueError, match="must lie below the lowest node"):
+        t_input_axis(styled.style, 12, 0, 1, 0.5)
 
 
 def test_shipped_styled_model_carries_its_time_gap_map(styled):
@@ -175,7 +181,7 @@ def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeyp
     args = ["--free", str(tmp_path / "free.safetensors"), "--follow", str(tmp_path / "follow.safetensors"), "--name", "s"]
     pack_main([*args, "--out", str(tmp_path / "mapped.safetensors")])
     pack_main([*args, "--out", str(tmp_path / "seed1.safetensors"), "--map-seed", "1"])
-    pack_main([*args, "--out", str(tmp_path / "shifted.safetensors"), "--map-leaders", "shifted"])
+    pack_main([*args, "--out", str(tmp_path / "scaled.safetensors"), "--map-leaders", "scaled"])
     pack_main([*args, "--out", str(tmp_path / "plain.safetensors"), "--no-time-gap-map", "--own-v-des"])
     pack_main([*args, "--out", str(tmp_path / "band.safetensors"), "--no-time-gap-map", "--follow-v-des", "12", "30"])
     mapped, plain = load_model(tmp_path / "mapped.safetensors"), load_model(tmp_path / "plain.safetensors")
@@ -184,9 +190,9 @@ def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeyp
     assert np.asarray(mapped.time_gap_map.time_gap).shape == (2, 2, 6) and mapped.follow_v_des == (20.0, 25.0)
     assert load_model(tmp_path / "band.safetensors").follow_v_des == (12.0, 30.0)
     assert "seed=1," in load_model(tmp_path / "seed1.safetensors").time_gap_map.leaders
-    assert "seed=20261214," in mapped.time_gap_map.leaders and mapped.time_gap_map.leaders.endswith("x v_des / 15")
-    shifted = load_model(tmp_path / "shifted.safetensors").time_gap_map
-    assert "keeping max <= 0.9 v_des" in shifted.leaders and shifted.time_gap != mapped.time_gap_map.time_gap
+    assert "seed=20261214," in mapped.time_gap_map.leaders and "keeping max <= 0.9 v_des" in mapped.time_gap_map.leaders
+    scaled = load_model(tmp_path / "scaled.safetensors").time_gap_map  # the first styled model's map
+    assert scaled.leaders.endswith("x v_des / 15") and scaled.time_gap != mapped.time_gap_map.time_gap
     # the gate judges the model as it drives: the map changes what the policy is fed, so the time gaps it measures
     tg = [k for k in mapped.meta["gate"]["figures"] if k.startswith("time_gap_")]
     assert tg and any(mapped.meta["gate"]["figures"][k] != plain.meta["gate"]["figures"][k] for k in tg)
@@ -246,8 +252,8 @@ def test_time_gap_map_cli_names_bad_input(capsys):
 
 def test_map_leaders_keep_measured_like_accelerations_and_stay_within_the_following_regime():
     """``"shifted"`` map leaders: a driver meets the smooth leaders slowed (low v_des) or shifted up by 0, 5 and 10
-    m/s, never sped up by a factor (which multiplies accelerations too), never faster than 0.9 v_des; ``"scaled"``
-    (``MAP_LEADERS``, the shipped map) is v_des / 15."""
+    m/s, never sped up by a factor (which multiplies accelerations too), never faster than 0.9 v_des (``MAP_LEADERS``,
+    the shipped map); ``"scaled"`` (the first styled model's) is v_des / 15."""
     from sumo_rlcf.gate import smooth_leaders
     from sumo_rlcf.time_gap_map import leader_description, map_leader_rows
 
@@ -264,6 +270,7 @@ def test_map_leaders_keep_measured_like_accelerations_and_stay_within_the_follow
     np.testing.assert_array_equal(row, np.arange(6))
     np.testing.assert_allclose(scale, v_des / 15.0)
     np.testing.assert_array_equal(shift, 0.0)
-    np.testing.assert_allclose(map_leader_rows(v_des, base.max())[1], v_des / 15.0)  # the default: MAP_LEADERS
+    for got, want in zip(map_leader_rows(v_des, base.max()), map_leader_rows(v_des, base.max(), "shifted")):
+        np.testing.assert_array_equal(got, want)  # the default: MAP_LEADERS
     with pytest.raises(ValueError, match="leaders must be one of"):
         leader_description("stretched")

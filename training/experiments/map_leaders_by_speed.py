@@ -5,8 +5,8 @@ band, behind the NGSIM lead cars and behind the map's smooth leaders under eithe
 g_min 1 and 5 m at v_des 10 and 35 m/s, the car-following policy fed T inputs 0.43, 0.6 and 0.8 s (and v_des in the
 follow band, without the map), the mean following time gap (g - g_min) / v (v > 5 m/s, leader slower than 0.9
 v_des) over the steps whose follower speed lies in each band, behind the 48 NGSIM lead cars (``styled_check``'s),
-behind the map's leaders met ``"scaled"`` (speeds times v_des / 15: the shipped map) and met ``"shifted"``
-(``time_gap_map.MAP_LEADERS``' alternative). In brackets: hundreds of steps; "-" where a band has fewer than 100.
+behind the map's leaders met ``"scaled"`` (speeds times v_des / 15: the first styled model's map) and met
+``"shifted"`` (``time_gap_map.MAP_LEADERS``, the shipped map). In brackets: hundreds of steps; "-" where a band has fewer than 100.
 """
 
 from __future__ import annotations
