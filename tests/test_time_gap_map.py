@@ -162,9 +162,12 @@ def test_shipped_styled_model_carries_its_time_gap_map(styled):
     # where the policy keeps less than it is fed (g_min 5, v_des 20: 0.87 s for T 1), the map feeds it more
     fed = styled.policy_inputs(styled.style_params(None, T=1.0, g_min=5.0, v_des=20.0))
     assert 1.1 < fed.T <= styled.style.bounds("T")[1] and fed.v_des == 20.0
-    # the timid end: inputs above the trained 2.5 s (MAP_T_ABOVE), none below its 0.6 s
-    assert styled.time_gap_map.T_in[0] == 0.6 and styled.time_gap_map.T_in[-1] == pytest.approx(0.6 + 14 * 1.9 / 11)
+    # the timid end: inputs above the trained 2.5 s (MAP_T_ABOVE); the sporty end: down to the 0.35 s training drew
+    np.testing.assert_allclose(styled.time_gap_map.T_in[:3], [0.35, 0.6 - 1.9 / 11, 0.6])
+    assert styled.time_gap_map.T_in[-1] == pytest.approx(0.6 + 14 * 1.9 / 11)
     assert 2.5 < styled.policy_inputs(styled.style_params(None, T=2.5, g_min=5.0, v_des=10.0)).T <= 3.0
+    # the sporty driver at v_des 35 is fed less than 0.6 s, where it keeps its 0.6 s
+    assert 0.35 <= styled.policy_inputs(styled.style_params(None, T=0.6, g_min=1.0, v_des=35.0)).T < 0.45
 
 
 def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeypatch):
