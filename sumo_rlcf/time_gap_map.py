@@ -136,6 +136,12 @@ def policy_time_gap(T, g_min, v_des, T_in: np.ndarray, g_axis: np.ndarray, v_axi
     return float(out[0]) if scalar else out
 
 
+def t_node_step(style, n_trained: int) -> float:
+    """Spacing of the map's T inputs, s: ``n_trained`` nodes evenly over the trained T range."""
+    lo, hi = style.bounds("T")
+    return (hi - lo) / (int(n_trained) - 1)
+
+
 def t_input_axis(style, n_trained: int, n_above: int, n_below: int = 0, floor: float | None = None) -> np.ndarray:
     """The map's T inputs, s: ``n_trained`` nodes evenly over the trained T range, continued at the same spacing
     by ``n_above`` nodes above it and ``n_below`` below it, and preceded by ``floor`` if given (below them all;
@@ -143,9 +149,7 @@ def t_input_axis(style, n_trained: int, n_above: int, n_below: int = 0, floor: f
     for name, n in (("above", n_above), ("below", n_below)):
         if int(n) != n or n < 0:
             raise ValueError(f"T-input nodes {name} the trained range must be a whole number >= 0, got {n!r}")
-    lo, hi = style.bounds("T")
-    step = (hi - lo) / (int(n_trained) - 1)
-    axis = lo + step * np.arange(-int(n_below), int(n_trained) + int(n_above))
+    axis = style.bounds("T")[0] + t_node_step(style, n_trained) * np.arange(-int(n_below), int(n_trained) + int(n_above))
     if floor is not None:
         if not floor < axis[0]:
             raise ValueError(f"T-input floor {floor:.3g} s must lie below the lowest node, {axis[0]:.3g} s")
@@ -158,19 +162,16 @@ def t_input_axis(style, n_trained: int, n_above: int, n_below: int = 0, floor: f
 def t_below_drawn(style, n_trained: int) -> int:
     """T-input nodes below the normalisation range, at the map's node spacing, that stay within the range T was
     drawn from in training (``[style.draw]``; 0 when it was drawn over the input range only)."""
-    lo, hi = style.bounds("T")
-    step = (hi - lo) / (int(n_trained) - 1)
-    return int(np.floor((lo - style.draw_bounds("T")[0]) / step + 1e-9))
+    return int(np.floor((style.bounds("T")[0] - style.draw_bounds("T")[0]) / t_node_step(style, n_trained) + 1e-9))
 
 
 def t_floor_drawn(style, n_trained: int) -> float | None:
     """The lowest T training drew (``[style.draw]``), as one more T input below the ``t_below_drawn`` nodes, where
     it lies below them (None where it is one of them, or T was drawn over the input range only): the map then
     reaches every input the policy was trained on."""
-    lo, hi = style.bounds("T")
-    step = (hi - lo) / (int(n_trained) - 1)
     floor = style.draw_bounds("T")[0]
-    return floor if floor < lo - step * t_below_drawn(style, n_trained) - 1e-6 else None
+    lowest = style.bounds("T")[0] - t_node_step(style, n_trained) * t_below_drawn(style, n_trained)
+    return floor if floor < lowest - 1e-6 else None
 
 
 def fit_time_gap_map(model, grid: dict[str, int] | None = None, n_leaders: int = 40, duration_s: float = 120.0,

@@ -385,17 +385,19 @@ class TD3:
         """``(floor, kink)`` of the realized scaled action per row: from the stored constants, or, for a
         style-conditioned policy, from the v_des and a_max style inputs of each row."""
         p, style = self.cfg.reward, self.cfg.style
-        base = ENVS[self.cfg.kind].obs_dim
         v_des, kink = p.v_des, actor.kink
         if style.speed_scale:  # the follow observation's constant speed scale (a free config cannot set one)
             v_des = style.speed_scale
         elif "v_des" in style.input_names:
-            col = base + style.input_names.index("v_des")
-            v_des = style.denormalize(obs[:, col : col + 1], "v_des")
+            v_des = self.style_input(obs, "v_des")
         if "a_max" in style.input_names:
-            col = base + style.input_names.index("a_max")
-            kink = style.denormalize(obs[:, col : col + 1], "a_max") / -p.a_min
+            kink = self.style_input(obs, "a_max") / -p.a_min
         return actor.floor(obs, v_des, p.dt, p.a_min), kink
+
+    def style_input(self, obs: torch.Tensor, name: str) -> torch.Tensor:
+        """Style parameter ``name`` of each row ``(n, 1)``, from its normalised input in ``obs``."""
+        col = ENVS[self.cfg.kind].obs_dim + self.cfg.style.input_names.index(name)
+        return self.cfg.style.denormalize(obs[:, col : col + 1], name)
 
     def update(self, buf: ReplayBuffer) -> None:
         a = self.cfg.algo
@@ -439,10 +441,8 @@ class TD3:
         c = self.cfg
         if not c.anchor_T:
             return torch.ones(obs.shape[0], 1)
-        col = ENVS[c.kind].obs_dim + c.style.input_names.index("T")
-        t = c.style.denormalize(obs[:, col : col + 1], "T")
         lo, hi = c.anchor_T
-        return ((t - lo) / (hi - lo)).clamp(0.0, 1.0)
+        return ((self.style_input(obs, "T") - lo) / (hi - lo)).clamp(0.0, 1.0)
 
     def anchor_loss(self, obs, u, q, floor, kink) -> torch.Tensor:
         """``anchor_weight * mean|Q| * mean(w (a - a_anchor)^2)`` over realized actions (in units of |a_min|), w
