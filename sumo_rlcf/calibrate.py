@@ -82,12 +82,17 @@ def calibrate_styled(
 def replay_styled(platoon, model, style: dict, n: int = 1) -> np.ndarray:
     """Gaps ``(n, steps)`` of ``n`` followers with ``style`` (scalars or ``(n,)`` arrays) behind the measured leader of
     ``platoon``, each starting at the measured first follower's speed and gap (as the calibration simulates it)."""
+    return replay_styled_trajectory(platoon, model, style, n).gap
+
+
+def replay_styled_trajectory(platoon, model, style: dict, n: int = 1):
+    """The whole ``simulate.Trajectory`` of ``replay_styled``'s followers."""
     from sumo_rlcf.simulate import follow
 
     lx, lv = platoon.leader_pos, platoon.leader_speed
     v0, g0 = float(platoon.speed[1, 0]), float(platoon.gap[0, 0])
     return follow(model.with_style(**style), np.tile(lx, (n, 1)), np.tile(lv, (n, 1)), np.full(n, v0), np.full(n, g0), 0.0,
-                  platoon.dt).gap  # fmt: skip
+                  platoon.dt)  # fmt: skip
 
 
 def vtype_snippet(style: dict[str, float], vtype_id: str = "rlcf_calibrated", policy: str = "styled") -> str:

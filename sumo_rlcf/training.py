@@ -137,8 +137,10 @@ def pack(free_path: str | Path, follow_path: str | Path, name: str, out: str | P
         model = model.with_follow_v_des(follow_v_des)
         if time_gap_map and "T" in follow.style.input_names:
             above = MAP_T_ABOVE if map_t_above is None else map_t_above
-            below = t_below_drawn(follow.style, MAP_GRID["T"]) if map_t_below is None else map_t_below
-            floor = t_floor_drawn(follow.style, MAP_GRID["T"]) if map_t_below is None else None
+            if map_t_below is None:  # as far down as training drew T
+                below, floor = t_below_drawn(follow.style, MAP_GRID["T"]), t_floor_drawn(follow.style, MAP_GRID["T"])
+            else:
+                below, floor = map_t_below, None
             model = model.with_time_gap_map(fit_time_gap_map(model, seed=MAP_SEED if map_seed is None else map_seed,
                                                              t_above=above, t_below=below,
                                                              leaders=map_leaders or MAP_LEADERS, t_floor=floor))  # fmt: skip

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from sumo_rlcf.gate import following_regime
+
 FLOW_BIN_S = 60.0
 """Width of the flow time series bins, s."""
 FLOW_AVG_S = 300.0
@@ -63,8 +65,6 @@ class VehicleStats:
         (m/s, NaN: no leader) also the time gap ``(g - g_min) / v`` of the drivers ``set_driver`` named, in the
         following regime of the time-gap checks (``gate.following_regime``)."""
         if leader_speed is not None:
-            from sumo_rlcf.gate import following_regime
-
             g_min = self.ref_g_min[slots]
             sel = following_regime(speed, leader_speed, self.ref_v_des[slots]) & np.isfinite(gap) & np.isfinite(g_min)
             self.tg_sum[slots] += np.where(sel, (gap - np.nan_to_num(g_min)) / np.where(sel, speed, 1.0), 0.0)

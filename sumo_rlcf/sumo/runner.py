@@ -326,7 +326,8 @@ class Controller:
         self.vehicles[vid] = _Vehicle(self.stats.new_slot(), vtype, policy, speeds, k, sim.min_gap_m(vid), role, t, style=style)
         if policy is not None and speeds is None:  # its mean following time gap, with the RL driver's g_min and v_des
             p = self.models[policy].params
-            self.stats.set_driver(self.vehicles[vid].slot, (style or {}).get("g_min", p.g_min), (style or {}).get("v_des", p.v_des))
+            driver = {"g_min": p.g_min, "v_des": p.v_des, **(style or {})}
+            self.stats.set_driver(self.vehicles[vid].slot, driver["g_min"], driver["v_des"])
         prof = self._profiles.get(spec) if spec else None
         if isinstance(prof, CsvProfile):
             self.vehicles[vid].profile_file = str(prof.path)

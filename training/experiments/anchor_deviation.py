@@ -15,12 +15,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
+from sumo_rlcf.calibrate import replay_styled_trajectory
 from sumo_rlcf.data import load_any
 from sumo_rlcf.policy import load_model, load_policy
-from sumo_rlcf.simulate import follow
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,9 +33,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     pl = load_any(args.data)
     ref = load_model(args.reference)
-    style = json.load(open(args.calibration))["models"]["styled"]["params"]
-    tr = follow(ref.with_style(**style), pl.leader_pos[None], pl.leader_speed[None], np.array([pl.speed[1, 0]]),
-                np.array([pl.gap[0, 0]]), 0.0, pl.dt)  # fmt: skip
+    style = json.loads(Path(args.calibration).read_text())["models"]["styled"]["params"]
+    tr = replay_styled_trajectory(pl, ref, style)
     v, a, g = tr.speed[0], tr.accel[0], tr.gap[0]
     vl = np.asarray(pl.leader_speed)[: v.size]
     fed = ref.policy_inputs(ref.style_params(None, **style))

@@ -15,9 +15,8 @@ import argparse
 from dataclasses import replace
 
 import numpy as np
+from _styled_experiment import styled_model_and_ngsim
 
-from sumo_rlcf import load_model
-from sumo_rlcf.data import default_data_dir, ngsim_leaders
 from sumo_rlcf.gate import following_regime
 from sumo_rlcf.simulate import follow
 from sumo_rlcf.time_gap_map import FOLLOW_V_DES_BAND, map_leader_runs
@@ -38,14 +37,7 @@ def band_sums(tr, lv, g_min, v_des, out) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--model", default="styled", help="styled model (shipped name or path)")
-    ap.add_argument("--data", help="measured data directory (default ../shared/data)")
-    args = ap.parse_args(argv)
-    model = load_model(args.model).without_time_gap_map()
-    ngsim = ngsim_leaders(args.data)
-    if not ngsim:
-        raise SystemExit(f"no NGSIM chains under {args.data or default_data_dir()}")
+    _, model, ngsim = styled_model_and_ngsim(argparse.ArgumentParser(description=__doc__), argv)
     cases = [(g, v, t) for g in (1.0, 5.0) for v in (10.0, 35.0) for t in T_INPUTS]
     n = len(cases)
     drv = model.style_params(None, T=np.full(n, 0.6), g_min=np.array([c[0] for c in cases]),

@@ -16,9 +16,8 @@ import argparse
 from dataclasses import replace
 
 import numpy as np
+from _styled_experiment import styled_model_and_ngsim
 
-from sumo_rlcf import load_model
-from sumo_rlcf.data import default_data_dir, ngsim_leaders
 from sumo_rlcf.styled_check import time_gaps_behind
 from sumo_rlcf.time_gap_map import smooth_leader_time_gaps
 
@@ -27,16 +26,10 @@ T_INPUTS = (0.6, 0.5, 0.43, 0.35, 0.25)
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--model", default="styled", help="styled model (shipped name or path)")
     ap.add_argument("--leaders", choices=["scaled", "shifted"], default="scaled",
                     help="how the map's smooth leaders meet the drivers (time_gap_map.MAP_LEADERS; default scaled, as "
                          "the fifth round measured)")
-    ap.add_argument("--data", help="measured data directory (default ../shared/data)")
-    args = ap.parse_args(argv)
-    model = load_model(args.model).without_time_gap_map()
-    ngsim = ngsim_leaders(args.data)
-    if not ngsim:
-        raise SystemExit(f"no NGSIM chains under {args.data or default_data_dir()}")
+    args, model, ngsim = styled_model_and_ngsim(ap, argv)
     cases = [(v, vf, t) for v in (10.0, 20.0, 35.0) for vf in (20.0, 25.0) for t in T_INPUTS]
     n = len(cases)
     driver = model.style_params(None, T=np.full(n, 0.6), g_min=np.full(n, 1.0), v_des=np.array([c[0] for c in cases]))
