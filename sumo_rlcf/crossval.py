@@ -7,7 +7,9 @@
    the data's speed range, which the paper's OU clip of 16.6 m/s does not (the AstaZero leaders drive up to
    28 m/s): the OU mean ``mu`` is set to the data leader's mean speed while moving and the upper clip
    ``v_max`` to 1.1 times its maximum speed (theta and sigma as in the paper). Or pass ``--policy`` to
-   evaluate an already trained calibrated model.
+   evaluate an already trained calibrated model, or a style-conditioned one (``styled``: trained with a range
+   of reward parameters), which then drives with the calibrated parameters as its style, without training;
+   a calibrated value outside its trained range is an error.
 3. Drive both followers behind the measured leader from the measured follower's initial speed and gap and
    report both objective functions for both models: SSE(ln g) against the measured gap and the
    accumulated reward (eq. rt2 summed over steps) with the calibrated parameters.
@@ -31,6 +33,8 @@ import numpy as np
 
 from sumo_rlcf.config import TRAINING_DIR
 
+CALIBRATED = ("T", "g_min", "a_max", "b_comf", "v_des")
+"""The IDM parameters calibrated, also the RL reward's (the paper's Table 4)."""
 FAST_TRAINER = {"free": "styled_free.toml", "follow": "benchmark_follow.toml"}
 """``--fast``: the configs in ``training/`` whose trainer settings (``FAST_KEYS``) replace the default configs'."""
 FAST_KEYS = ("n_envs", "updates_per_step")
@@ -49,7 +53,7 @@ def training_configs(cal_params, leader_speed: np.ndarray, steps_follow: int | N
     (``fast``: with ``FAST_TRAINER``'s settings; ``smooth_frac``: that share of the leaders lagged)."""
     from sumo_rlcf.config import config_from_dict
 
-    reward = {k: float(getattr(cal_params, k)) for k in ("T", "g_min", "a_max", "b_comf", "v_des")}
+    reward = {k: float(getattr(cal_params, k)) for k in CALIBRATED}
     moving = leader_speed[leader_speed > 1.0]
     leader = {"mu": float(moving.mean() if moving.size else leader_speed.mean()), "v_max": float(1.1 * leader_speed.max())}
     if smooth_frac is not None:
@@ -109,23 +113,72 @@ def train_calibrated(cal_params, leader_speed, out: Path, steps_follow=None, ste
     return path
 
 
+def scoring_params(cal_params):
+    """The reward both models are scored with: Table 3 with the calibrated parameters (``T_lim`` at least 2 T)."""
+    from sumo_rlcf.reward import RewardParams
+
+    cal_d = {k: float(getattr(cal_params, k)) for k in CALIBRATED}
+    return RewardParams(**{**RewardParams().to_dict(), **cal_d, "T_lim": max(15.0, 2 * cal_d["T"])})
+
+
+def reward_optimum_sse(reward_params, platoon) -> float:
+    """SSE(ln g) of a follower that always keeps the gap its reward pays most for, g_opt = g_min + v T, at the
+    measured follower's speed: how far the reward's own gap target lies from the measured gaps."""
+    from sumo_rlcf.calibration import sse_ln_gap
+    from sumo_rlcf.reward import gap_shape
+
+    return float(sse_ln_gap(gap_shape(platoon.speed[1], reward_params)[0], platoon.gap[0]))
+
+
+def calibrated_driver(model, cal_params):
+    """``(accel_fn, reward parameters, styled)`` of the RL follower with the calibrated parameters: a
+    style-conditioned model (``StyledModel``, trained with a range of reward parameters) drives with them as its
+    style, ``ValueError`` naming a value outside its trained range; any other model drives as it is (trained with
+    them; else its parameters are reported as a mismatch)."""
+    from sumo_rlcf.styled import StyledModel
+
+    if not isinstance(model, StyledModel):
+        return model.acceleration, model.params, False
+    style = {k: float(getattr(cal_params, k)) for k in CALIBRATED if k in model.style.names}
+    return model.with_style(**style), model.style_params(None, **style), True
+
+
+def outside_trained_range(model, cal_params) -> list[str]:
+    """The calibrated values a style-conditioned ``model`` was not trained on, as ``"b_comf 0.66 outside [1, 3.5]"``."""
+    out = []
+    for k in CALIBRATED:
+        if k in model.style.names:
+            lo, hi = model.style.bounds(k)
+            v = float(getattr(cal_params, k))
+            if not lo - 1e-9 <= v <= hi + 1e-9:
+                out.append(f"{k} {v:.3g} outside [{lo:g}, {hi:g}]")
+    return out
+
+
+def cross_compare(model, cal_params, platoon) -> dict:
+    """Table 5 for one calibration: both objective functions of the RL follower (``calibrated_driver``) and of the
+    calibrated IDM behind the measured leader (``evaluate``), with the RL parameters and any mismatch."""
+    fn, rp, styled = calibrated_driver(model, cal_params)
+    res = evaluate(fn, cal_params, scoring_params(cal_params), platoon)
+    cal_d = {k: float(getattr(cal_params, k)) for k in CALIBRATED}
+    mismatch = {k: {"rl": float(getattr(rp, k)), "calibrated": v} for k, v in cal_d.items()
+                if abs(getattr(rp, k) - v) > 1e-3 * max(abs(v), 1)}  # fmt: skip
+    return {**res, "rl_styled": styled, "rl_params": {k: float(v) for k, v in rp.to_dict().items()}, "rl_params_mismatch": mismatch}
+
+
 def evaluate(model_fn, idm_params, reward_params, platoon) -> dict:
     """Both objective functions for the RL (``model_fn``) and IDM followers behind the measured leader."""
     from sumo_rlcf.calibration import sse_ln_gap
     from sumo_rlcf.gate import episode_return
-    from sumo_rlcf.reward import gap_shape
     from sumo_rlcf.simulate import follow
     from sumo_rlcf.validation.experiments import idm_follower
 
     lx, lv = platoon.leader_pos[None], platoon.leader_speed[None]
     v0, g0 = platoon.speed[1, :1], platoon.gap[0, :1]
     trs = {"rl": follow(model_fn, lx, lv, v0, g0), "idm": follow(idm_follower(idm_params), lx, lv, v0, g0)}
-    # a follower that always keeps the gap its reward pays most for (g_opt = g_min + v T) at the measured
-    # follower's speed: how far the reward's own target lies from the human's gaps
-    g_opt = gap_shape(platoon.speed[1], reward_params)[0]
     return {
         "sse_ln_gap": {k: float(sse_ln_gap(tr.gap[0], platoon.gap[0])) for k, tr in trs.items()},
-        "sse_ln_gap_reward_optimum": float(sse_ln_gap(g_opt, platoon.gap[0])),
+        "sse_ln_gap_reward_optimum": reward_optimum_sse(reward_params, platoon),
         "accumulated_reward": {k: float(episode_return(tr, lv, reward_params)[0]) for k, tr in trs.items()},
         "collisions": {k: int(tr.collided[0]) for k, tr in trs.items()},
         "_trajectories": trs,
@@ -139,41 +192,38 @@ def run_crossval(data: Path, out: Path, policy: str | None = None, steps_follow:
     from sumo_rlcf.calibration import calibrate_idm
     from sumo_rlcf.data import load_any
     from sumo_rlcf.policy import limit_blas_threads
-    from sumo_rlcf.reward import RewardParams
+    from sumo_rlcf.styled import StyledModel
     from sumo_rlcf.validation import figures as fg
 
     limit_blas_threads(1)
     t0 = time.time()
     pl = load_any(data)
+    model = load_model(policy) if policy is not None else None  # a wrong name fails before the calibration
     if pl.speed.shape[0] < 2:
         raise ValueError(f"{data}: needs a measured follower (speed_1 and gap_1)")
-    out.mkdir(parents=True, exist_ok=True)
     progress(f"calibrating IDM to {pl.name} ({pl.time.size} steps)")
     cal = calibrate_idm(pl, n_starts=n_starts, progress=progress)
     progress(f"calibrated: {cal.params.to_dict()} SSE(ln g) {cal.sse_ln_gap:.2f}")
     if policy is None:
+        out.mkdir(parents=True, exist_ok=True)
         policy = str(train_calibrated(cal.params, pl.leader_speed, out, steps_follow, steps_free, progress, free_policy, seed,
                                       fast, smooth_frac))  # fmt: skip
-    model = load_model(policy)
-    rp = model.params
-    cal_d = {k: getattr(cal.params, k) for k in ("T", "g_min", "a_max", "b_comf", "v_des")}
-    mismatch = {k: (getattr(rp, k), v) for k, v in cal_d.items() if abs(getattr(rp, k) - v) > 1e-3 * max(abs(v), 1)}
-    # both models are scored with the calibrated parameters in the reward
-    scoring = RewardParams(**{**RewardParams().to_dict(), **cal_d, "T_lim": max(15.0, 2 * cal_d["T"])})
-    res = evaluate(model.acceleration, cal.params, scoring, pl)
+        model = load_model(policy)
+    if isinstance(model, StyledModel):
+        progress(f"{model.name}: style-conditioned, driving with the calibrated parameters as its style")
+    res = cross_compare(model, cal.params, pl)
     trs = res.pop("_trajectories")
     result = {
         "data": str(data),
         "idm_params": cal.params.to_dict(),
         "calibration": cal.to_dict(),
         "rl_model": policy,
-        "rl_params": rp.to_dict(),
         "rl_gate": {k: model.meta.get("gate", {}).get(k) for k in ("passed", "checks")},
-        "rl_params_mismatch": {k: {"rl": a, "calibrated": b} for k, (a, b) in mismatch.items()},
         **res,
         "wall_s": time.time() - t0,
     }
     t = pl.time - pl.time[0]
+    out.mkdir(parents=True, exist_ok=True)
     fg.crossval_plot(t, pl.leader_speed, pl.speed[1], pl.gap[0],
                      {"RL (calibrated parameters)": (trs["rl"].speed[0], trs["rl"].gap[0]), "IDM (calibrated)": (trs["idm"].speed[0], trs["idm"].gap[0])},
                      out / "fig_5_5_crossval.png", f"{pl.name}: RL and IDM with the calibrated parameters vs the measured follower (paper Fig. IDMvsRL)")  # fmt: skip
@@ -232,7 +282,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.crossval", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", required=True, type=Path, help="measured leader-follower file (canonical CSV, OpenACC, NGSIM chain)")
     ap.add_argument("--out", type=Path, default=Path("crossval"), help="output directory (default ./crossval)")
-    ap.add_argument("--policy", help="evaluate this calibrated model instead of training one")
+    ap.add_argument("--policy", help="evaluate this calibrated model instead of training one; a style-conditioned "
+                    "model (such as 'styled') drives with the calibrated parameters as its style, no training")
     ap.add_argument("--steps", type=int, help="environment steps of the follow training (default: the config's)")
     ap.add_argument("--free-steps", type=int, help="environment steps of the free training (default: the config's)")
     ap.add_argument("--starts", type=int, default=3, help="L-BFGS-B starts of the calibration, the first from its "

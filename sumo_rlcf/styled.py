@@ -253,6 +253,53 @@ class StyledModel(Model):
         return lambda v, a, vl, g: self._braked(fn(v, a, vl, g), v, vl, g)
 
 
+class FixedStyle:
+    """A style-conditioned model driving one style, with the interface of a fixed-parameter ``Model`` that the
+    validation and the stress suite use: ``name``, ``params`` (Table 3 with the style), ``acceleration(speed,
+    accel, leader_speed, gap)``, ``emergency_brake`` and ``policies_only()``. The style is checked against the
+    trained ranges here (``StyledModel.style_params``)."""
+
+    def __init__(self, model: StyledModel, **style: float) -> None:
+        self.model = model
+        self.style = {k: float(v) for k, v in style.items()}
+        self.params = model.style_params(None, **self.style)
+        self._fn = model.with_style(**self.style)
+        self.name = " ".join([model.name] + [f"{k}={v:g}" for k, v in self.style.items()])
+        self.meta = model.meta
+        self.emergency_brake = model.emergency_brake
+
+    def acceleration(self, speed, accel, leader_speed, gap) -> np.ndarray:
+        return self._fn(speed, accel, leader_speed, gap)
+
+    def policies_only(self) -> "FixedStyle":
+        """This driver without the emergency brake (``Model.policies_only``)."""
+        return FixedStyle(self.model.policies_only(), **self.style)
+
+
+def parse_model_spec(text: str):
+    """A model by name or path, optionally with a style: ``NAME[:KEY=VALUE[:KEY=VALUE...]]``, e.g. ``styled:T=1.0``
+    (a ``FixedStyle``). ``ValueError`` naming the problem for an unknown model, a style given to a model that
+    takes none, a malformed or unknown key, a non-number, or a value outside the trained range."""
+    from sumo_rlcf.policy import load_model
+
+    name, *items = str(text).split(":")
+    model = load_model(name)
+    if not items:
+        return model
+    if not isinstance(model, StyledModel):
+        raise ValueError(f"model {name!r} takes no style (it was trained with fixed parameters); {text!r} gives one")
+    style = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"{text!r}: style item {item!r} is not KEY=VALUE")
+        try:
+            style[key] = float(value)
+        except ValueError:
+            raise ValueError(f"{text!r}: style {key}={value!r} is not a number") from None
+    return FixedStyle(model, **style)
+
+
 def check_follow_v_des(band, style: StyleRanges) -> tuple[float, float]:
     """A follow v_des band ``(lo, hi)``, m/s, within the policy's trained v_des range; else ``ValueError``."""
     try:

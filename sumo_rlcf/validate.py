@@ -37,20 +37,14 @@ class Progress:
             print(f"[{time.time() - self.t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
 
 
-def _load_style(name: str):
-    from sumo_rlcf import load_model
-
-    try:
-        return load_model(name), ""
-    except ValueError as exc:
-        return None, str(exc)
-
-
 def run_validation(policy: str, data_dir: Path | None, out: Path, quick: bool = False,
-                   styles: tuple[str, str, str] = ("T1.0", "", "T2.0"), crossval_json: Path | None = None,
+                   styles: tuple[str, str, str] | None = None, crossval_json: Path | None = None,
                    progress: Progress | None = None, calibration_json: Path | None = None) -> dict:
-    """Run everything into ``out`` (staged, moved at the end); returns the summary dict."""
-    from sumo_rlcf import load_model
+    """Run everything into ``out`` (staged, moved at the end); returns the summary dict.
+
+    ``policy`` and ``styles``: model specs (``styled.parse_model_spec``: a name or path, optionally with a style,
+    ``styled:T=1.0``); ``styles`` the three driver-style models of section 5.4 ("" = ``policy``), default
+    :func:`default_styles`."""
     from sumo_rlcf.data import default_data_dir, measured_leaders
     from sumo_rlcf.gate import GateLimits, evaluate_gate, external_leader_run
     from sumo_rlcf.plots import external_leader
@@ -59,11 +53,16 @@ def run_validation(policy: str, data_dir: Path | None, out: Path, quick: bool = 
     from sumo_rlcf.validation import experiments as ex
     from sumo_rlcf.validation import figures as fg
     from sumo_rlcf.validation.report import Report
+    from sumo_rlcf.styled import parse_model_spec
 
     log = progress or Progress(False)
     t_start = time.time()
     limit_blas_threads(1)
-    model = load_model(policy)
+    model = parse_model_spec(policy)
+    style_models = {}
+    for spec in styles if styles is not None else default_styles(policy, model):
+        m = model if spec == "" else parse_model_spec(spec)
+        style_models[f"T{m.params.T:g} ({m.name})"] = m
     p = model.params
     idm_p = ex.idm_like(p)
     rl, idm = model.acceleration, ex.idm_follower(idm_p)
@@ -82,7 +81,7 @@ def run_validation(policy: str, data_dir: Path | None, out: Path, quick: bool = 
         shutil.rmtree(stage)
     stage.mkdir(parents=True)
     try:
-        summary = _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles, crossval_json, log,
+        summary = _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, style_models, crossval_json, log,
                        t_start, ex, fg, Report, evaluate_gate, GateLimits, external_leader_run, external_leader, follow,
                        calibration_json)  # fmt: skip
         out.mkdir(parents=True, exist_ok=True)
@@ -95,7 +94,7 @@ def run_validation(policy: str, data_dir: Path | None, out: Path, quick: bool = 
     return summary
 
 
-def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles, crossval_json, log, t_start,
+def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, style_models, crossval_json, log, t_start,
          ex, fg, Report, evaluate_gate, GateLimits, external_leader_run, external_leader, follow, calibration_json=None) -> dict:
     from sumo_rlcf.gate import time_gap_within
 
@@ -286,20 +285,8 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
     log("5.4 driver styles")
     rep.heading("5.4 Response of different driver characteristics (paper Fig. differentT)", 2)
     real = [k for k in sets if k != "OU"]
-    style_models = {}
-    reasons = []
-    for s in styles:
-        if s == "":
-            style_models[f"T{p.T:g} ({model.name})"] = model
-            continue
-        m, why = _load_style(s)
-        if m is None:
-            reasons.append(why)
-        else:
-            style_models[f"T{m.params.T:g} ({m.name})"] = m
-    if reasons or not real:
-        why = "; ".join(reasons) if reasons else "no real leader data"
-        rep.check("5.4 driver styles keep their T", None, f"skipped: {why}", "Fig. differentT")
+    if not real:
+        rep.check("5.4 driver styles keep their T", None, "skipped: no real leader data", "Fig. differentT")
     else:
         ls = sets[real[-1]]
         i = int(np.argmax([np.std(ls.speed[j]) for j in range(len(ls.labels))]))
@@ -405,7 +392,7 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
 
     # ---- 5.5 cross validation -----------------------------------------------------------------------------------
     rep.heading("5.5 Cross validation with the IDM (paper Tables 4 and 5, Fig. IDMvsRL)", 2)
-    _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary)
+    _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary, model)
     if calibration_json is not None:
         from sumo_rlcf.calibrate import report_calibration
 
@@ -451,8 +438,13 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, styles
     return summary
 
 
-def _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary) -> None:
+def _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary, model=None) -> None:
+    """Section 5.5: from a crossval.json if given; else calibrate the IDM to each human-driven OpenACC follower and
+    report, per lap, the reward optimum's SSE(ln g) (``crossval.reward_optimum_sse``) and, for a style-conditioned
+    ``model``, Table 5 with the model driving with the calibrated parameters as its style (``crossval.cross_compare``)."""
     from sumo_rlcf.calibration import calibrate_idm
+    from sumo_rlcf.crossval import CALIBRATED, cross_compare, outside_trained_range, reward_optimum_sse, scoring_params
+    from sumo_rlcf.styled import FixedStyle, StyledModel
 
     if crossval_json is not None:
         cv = json.loads(Path(crossval_json).read_text())
@@ -465,37 +457,98 @@ def _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary) 
     if not human:
         rep.check("IDM calibration to the human-driven OpenACC follower", None, "skipped: human-driven OpenACC files absent")
         return
-    pl = human[0].window(0.0, 200.0) if quick else human[0]
-    log(f"calibrating IDM to {pl.name} ({pl.time.size} steps)")
-    cal = calibrate_idm(pl, n_starts=1 if quick else 2, n_screen=16 if quick else 48, maxiter=5 if quick else 30, progress=log,
-                        generations=0 if quick else None)
-    rep.text(f"IDM calibrated to the human-driven follower of {pl.name} ({pl.time.size} steps) by minimising "
-             "SSE(ln g), " + ("L-BFGS-B from the best of a random screen (quick mode: first 200 s only, 5 iterations)." if quick
-                              else "differential evolution, then L-BFGS-B from its best and the best of a random screen."))  # fmt: skip
-    rep.table(["parameter", "calibrated", "paper (Napoli)"], [
-        ["T (s)", cal.params.T, 0.83], ["g_min (m)", cal.params.g_min, 4.90], ["a_max (m/s^2)", cal.params.a_max, 4.32],
-        ["b_comf (m/s^2)", cal.params.b_comf, 2.34], ["v_des (m/s)", cal.params.v_des, 33.73], ["SSE(ln g)", cal.sse_ln_gap, 418.05]])  # fmt: skip
-    summary["idm_calibration"] = cal.to_dict()
-    rep.check("RL SSE(ln g) below IDM's and RL accumulated reward above IDM's (calibrated parameters)", None,
-              "not evaluated here: needs an RL agent trained with the calibrated parameters; run "
-              f"`python -m sumo_rlcf.crossval --data {pl.meta.get('source', pl.name)} --out runs/crossval` and pass "
-              "`--crossval runs/crossval/crossval.json`", "Table 5: 389.10 vs 418.05")  # fmt: skip
+    styled = model.model if isinstance(model, FixedStyle) else model if isinstance(model, StyledModel) else None
+    laps = [human[0].window(0.0, 200.0)] if quick else human
+    rows, cals, compared, reasons, figs = [], {}, {}, [], []
+    for pl in laps:
+        log(f"calibrating IDM to {pl.name} ({pl.time.size} steps)")
+        cal = calibrate_idm(pl, n_starts=1 if quick else 2, n_screen=16 if quick else 48, maxiter=5 if quick else 30,
+                            progress=log, generations=0 if quick else None)  # fmt: skip
+        cals[pl.name] = {**cal.to_dict(), "sse_ln_gap_reward_optimum": reward_optimum_sse(scoring_params(cal.params), pl)}
+        row = [pl.name, *(getattr(cal.params, k) for k in CALIBRATED), cal.sse_ln_gap, cals[pl.name]["sse_ln_gap_reward_optimum"]]
+        if styled is not None:
+            outside = outside_trained_range(styled, cal.params)
+            if outside:
+                reasons.append(f"{pl.name}: {', '.join(outside)} (the model's trained range)")
+                row += [", ".join(outside), "-", "-"]
+            else:
+                res = cross_compare(styled, cal.params, pl)
+                trs = res.pop("_trajectories")
+                compared[pl.name] = res
+                figs.append((pl, trs))
+                row += [res["sse_ln_gap"]["rl"], res["accumulated_reward"]["rl"], res["accumulated_reward"]["idm"]]
+        rows.append(row)
+    rep.text("IDM calibrated to the human-driven follower of each lap by minimising SSE(ln g), "
+             + ("L-BFGS-B from the best of a random screen (quick mode: first 200 s of the first lap only, 5 iterations)." if quick
+                else "differential evolution, then L-BFGS-B from its best and the best of a random screen.")
+             + " The reward optimum is a follower that always keeps the gap the paper's reward pays most for, g_min + v T "
+             "with the calibrated parameters, at the measured follower's speed: where its SSE(ln g) lies above the IDM's, "
+             "no agent trained on that reward can be expected to fit the measured gaps better than the IDM.")  # fmt: skip
+    head = ["lap", "T (s)", "g_min (m)", "a_max (m/s^2)", "b_comf (m/s^2)", "v_des (m/s)", "IDM SSE(ln g)", "reward optimum SSE(ln g)"]
+    if styled is not None:
+        head += [f"{styled.name} SSE(ln g)", f"{styled.name} accumulated reward", "IDM accumulated reward"]
+    rep.table(head, rows)
+    rep.text("Paper (Napoli): T 0.83 s, g_min 4.90 m, a_max 4.32, b_comf 2.34 m/s^2, v_des 33.73 m/s; Table 5: SSE(ln g) "
+             "RL 389.10 vs IDM 418.05, accumulated reward 6.86e3 vs 6.73e3.")  # fmt: skip
+    first = next(iter(cals.values()))
+    summary["idm_calibration"] = first
+    summary["idm_calibrations"] = cals
+    if styled is None:
+        rep.check("RL SSE(ln g) below IDM's and RL accumulated reward above IDM's (calibrated parameters)", None,
+                  "not evaluated here: needs an RL agent trained with the calibrated parameters; run "
+                  f"`python -m sumo_rlcf.crossval --data {laps[0].meta.get('source', laps[0].name)} --out runs/crossval` and pass "
+                  "`--crossval runs/crossval/crossval.json`", "Table 5: 389.10 vs 418.05")  # fmt: skip
+        return
+    summary["crossval_styled"] = compared
+    from sumo_rlcf.validation import figures as fg
+
+    for pl, trs in figs:
+        name = f"fig_5_5_crossval_{pl.name}.png"
+        fg.crossval_plot(pl.time - pl.time[0], pl.leader_speed, pl.speed[1], pl.gap[0],
+                         {f"{styled.name} (calibrated parameters as its style)": (trs["rl"].speed[0], trs["rl"].gap[0]),
+                          "IDM (calibrated)": (trs["idm"].speed[0], trs["idm"].gap[0])},
+                         stage / name, f"{pl.name}: {styled.name} and IDM with the calibrated parameters vs the measured follower (paper Fig. IDMvsRL)")  # fmt: skip
+        rep.figure(stage / name, f"Fig. IDMvsRL on {pl.name}: measured follower, {styled.name} and IDM with the calibrated parameters.")
+    for name, key, better in (("RL SSE(ln g) below IDM's", "sse_ln_gap", lambda r, i: r < i),
+                              ("RL accumulated reward above IDM's", "accumulated_reward", lambda r, i: r > i)):  # fmt: skip
+        label = f"{name} (calibrated parameters as the style of {styled.name})"
+        if not compared:
+            rep.check(label, None, "skipped: " + "; ".join(reasons), "Table 5")
+            continue
+        ok = all(better(r[key]["rl"], r[key]["idm"]) for r in compared.values())
+        detail = "; ".join(f"{lap}: RL {r[key]['rl']:.2f}, IDM {r[key]['idm']:.2f}" for lap, r in compared.items())
+        rep.check(label, ok, detail + ("" if not reasons else "; not evaluated: " + "; ".join(reasons)), "Table 5")
+
+
+def default_styles(policy: str, model) -> tuple[str, str, str]:
+    """The section 5.4 styles when none are given: for a style-conditioned model the same model at T = 1.0 and
+    2.0 s (beside ``policy`` itself), else the shipped fixed-parameter ``T1.0`` and ``T2.0``."""
+    from sumo_rlcf.styled import FixedStyle, StyledModel
+
+    if isinstance(model, (StyledModel, FixedStyle)):
+        base = policy.split(":", 1)[0]
+        fixed = model.style if isinstance(model, FixedStyle) else {}
+        rest = "".join(f":{k}={v:g}" for k, v in fixed.items() if k != "T")
+        return (f"{base}{rest}:T=1.0", "", f"{base}{rest}:T=2.0")
+    return ("T1.0", "", "T2.0")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.validate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, help="measured data directory (default ../shared/data or $SUMO_RLCF_DATA)")
     ap.add_argument("--out", type=Path, default=Path("validation"), help="output directory (default ./validation)")
-    ap.add_argument("--policy", default="default", help="shipped model name or model file (default 'default')")
-    ap.add_argument("--styles", default="T1.0,,T2.0", help="three models for the driver styles (empty: --policy); default 'T1.0,,T2.0'")
+    ap.add_argument("--policy", default="default", help="shipped model name or model file, optionally with a style "
+                    "for a style-conditioned model: NAME:KEY=VALUE[:KEY=VALUE], e.g. styled:T=1.2 (default 'default')")
+    ap.add_argument("--styles", help="three models for the driver styles, as --policy (empty: --policy); default "
+                    "'T1.0,,T2.0', for a style-conditioned --policy P 'P:T=1.0,,P:T=2.0'")
     ap.add_argument("--crossval", type=Path, help="crossval.json written by python -m sumo_rlcf.crossval, shown in section 5.5")
     ap.add_argument("--calibration", type=Path, help="calibration.json written by python -m sumo_rlcf.calibrate --model both (styled RL vs IDM)")
     ap.add_argument("--quick", action="store_true", help="reduced sizes (for tests): numbers not representative")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     args = ap.parse_args(argv)
-    styles = tuple(args.styles.split(","))
+    styles = None if args.styles is None else tuple(args.styles.split(","))
     try:
-        if len(styles) != 3:
+        if styles is not None and len(styles) != 3:
             raise ValueError(f"--styles needs three comma-separated models, got {args.styles!r}")
         s = run_validation(args.policy, args.data, args.out, args.quick, styles, args.crossval, Progress(not args.quiet),
                            args.calibration)  # fmt: skip

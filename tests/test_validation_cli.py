@@ -57,6 +57,10 @@ def test_validate_quick_on_real_data(tmp_path, model_path):
     (["--policy", "no-such-model"], "unknown policy"),
     (["--data", "/nonexistent/dir"], "does not exist"),
     (["--styles", "a,b"], "three comma-separated"),
+    (["--styles", "T1.0,,nope"], "unknown policy"),
+    (["--styles", "styled:T=1.0,,styled:T=9"], "outside the trained range"),
+    (["--policy", "default:T=1.0"], "takes no style"),
+    (["--policy", "styled:T"], "is not KEY=VALUE"),
 ])  # fmt: skip
 def test_validate_bad_input_one_line_error_no_output(tmp_path, capsys, model_path, args, message):
     out = tmp_path / "val"
@@ -65,6 +69,23 @@ def test_validate_bad_input_one_line_error_no_output(tmp_path, capsys, model_pat
     err = capsys.readouterr().err.strip()
     assert rc == 2 and message in err and len(err.splitlines()) == 1
     assert not out.exists() and not (tmp_path / "val.partial").exists()
+
+
+def test_validate_default_styles_follow_the_model():
+    from sumo_rlcf import load_model
+    from sumo_rlcf.styled import FixedStyle, parse_model_spec
+
+    assert validate.default_styles("default", load_model("default")) == ("T1.0", "", "T2.0")
+    assert validate.default_styles("styled", load_model("styled")) == ("styled:T=1.0", "", "styled:T=2.0")
+    spec = "styled:g_min=3:T=1.5"
+    m = parse_model_spec(spec)
+    assert isinstance(m, FixedStyle) and m.params.g_min == 3.0 and m.params.T == 1.5 and m.name == "styled g_min=3 T=1.5"
+    assert validate.default_styles(spec, m) == ("styled:g_min=3:T=1.0", "", "styled:g_min=3:T=2.0")
+    # the fixed style drives as the styled model given that style per call, brake included
+    v, a, vl, g = np.array([10.0, 5.0]), np.zeros(2), np.array([8.0, 0.0]), np.array([20.0, 3.0])
+    want = load_model("styled").acceleration(v, a, vl, g, T=1.5, g_min=3.0)
+    assert np.array_equal(m.acceleration(v, a, vl, g), want)
+    assert m.emergency_brake and not m.policies_only().emergency_brake
 
 
 def _small_platoon_csv(tmp_path, seconds=60.0):
@@ -98,6 +119,107 @@ def test_crossval_with_given_policy_writes_json(tmp_path, model_path, capsys):
     assert cv["sse_ln_gap_reward_optimum"] == pytest.approx(want, rel=1e-3)  # idm_params: 4 decimals
     assert "the reward's optimum gap" in capsys.readouterr().out
     assert (out / "fig_5_5_crossval.png").is_file()
+
+
+def _fixed_calibration(monkeypatch, **params):
+    """Make crossval's IDM calibration return ``params`` (the calibration itself is tested above)."""
+    from sumo_rlcf import calibration
+    from sumo_rlcf.idm import IDMParams
+
+    monkeypatch.setattr(calibration, "calibrate_idm", lambda pl, **kw: calibration.Calibration(IDMParams(**params), 1.0))
+
+
+def test_crossval_drives_a_style_conditioned_model_with_the_calibrated_parameters(tmp_path, monkeypatch):
+    from sumo_rlcf import load_model
+    from sumo_rlcf.calibration import sse_ln_gap
+    from sumo_rlcf.data import load_any
+    from sumo_rlcf.idm import IDMParams
+    from sumo_rlcf.simulate import follow
+    from sumo_rlcf.validation.experiments import idm_follower
+
+    cal = {"T": 1.2, "g_min": 3.0, "a_max": 1.5, "b_comf": 2.5, "v_des": 25.0}
+    _fixed_calibration(monkeypatch, **cal)
+    data = _small_platoon_csv(tmp_path)
+    out = tmp_path / "cv"
+    rc = crossval.main(["--data", str(data), "--out", str(out), "--policy", "styled"])
+    assert rc == 0
+    cv = json.loads((out / "crossval.json").read_text())
+    assert cv["rl_styled"] is True and cv["rl_params_mismatch"] == {}
+    assert {k: cv["rl_params"][k] for k in cal} == pytest.approx(cal)
+    # the RL follower is the styled model at that style, not at its Table 3 default
+    pl = load_any(data)
+    m = load_model("styled")
+    lx, lv, v0, g0 = pl.leader_pos[None], pl.leader_speed[None], pl.speed[1, :1], pl.gap[0, :1]
+    sse = lambda fn: float(sse_ln_gap(follow(fn, lx, lv, v0, g0).gap[0], pl.gap[0]))
+    styled_sse = sse(m.with_style(**cal))
+    assert cv["sse_ln_gap"]["rl"] == pytest.approx(styled_sse) and styled_sse != pytest.approx(sse(m.acceleration))
+    assert cv["sse_ln_gap"]["idm"] == pytest.approx(sse(idm_follower(IDMParams(**cal))))
+
+
+def test_crossval_styled_refuses_a_calibration_outside_its_trained_range(tmp_path, monkeypatch, capsys):
+    _fixed_calibration(monkeypatch, T=1.2, g_min=3.0, a_max=1.5, b_comf=0.66, v_des=25.0)
+    data = _small_platoon_csv(tmp_path)
+    rc = crossval.main(["--data", str(data), "--out", str(tmp_path / "cv"), "--policy", "styled"])
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert rc == 2 and "b_comf" in err and "outside the trained range" in err
+    assert not (tmp_path / "cv").exists()
+
+
+def test_crossval_unknown_policy_fails_before_calibrating(tmp_path, monkeypatch, capsys):
+    from sumo_rlcf import calibration
+
+    monkeypatch.setattr(calibration, "calibrate_idm", lambda *a, **k: pytest.fail("calibrated before checking the policy"))
+    rc = crossval.main(["--data", str(_small_platoon_csv(tmp_path)), "--out", str(tmp_path / "cv"), "--policy", "nope"])
+    assert rc == 2 and "unknown policy" in capsys.readouterr().err
+
+
+def _human_lap(tmp_path, name):
+    """The synthetic IDM platoon under the name of a human-driven OpenACC lap (what validate's 5.5 looks for)."""
+    from dataclasses import replace
+
+    from sumo_rlcf.data import load_any
+
+    return replace(load_any(_small_platoon_csv(tmp_path)), name=name)
+
+
+@pytest.mark.parametrize("b_comf, evaluated", [(2.5, True), (0.66, False)])
+def test_validate_cross_compares_a_styled_model_on_every_human_lap_in_its_trained_range(tmp_path, monkeypatch, b_comf, evaluated):
+    from sumo_rlcf import load_model
+    from sumo_rlcf.validation.report import Report
+
+    cal = {"T": 1.2, "g_min": 3.0, "a_max": 1.5, "b_comf": b_comf, "v_des": 25.0}
+    _fixed_calibration(monkeypatch, **cal)
+    laps = [_human_lap(tmp_path, name) for name in validate.HUMAN_DRIVEN_OPENACC]
+    rep, summary = Report("t"), {}
+    validate._crossval_section(rep, laps, None, False, lambda m: None, tmp_path, summary, load_model("styled"))
+    checks = {c.name.split(" (")[0]: c for c in rep.checks}
+    assert set(checks) == {"RL SSE(ln g) below IDM's", "RL accumulated reward above IDM's"}
+    assert set(summary["idm_calibrations"]) == set(validate.HUMAN_DRIVEN_OPENACC)
+    for lap in summary["idm_calibrations"].values():
+        assert lap["sse_ln_gap_reward_optimum"] > 0
+    if evaluated:
+        res = summary["crossval_styled"]
+        assert set(res) == set(validate.HUMAN_DRIVEN_OPENACC)
+        r = next(iter(res.values()))
+        assert checks["RL SSE(ln g) below IDM's"].passed == all(x["sse_ln_gap"]["rl"] < x["sse_ln_gap"]["idm"] for x in res.values())
+        assert r["rl_params"]["b_comf"] == pytest.approx(b_comf)
+        assert all((tmp_path / f"fig_5_5_crossval_{lap}.png").is_file() for lap in res)
+    else:
+        assert summary["crossval_styled"] == {} and not list(tmp_path.glob("fig_5_5_crossval_*.png"))
+        assert all(c.passed is None and "b_comf 0.66 outside [1, 3.5]" in c.detail for c in checks.values())
+
+
+def test_validate_without_a_styled_model_reports_the_reward_optimum_and_asks_for_crossval(tmp_path, monkeypatch, model_path):
+    from sumo_rlcf import load_model
+    from sumo_rlcf.validation.report import Report
+
+    _fixed_calibration(monkeypatch, T=1.2, g_min=3.0, a_max=1.5, b_comf=2.5, v_des=25.0)
+    rep, summary = Report("t"), {}
+    validate._crossval_section(rep, [_human_lap(tmp_path, validate.HUMAN_DRIVEN_OPENACC[0])], None, False, lambda m: None,
+                               tmp_path, summary, load_model(model_path))  # fmt: skip
+    (check,) = rep.checks
+    assert check.passed is None and "sumo_rlcf.crossval" in check.detail
+    assert "crossval_styled" not in summary and summary["idm_calibration"]["sse_ln_gap_reward_optimum"] > 0
 
 
 def test_crossval_bad_data(tmp_path, capsys):
