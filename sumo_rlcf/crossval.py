@@ -16,7 +16,9 @@
 
 Writes ``crossval.json`` (keys ``idm_params``, ``sse_ln_gap``, ``accumulated_reward``, each objective as
 ``{rl, idm}``; ``sse_ln_gap_reward_optimum``: SSE(ln g) of the reward's optimum gap g_min + v T at the measured
-follower's speed: how far the reward's own gap target lies from the measured gaps), ``fig_5_5_crossval.png`` and, when training, the runs under ``DIR/train``. Training takes
+follower's speed: how far the reward's own gap target lies from the measured gaps; ``sse_ln_gap_time_gap_band``:
+the lowest SSE(ln g) of any follower whose time gap stays within 20 % of T above 5 m/s), ``fig_5_5_crossval.png``
+and, when training, the runs under ``DIR/train``. Training takes
 ``--steps`` environment steps per policy (default: the shipped configs' 500k/300k, about 10-20 CPU minutes).
 """
 
@@ -130,6 +132,22 @@ def reward_optimum_sse(reward_params, platoon) -> float:
     return float(sse_ln_gap(gap_shape(platoon.speed[1], reward_params)[0], platoon.gap[0]))
 
 
+def time_gap_band_sse(reward_params, platoon, rel_tol: float | None = None) -> float:
+    """The lowest SSE(ln g) any follower can score while its time gap (g - g_min) / v stays within ``rel_tol`` T
+    of the reward's T at every step where the measured follower drives faster than the gate's
+    ``FOLLOWING_MIN_SPEED_MPS`` (default tolerance: the gate's ``time_gap_rel_tol``, 20 %). SSE(ln g) is a sum over
+    steps, so the minimum clips each measured gap into that step's band ``g_min + (1 -+ rel_tol) T v``; slower
+    steps are free. Above the IDM's SSE: a driver keeping the time gap its reward asks for cannot fit better."""
+    from sumo_rlcf.calibration import sse_ln_gap
+    from sumo_rlcf.gate import FOLLOWING_MIN_SPEED_MPS, GateLimits
+
+    tol = GateLimits().time_gap_rel_tol if rel_tol is None else float(rel_tol)
+    v, g = platoon.speed[1], platoon.gap[0]
+    p = reward_params
+    band = np.clip(g, p.g_min + (1.0 - tol) * p.T * v, p.g_min + (1.0 + tol) * p.T * v)
+    return float(sse_ln_gap(np.where(v > FOLLOWING_MIN_SPEED_MPS, band, g), g))
+
+
 def calibrated_driver(model, cal_params):
     """``(accel_fn, reward parameters, styled)`` of the RL follower with the calibrated parameters: a
     style-conditioned model (``StyledModel``, trained with a range of reward parameters) drives with them as its
@@ -179,6 +197,7 @@ def evaluate(model_fn, idm_params, reward_params, platoon) -> dict:
     return {
         "sse_ln_gap": {k: float(sse_ln_gap(tr.gap[0], platoon.gap[0])) for k, tr in trs.items()},
         "sse_ln_gap_reward_optimum": reward_optimum_sse(reward_params, platoon),
+        "sse_ln_gap_time_gap_band": time_gap_band_sse(reward_params, platoon),
         "accumulated_reward": {k: float(episode_return(tr, lv, reward_params)[0]) for k, tr in trs.items()},
         "collisions": {k: int(tr.collided[0]) for k, tr in trs.items()},
         "_trajectories": trs,
@@ -241,6 +260,8 @@ def table(cv: dict) -> str:
     if "sse_ln_gap_reward_optimum" in cv:
         lines.append(f"SSE(ln g) of g_min + v T at the measured follower's speed (the reward's optimum gap): "
                      f"{cv['sse_ln_gap_reward_optimum']:.2f}")  # fmt: skip
+    if "sse_ln_gap_time_gap_band" in cv:
+        lines.append(f"lowest SSE(ln g) with the time gap within 20 % of T above 5 m/s: {cv['sse_ln_gap_time_gap_band']:.2f}")
     return "\n".join(lines)
 
 
@@ -259,8 +280,11 @@ def report_crossval(rep, cv: dict, cv_dir: Path, stage: Path) -> None:
     if "sse_ln_gap_reward_optimum" in cv:
         rep.text(f"SSE(ln g) of a follower that keeps exactly the gap its reward pays most for, g_opt = g_min + v T at "
                  f"the measured follower's speed: {cv['sse_ln_gap_reward_optimum']:.2f} (IDM {cv['sse_ln_gap']['idm']:.2f}): "
-                 "where it lies far above the IDM's, the reward's gap target itself, not the training, keeps the RL "
-                 "agent from the measured gaps.")  # fmt: skip
+                 "where it lies far above the IDM's, the reward's gap target itself, not the training, keeps an RL "
+                 "agent that does what its reward asks from the measured gaps.")  # fmt: skip
+    if "sse_ln_gap_time_gap_band" in cv:
+        rep.text(f"Lowest SSE(ln g) of any follower whose time gap (g - g_min)/v stays within 20 % of T whenever it "
+                 f"drives faster than 5 m/s: {cv['sse_ln_gap_time_gap_band']:.2f}.")  # fmt: skip
     gate = cv.get("rl_gate") or {}
     if gate.get("passed") is not None:
         rep.text(f"Quality gate of the calibrated RL model (sumo_rlcf.gate, with the calibrated parameters): "

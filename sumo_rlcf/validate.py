@@ -443,7 +443,8 @@ def _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary, 
     report, per lap, the reward optimum's SSE(ln g) (``crossval.reward_optimum_sse``) and, for a style-conditioned
     ``model``, Table 5 with the model driving with the calibrated parameters as its style (``crossval.cross_compare``)."""
     from sumo_rlcf.calibration import calibrate_idm
-    from sumo_rlcf.crossval import CALIBRATED, cross_compare, outside_trained_range, reward_optimum_sse, scoring_params
+    from sumo_rlcf.crossval import (CALIBRATED, cross_compare, outside_trained_range, reward_optimum_sse, scoring_params,
+                                    time_gap_band_sse)
     from sumo_rlcf.styled import FixedStyle, StyledModel
 
     if crossval_json is not None:
@@ -464,8 +465,11 @@ def _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary, 
         log(f"calibrating IDM to {pl.name} ({pl.time.size} steps)")
         cal = calibrate_idm(pl, n_starts=1 if quick else 2, n_screen=16 if quick else 48, maxiter=5 if quick else 30,
                             progress=log, generations=0 if quick else None)  # fmt: skip
-        cals[pl.name] = {**cal.to_dict(), "sse_ln_gap_reward_optimum": reward_optimum_sse(scoring_params(cal.params), pl)}
-        row = [pl.name, *(getattr(cal.params, k) for k in CALIBRATED), cal.sse_ln_gap, cals[pl.name]["sse_ln_gap_reward_optimum"]]
+        sp = scoring_params(cal.params)
+        cals[pl.name] = {**cal.to_dict(), "sse_ln_gap_reward_optimum": reward_optimum_sse(sp, pl),
+                         "sse_ln_gap_time_gap_band": time_gap_band_sse(sp, pl)}  # fmt: skip
+        row = [pl.name, *(getattr(cal.params, k) for k in CALIBRATED), cal.sse_ln_gap,
+               cals[pl.name]["sse_ln_gap_reward_optimum"], cals[pl.name]["sse_ln_gap_time_gap_band"]]  # fmt: skip
         if styled is not None:
             outside = outside_trained_range(styled, cal.params)
             if outside:
@@ -482,9 +486,14 @@ def _crossval_section(rep, platoons, crossval_json, quick, log, stage, summary, 
              + ("L-BFGS-B from the best of a random screen (quick mode: first 200 s of the first lap only, 5 iterations)." if quick
                 else "differential evolution, then L-BFGS-B from its best and the best of a random screen.")
              + " The reward optimum is a follower that always keeps the gap the paper's reward pays most for, g_min + v T "
-             "with the calibrated parameters, at the measured follower's speed: where its SSE(ln g) lies above the IDM's, "
-             "no agent trained on that reward can be expected to fit the measured gaps better than the IDM.")  # fmt: skip
-    head = ["lap", "T (s)", "g_min (m)", "a_max (m/s^2)", "b_comf (m/s^2)", "v_des (m/s)", "IDM SSE(ln g)", "reward optimum SSE(ln g)"]
+             "with the calibrated parameters, at the measured follower's speed. It is a reference, not a bound: an agent "
+             "that does what its reward asks keeps gaps near it, one that misses its reward can land anywhere; where it "
+             "lies far above the IDM's SSE(ln g), earning more of that reward moves an agent away from the measured gaps. "
+             "The last column is a bound: the lowest SSE(ln g) any follower can score while its time gap (g - g_min)/v stays "
+             "within 20 % of T (the gate's tolerance) at every step the measured follower drives faster than 5 m/s "
+             "(`crossval.time_gap_band_sse`: each measured gap clipped into that band).")  # fmt: skip
+    head = ["lap", "T (s)", "g_min (m)", "a_max (m/s^2)", "b_comf (m/s^2)", "v_des (m/s)", "IDM SSE(ln g)", "reward optimum SSE(ln g)",
+            "lowest SSE(ln g), time gap T +- 20 %"]
     if styled is not None:
         head += [f"{styled.name} SSE(ln g)", f"{styled.name} accumulated reward", "IDM accumulated reward"]
     rep.table(head, rows)

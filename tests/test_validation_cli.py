@@ -121,6 +121,29 @@ def test_crossval_with_given_policy_writes_json(tmp_path, model_path, capsys):
     assert (out / "fig_5_5_crossval.png").is_file()
 
 
+def test_time_gap_band_bound_is_the_lowest_sse_of_any_follower_inside_the_band():
+    from sumo_rlcf.calibration import sse_ln_gap
+    from sumo_rlcf.data import Platoon
+    from sumo_rlcf.reward import RewardParams
+
+    rng = np.random.default_rng(3)
+    v = np.concatenate([rng.uniform(0.0, 5.0, 50), rng.uniform(5.5, 25.0, 400)])
+    g = 2.0 + rng.uniform(0.3, 3.0, v.size) * 1.5 * v + rng.uniform(0.5, 3.0, v.size)
+    pl = Platoon("p", np.arange(v.size) * 0.1, np.vstack([v, v]), g[None])
+    p = RewardParams(T=1.5, g_min=2.0)
+    bound = crossval.time_gap_band_sse(p, pl)
+    lo, hi = 2.0 + 0.8 * 1.5 * v, 2.0 + 1.2 * 1.5 * v
+    fast = v > 5.0
+    assert bound > 0
+    for _ in range(200):  # no follower keeping its time gap inside the band above 5 m/s does better
+        other = np.where(fast, rng.uniform(lo, hi), rng.uniform(0.5, 80.0, v.size))
+        assert sse_ln_gap(other, g) >= bound - 1e-9
+    # a measured follower already inside the band everywhere: the bound is 0; the reward optimum is one such follower
+    inside = np.where(fast, np.clip(g, lo, hi), g)
+    assert crossval.time_gap_band_sse(p, Platoon("q", pl.time, pl.speed, inside[None])) == pytest.approx(0.0, abs=1e-12)
+    assert crossval.reward_optimum_sse(p, pl) >= bound
+
+
 def _fixed_calibration(monkeypatch, **params):
     """Make crossval's IDM calibration return ``params`` (the calibration itself is tested above)."""
     from sumo_rlcf import calibration
@@ -196,7 +219,7 @@ def test_validate_cross_compares_a_styled_model_on_every_human_lap_in_its_traine
     assert set(checks) == {"RL SSE(ln g) below IDM's", "RL accumulated reward above IDM's"}
     assert set(summary["idm_calibrations"]) == set(validate.HUMAN_DRIVEN_OPENACC)
     for lap in summary["idm_calibrations"].values():
-        assert lap["sse_ln_gap_reward_optimum"] > 0
+        assert lap["sse_ln_gap_reward_optimum"] >= lap["sse_ln_gap_time_gap_band"] >= 0
     if evaluated:
         res = summary["crossval_styled"]
         assert set(res) == set(validate.HUMAN_DRIVEN_OPENACC)
