@@ -199,7 +199,9 @@ def minimise_sse_ln_gap(
             import multiprocessing
 
             if jobs > 1 and len(seeds) > 1 and "fork" in multiprocessing.get_all_start_methods():
-                with multiprocessing.get_context("fork").Pool(min(int(jobs), len(seeds))) as pool:
+                from sumo_rlcf.workers import worker_signals
+
+                with multiprocessing.get_context("fork").Pool(min(int(jobs), len(seeds)), worker_signals) as pool:
                     runs = pool.map(_de_run, seeds)
             else:
                 runs = [_de_run(sd) for sd in seeds]

@@ -129,6 +129,35 @@ def test_calibration_optimiser_escapes_ripples_that_stop_lbfgsb():
         minimise_sse_ln_gap(simulate_rows, data_gap, ("a", "b"), bounds, de_runs=0)
 
 
+def _report_sigterm_disposition(seed):
+    """In place of one evolution (module level, so that the pool can send it): 1.0 where the worker's SIGTERM has the
+    system's default action."""
+    import signal
+
+    return np.full(2, 0.5), float(signal.getsignal(signal.SIGTERM) is signal.SIG_DFL), 0, 0
+
+
+def _raising_sigterm_handler(signum, frame):
+    raise SystemExit(128 + signum)  # as run.main installs
+
+
+def test_calibration_workers_end_on_sigterm_whatever_handler_their_parent_installed(monkeypatch):
+    """The forked evolutions get the default SIGTERM action even where the parent has a Python handler (as ``run``
+    and ``sweep`` install one): a Python handler can miss the pool's terminating SIGTERM and hang its join."""
+    import signal
+
+    from sumo_rlcf import calibration
+
+    monkeypatch.setattr(calibration, "_de_run", _report_sigterm_disposition)
+    signal.signal(signal.SIGTERM, _raising_sigterm_handler)  # the conftest fixture restores the previous one
+    _, _, records = calibration.minimise_sse_ln_gap(lambda x: np.full((len(x), 3), 20.0), np.full(3, 20.0), ("a", "b"),
+                                                    {"a": (0.0, 1.0), "b": (0.0, 1.0)}, n_starts=1, seed=0,
+                                                    de_runs=2, jobs=2, generations=1)  # fmt: skip
+    de = [r for r in records if "seed" in r]
+    assert len(de) == 2 and all(r["sse_ln_gap"] == 1.0 for r in de)
+    assert signal.getsignal(signal.SIGTERM) is _raising_sigterm_handler  # the parent's own handler is untouched
+
+
 def test_calibration_rejects_platoon_without_follower():
     pl = Platoon("lead-only", np.arange(10) * 0.1, np.ones((1, 10)), np.zeros((0, 10)))
     with pytest.raises(ValueError, match="measured first follower"):

@@ -498,6 +498,9 @@ class _Gate:
 
     @staticmethod
     def _install(gate_fn) -> None:
+        from sumo_rlcf.workers import worker_signals
+
+        worker_signals()
         _Gate._fn = staticmethod(gate_fn)
 
     @staticmethod
