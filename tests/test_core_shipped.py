@@ -12,10 +12,10 @@ from sumo_rlcf.gate import evaluate_gate, measured_time_gap
 from sumo_rlcf.policy import shipped_models
 
 STYLES = {"T1.0": 1.0, "default": 1.5, "T2.0": 2.0}
-KNOWN_ADVISORY_FAILURES = {"default": {"standstill_start"}}
-"""Measured and stated in the README: the default does not start from rest 50 m behind a standing leader (it does
-from 3-30 and 100 m). T1.0 and T2.0 pass every advisory (T1.0: |G| 0.998, retrained 2026-12-14 with 80 % lagged
-leaders; the previous T1.0 amplified, |G| 1.14)."""
+KNOWN_ADVISORY_FAILURES: dict[str, set[str]] = {}
+"""None: every shipped style passes every advisory (the default since 2026-12-15, step 490 000 of
+training/default_follow.toml; the previous default, step 400 000, did not start from rest 50 m behind a standing
+leader. T1.0: |G| 0.998, retrained 2026-12-14 with 80 % lagged leaders; the previous T1.0 amplified, |G| 1.14)."""
 
 
 def test_styles_are_shipped():

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduce the shipped models: the shared free-driving policy, one car-following policy per style,
 # each pair packed (with the gate's verdict) into sumo_rlcf/models/NAME.safetensors.
-# About 5 minutes (free) + 10 minutes (each follow) of one CPU core; the follow runs may go in parallel.
+# About 5 minutes (free) + 10-13 minutes (each follow) of one CPU core; the follow runs may go in parallel.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 python -m sumo_rlcf.train free --config training/default_free.toml --out runs/default_free
