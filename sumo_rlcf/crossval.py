@@ -37,6 +37,12 @@ from sumo_rlcf.config import TRAINING_DIR
 
 CALIBRATED = ("T", "g_min", "a_max", "b_comf", "v_des")
 """The IDM parameters calibrated, also the RL reward's (the paper's Table 4)."""
+
+
+def calibrated_values(cal_params) -> dict[str, float]:
+    """The ``CALIBRATED`` fields of a calibration's parameters, as floats."""
+    return {k: float(getattr(cal_params, k)) for k in CALIBRATED}
+
 FAST_TRAINER = {"free": "styled_free.toml", "follow": "benchmark_follow.toml"}
 """``--fast``: the configs in ``training/`` whose trainer settings (``FAST_KEYS``) replace the default configs'."""
 FAST_KEYS = ("n_envs", "updates_per_step")
@@ -55,7 +61,7 @@ def training_configs(cal_params, leader_speed: np.ndarray, steps_follow: int | N
     (``fast``: with ``FAST_TRAINER``'s settings; ``smooth_frac``: that share of the leaders lagged)."""
     from sumo_rlcf.config import config_from_dict
 
-    reward = {k: float(getattr(cal_params, k)) for k in CALIBRATED}
+    reward = calibrated_values(cal_params)
     moving = leader_speed[leader_speed > 1.0]
     leader = {"mu": float(moving.mean() if moving.size else leader_speed.mean()), "v_max": float(1.1 * leader_speed.max())}
     if smooth_frac is not None:
@@ -119,7 +125,7 @@ def scoring_params(cal_params):
     """The reward both models are scored with: Table 3 with the calibrated parameters (``T_lim`` at least 2 T)."""
     from sumo_rlcf.reward import RewardParams
 
-    cal_d = {k: float(getattr(cal_params, k)) for k in CALIBRATED}
+    cal_d = calibrated_values(cal_params)
     return RewardParams(**{**RewardParams().to_dict(), **cal_d, "T_lim": max(15.0, 2 * cal_d["T"])})
 
 
@@ -157,17 +163,16 @@ def calibrated_driver(model, cal_params):
 
     if not isinstance(model, StyledModel):
         return model.acceleration, model.params, False
-    style = {k: float(getattr(cal_params, k)) for k in CALIBRATED if k in model.style.names}
+    style = {k: v for k, v in calibrated_values(cal_params).items() if k in model.style.names}
     return model.with_style(**style), model.style_params(None, **style), True
 
 
 def outside_trained_range(model, cal_params) -> list[str]:
     """The calibrated values a style-conditioned ``model`` was not trained on, as ``"b_comf 0.66 outside [1, 3.5]"``."""
     out = []
-    for k in CALIBRATED:
+    for k, v in calibrated_values(cal_params).items():
         if k in model.style.names:
             lo, hi = model.style.bounds(k)
-            v = float(getattr(cal_params, k))
             if not lo - 1e-9 <= v <= hi + 1e-9:
                 out.append(f"{k} {v:.3g} outside [{lo:g}, {hi:g}]")
     return out
@@ -178,8 +183,7 @@ def cross_compare(model, cal_params, platoon) -> dict:
     calibrated IDM behind the measured leader (``evaluate``), with the RL parameters and any mismatch."""
     fn, rp, styled = calibrated_driver(model, cal_params)
     res = evaluate(fn, cal_params, scoring_params(cal_params), platoon)
-    cal_d = {k: float(getattr(cal_params, k)) for k in CALIBRATED}
-    mismatch = {k: {"rl": float(getattr(rp, k)), "calibrated": v} for k, v in cal_d.items()
+    mismatch = {k: {"rl": float(getattr(rp, k)), "calibrated": v} for k, v in calibrated_values(cal_params).items()
                 if abs(getattr(rp, k) - v) > 1e-3 * max(abs(v), 1)}  # fmt: skip
     return {**res, "rl_styled": styled, "rl_params": {k: float(v) for k, v in rp.to_dict().items()}, "rl_params_mismatch": mismatch}
 
