@@ -171,10 +171,9 @@ def outside_trained_range(model, cal_params) -> list[str]:
     """The calibrated values a style-conditioned ``model`` was not trained on, as ``"b_comf 0.66 outside [1, 3.5]"``."""
     out = []
     for k, v in calibrated_values(cal_params).items():
-        if k in model.style.names:
+        if k in model.style.names and model.outside_trained(k, v):
             lo, hi = model.style.bounds(k)
-            if not lo - 1e-9 <= v <= hi + 1e-9:
-                out.append(f"{k} {v:.3g} outside [{lo:g}, {hi:g}]")
+            out.append(f"{k} {v:.3g} outside [{lo:g}, {hi:g}]")
     return out
 
 

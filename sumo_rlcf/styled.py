@@ -209,12 +209,18 @@ class StyledModel(Model):
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"style {k} contains NaN or inf")
             lo, hi = self.style.bounds(k)
-            bad = (arr < lo - 1e-9) | (arr > hi + 1e-9)
+            bad = self.outside_trained(k, arr)
             if np.any(bad):
                 raise ValueError(f"style {k}={np.atleast_1d(arr)[np.atleast_1d(bad)][:5].tolist()} is outside the trained range "
                                  f"[{lo:g}, {hi:g}] {STYLE_UNITS[k]} (model trained on {self.trained_range()})")  # fmt: skip
             values[k] = float(arr) if arr.ndim == 0 else arr.copy()
         return style_params(self.params, values)
+
+    def outside_trained(self, name: str, value) -> np.ndarray:
+        """Mask of the values of style parameter ``name`` outside the range it was trained on (1e-9 tolerance)."""
+        lo, hi = self.style.bounds(name)
+        arr = np.asarray(value, dtype=float)
+        return (arr < lo - 1e-9) | (arr > hi + 1e-9)
 
     def acceleration(self, speed, accel, leader_speed, gap, *, T=None, g_min=None, b_comf=None, v_des=None, a_max=None,
                      gap_sd_frac=None, j_comf=None, style: dict | None = None) -> np.ndarray:  # fmt: skip

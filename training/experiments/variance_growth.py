@@ -49,10 +49,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: no NGSIM or OpenACC data under {root}", file=sys.stderr)
         return 2
     n = max(1, round(args.smooth_s / p.dt))
-    for ls in sets:
-        if not ls.labels:
-            continue
-        run = ex.run_platoon(model.acceleration, ls, p)
+    runs = [(ls, ex.run_platoon(model.acceleration, ls, p)) for ls in sets if ls.labels]
+    for ls, run in runs:
         ok = ex.strictly_decreasing(ex.accel_variance(run))
         print(f"{ls.name}: {int(ok.sum())}/{ok.size} platoons strictly decreasing")
         acc = run.accel()
@@ -64,10 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     base = model.model if isinstance(model, FixedStyle) else model
     if not isinstance(base, StyledModel):
         wins = total = 0
-        for ls in sets:
-            if not ls.labels:
-                continue
-            run = ex.run_platoon(model.acceleration, ls, p)
+        for ls, run in runs:
             lead = [ls.speed] + [tr.speed for tr in run.followers[:-1]]
             for tr, vl in zip(run.followers, lead):
                 v, a, g = tr.speed[:, :-1].ravel(), tr.accel[:, :-1].ravel(), tr.gap[:, :-1].ravel()
