@@ -230,7 +230,11 @@ class Model:
 def _check_inputs(speed, accel, leader_speed, gap) -> tuple[np.ndarray, ...]:
     arrays = []
     for name, x in (("speed", speed), ("accel", accel), ("leader_speed", leader_speed), ("gap", gap)):
-        arr = np.asarray(x, dtype=float)
+        arr = np.asarray(x)
+        if np.iscomplexobj(arr):  # a float conversion would drop the imaginary part silently
+            idx = np.flatnonzero(np.atleast_1d(arr).imag != 0)[:5].tolist()
+            raise ValueError(f"{name} must be real, got complex values" + (f" at index {idx}" if idx else ""))
+        arr = np.asarray(arr, dtype=float)
         if arr.ndim != 1:
             raise ValueError(f"{name} must be a 1-d array of shape (n,), got shape {arr.shape}")
         arrays.append(arr)
@@ -249,8 +253,10 @@ def _check_inputs(speed, accel, leader_speed, gap) -> tuple[np.ndarray, ...]:
         if not ok.all():
             idx = np.flatnonzero(~ok)[:5].tolist()
             raise ValueError(f"{name} contains NaN or inf at index {idx}")
-    if (v < 0).any():
-        raise ValueError(f"speed must be non-negative, got {v[v < 0][:5].tolist()}")
+    for name, arr, bad in (("speed", v, v < 0), ("leader_speed", vl, has_leader & (vl < 0))):
+        if bad.any():
+            idx = np.flatnonzero(bad)[:5].tolist()
+            raise ValueError(f"{name} must be non-negative, got {arr[idx].tolist()} at index {idx}")
     if (g == -np.inf).any():
         raise ValueError("gap must not be -inf; use np.inf for 'no leader'")
     return v, a, vl, g

@@ -126,6 +126,25 @@ def test_bad_inputs_raise_value_errors(model):
         model.acceleration(-v - 1, a, vl, g)
 
 
+def test_negative_leader_speed_and_complex_input_are_refused_naming_the_index(model):
+    """A negative leader speed is refused like a negative ego speed (where there is a leader), and complex input is
+    refused instead of losing its imaginary part in the float conversion."""
+    v, a, vl, g = inputs(4)
+    slow = vl.copy()
+    slow[3] = -0.5
+    with pytest.raises(ValueError, match=r"leader_speed must be non-negative, got \[-0.5\] at index \[3\]"):
+        model.acceleration(v, a, slow, g)
+    no_leader = g.copy()
+    no_leader[3] = np.inf
+    model.acceleration(v, a, slow, no_leader)  # no leader: its speed is not used
+    with pytest.raises(ValueError, match=r"speed must be non-negative, got \[-1.0\] at index \[1\]"):
+        model.acceleration(np.array([v[0], -1.0, v[2], v[3]]), a, vl, g)
+    with pytest.raises(ValueError, match=r"gap must be real, got complex values at index \[2\]"):
+        model.acceleration(v, a, vl, g + np.array([0, 0, 1j, 0]))
+    with pytest.raises(ValueError, match="accel must be real"):
+        model.acceleration(v, a.astype(complex), vl, g)
+
+
 def test_unknown_name_lists_shipped_models():
     with pytest.raises(ValueError, match="unknown policy 'nope'") as exc:
         load_model("nope")
