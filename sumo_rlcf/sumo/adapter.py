@@ -120,6 +120,9 @@ class Simulation:
         self._get_lane = fast("getLaneID", v.getLaneID)
         self._get_lane_pos = fast("getLanePosition", v.getLanePosition)
         self._set_speed = fast("setSpeed", v.setSpeed)
+        self._next_links = fast("getNextLinks", v.getNextLinks)
+        self._lane_cache: dict[str, tuple[float, float]] = {}
+        self._succ_cache: dict[str, frozenset[str]] = {}
         self._step = self._t.simulationStep
 
     # -- time ------------------------------------------------------------------------------------------------
@@ -245,6 +248,54 @@ class Simulation:
         """Hand the vehicle back to its SUMO car-following model (``setSpeed(-1)``, default speed mode)."""
         self._set_speed(veh, -1.0)
         self._t.vehicle.setSpeedMode(veh, SPEED_MODE_DEFAULT)
+
+    def next_links(self, veh: str) -> list[tuple]:
+        """``vehicle.getNextLinks``: the links ahead on the vehicle's best lanes, nearest first, each
+        ``(approached_lane, has_priority, is_open, has_foe, via_internal_lane, state, direction, length)``;
+        ``is_open`` is SUMO's junction model's answer for now (signal and foes), ``state`` SUMO's link state."""
+        return [tuple(c) for c in self._next_links(veh)]
+
+    def lane_info(self, lane: str) -> tuple[float, float]:
+        """``(length m, speed limit m/s)`` of a lane (``lane.getLength``, ``lane.getMaxSpeed``), read once."""
+        info = self._lane_cache.get(lane)
+        if info is None:
+            info = self._lane_cache[lane] = (self._t.lane.getLength(lane), self._t.lane.getMaxSpeed(lane))
+        return info
+
+    def lane_successors(self, lane: str) -> frozenset[str]:
+        """Edges a lane's own links lead to (``lane.getLinks``), read once; empty for a lane that ends."""
+        succ = self._succ_cache.get(lane)
+        if succ is None:
+            succ = self._succ_cache[lane] = frozenset(c[0].rpartition("_")[0] for c in self._t.lane.getLinks(lane))
+        return succ
+
+    def speed_factor(self, veh: str) -> float:
+        """The vehicle's speed factor (``vehicle.getSpeedFactor``): it drives up to this times a lane's limit."""
+        return self._t.vehicle.getSpeedFactor(veh)
+
+    def route_edges(self, veh: str) -> tuple[str, ...]:
+        """The vehicle's route (``vehicle.getRoute``)."""
+        return tuple(self._t.vehicle.getRoute(veh))
+
+    def next_stop(self, veh: str) -> tuple[str, float, bool] | None:
+        """The next ``<stop>`` (``vehicle.getStops(veh, 1)``): ``(lane, end position m, reached)``, or ``None``."""
+        stops = self._t.vehicle.getStops(veh, 1)
+        if not stops:
+            return None
+        s = stops[0]
+        return s.lane, float(s.endPos), bool(s.stopFlags & 1)
+
+    def is_stopped(self, veh: str) -> bool:
+        """Whether the vehicle is at one of its stops now (``vehicle.getStopState`` bit 0)."""
+        return bool(self._t.vehicle.getStopState(veh) & 1)
+
+    def driving_distance_m(self, veh: str, edge: str, pos_m: float) -> float:
+        """Distance along the route to ``pos_m`` on ``edge`` (``vehicle.getDrivingDistance``), m; huge if unreachable."""
+        return self._t.vehicle.getDrivingDistance(veh, edge, pos_m)
+
+    def traffic_light_count(self) -> int:
+        """Signalised junctions in the network (``trafficlight.getIDCount``)."""
+        return self._t.trafficlight.getIDCount()
 
     # -- network ------------------------------------------------------------------------------------------------
     def dead_end_lanes(self) -> dict[str, float]:

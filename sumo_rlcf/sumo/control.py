@@ -29,6 +29,7 @@ import numpy as np
 
 from sumo_rlcf.policy import Model, load_model
 from sumo_rlcf.reward import RewardParams
+from sumo_rlcf.sumo.obstacles import min_over_constraints
 from sumo_rlcf.sumo.scenario import DEFAULT_VTYPE, POLICY_KEY, Scenario, ScenarioError, VType
 
 DEFAULT_POLICY = "default"
@@ -148,18 +149,31 @@ def next_speeds(
     gap_m: np.ndarray,
     dt_s: float,
     style: dict[str, np.ndarray] | None = None,
+    obstacles: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Speeds (m/s) to set for the next step: ``max(0, v + a dt)`` with the model's arbitrated ``a``.
 
     ``gap_m`` bumper-to-bumper, ``inf`` for no leader; overlapping vehicles
     (gap <= 0, a collision already counted) are shown a tiny positive gap.
     ``style``: per-vehicle style arrays for a style-conditioned model.
+    ``obstacles``: ``(rows, gap m, speed m/s)``, more leaders of vehicle ``rows[j]`` (stop lines, speed limits,
+    stops, ``sumo_rlcf.sumo.obstacles``); each vehicle takes the minimum acceleration over all its leaders,
+    all evaluated in one batch.
     """
-    gap = np.where(gap_m > 0, gap_m, MIN_MODEL_GAP_M)
+    v, a, vl, g = speed_mps, accel_mps2, leader_speed_mps, gap_m
+    n = v.shape[0]
+    rows = obstacles[0] if obstacles is not None else np.zeros(0, dtype=int)
+    if rows.size:
+        v, a = np.concatenate([v, v[rows]]), np.concatenate([a, a[rows]])
+        vl, g = np.concatenate([vl, obstacles[2]]), np.concatenate([g, obstacles[1]])
+        if style:
+            style = {k: np.concatenate([x, x[rows]]) for k, x in style.items()}
+    gap = np.where(g > 0, g, MIN_MODEL_GAP_M)
     if style:
-        acc = model.acceleration(speed_mps, accel_mps2, leader_speed_mps, gap, style=style)
+        acc = model.acceleration(v, a, vl, gap, style=style)
     else:
-        acc = model.acceleration(speed_mps, accel_mps2, leader_speed_mps, gap)
+        acc = model.acceleration(v, a, vl, gap)
+    acc = min_over_constraints(n, acc[:n], rows, acc[n:])
     return np.maximum(speed_mps + acc * dt_s, 0.0)
 
 

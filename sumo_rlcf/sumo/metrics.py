@@ -6,6 +6,9 @@ vehicles keeps no per-step history beyond what the plots need.
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
 import numpy as np
 
 from sumo_rlcf.gate import following_regime
@@ -168,3 +171,21 @@ def section_flows(loops: dict[str, LoopCounter], edge_of: dict[str, str], begin_
             total[: len(loops[d].bins)] += loops[d].bins
         out[edge] = {"loops": members, **flow_summary(total, begin_s, end_s)}
     return out
+
+
+def tripinfo_figures(path: Path, vehicles: set[str]) -> dict:
+    """Mean travel time and time loss (s) of ``vehicles`` that arrived, from SUMO's ``--tripinfo-output``
+    (``duration``, ``timeLoss``: the time lost against driving at the vehicle's desired speed); ``None``
+    where none arrived or the file is missing."""
+    durations, losses = [], []
+    if path.is_file():
+        for _, el in ET.iterparse(path):
+            if el.tag == "tripinfo" and el.get("id") in vehicles:
+                durations.append(float(el.get("duration", "nan")))
+                losses.append(float(el.get("timeLoss", "nan")))
+            el.clear()
+    return {
+        "trips": len(durations),
+        "mean_travel_time": float(np.mean(durations)) if durations else None,
+        "mean_time_loss": float(np.mean(losses)) if losses else None,
+    }

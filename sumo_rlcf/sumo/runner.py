@@ -43,7 +43,8 @@ from sumo_rlcf.sumo.control import (
     vtype_styles,
 )
 from sumo_rlcf.sumo.control import select as select_vehicles
-from sumo_rlcf.sumo.metrics import LoopCounter, VehicleStats, section_flows
+from sumo_rlcf.sumo.lookahead import Driver, Lookahead
+from sumo_rlcf.sumo.metrics import LoopCounter, VehicleStats, section_flows, tripinfo_figures
 from sumo_rlcf.sumo.profiles import DEFAULT_OU_DURATION_S, CsvProfile, Profile, ProfileError, parse_profile
 from sumo_rlcf.sumo.scenario import PROFILE_KEY, Scenario, ScenarioError, load_scenario
 
@@ -131,8 +132,9 @@ def prepare(path: str | Path, options: RunOptions) -> Prepared:
     return Prepared(sc, selection, warnings, styles)
 
 
-def sumo_args(sc: Scenario, options: RunOptions, extra_additional: list[Path] = ()) -> list[str]:
-    """SUMO options of a run: the scenario's config with 0.1 s ballistic steps and collisions only warned."""
+def sumo_args(sc: Scenario, options: RunOptions, extra_additional: list[Path] = (), tripinfo: Path | None = None) -> list[str]:
+    """SUMO options of a run: the scenario's config with 0.1 s ballistic steps and collisions only warned, checked
+    inside junctions too unless the config says otherwise; with ``tripinfo``, SUMO's trip statistics there."""
     args = [
         "-c",
         str(sc.path),
@@ -151,6 +153,10 @@ def sumo_args(sc: Scenario, options: RunOptions, extra_additional: list[Path] = 
         "--duration-log.disable",
         "true",
     ]
+    if sc.check_junctions is None:
+        args += ["--collision.check-junctions", "true"]
+    if tripinfo is not None:
+        args += ["--tripinfo-output", str(tripinfo)]
     if options.end_s is not None:
         args += ["--end", str(options.end_s)]
     if options.scale is not None:
@@ -216,7 +222,7 @@ class Controller:
         self.steps = 0
         self.share_candidates = 0
         """Selected vehicles that departed, before the ``--rl-share`` draw."""
-        self.dead_ends = sim.dead_end_lanes() if mode == "rl" else {}
+        self.look = Lookahead(sim, self.dt)
         self.loops = {d: LoopCounter(self.begin_s) for d in sim.loops()}
         self._loop_where = {d: (sim.loop_lane(d), sim.loop_position_m(d)) for d in self.loops}
         self._loop_edge = {d: sim.lane_edge(lane) for d, (lane, _) in self._loop_where.items()}
@@ -326,8 +332,12 @@ class Controller:
         self.vehicles[vid] = _Vehicle(self.stats.new_slot(), vtype, policy, speeds, k, sim.min_gap_m(vid), role, t, style=style)
         if policy is not None and speeds is None:  # its mean following time gap, with the RL driver's g_min and v_des
             p = self.models[policy].params
-            driver = {"g_min": p.g_min, "v_des": p.v_des, **(style or {})}
+            driver = {"g_min": p.g_min, "v_des": p.v_des, "T": p.T, "b_comf": p.b_comf, **(style or {})}
             self.stats.set_driver(self.vehicles[vid].slot, driver["g_min"], driver["v_des"])
+            self.look.add(vid, Driver(length_m=sim.length_m(vid), g_min_m=driver["g_min"], T_s=driver["T"],
+                                      b_comf=driver["b_comf"], v_cap_mps=driver["v_des"],
+                                      speed_factor=sim.speed_factor(vid), route=sim.route_edges(vid),
+                                      has_stops=sim.next_stop(vid) is not None))  # fmt: skip
         prof = self._profiles.get(spec) if spec else None
         if isinstance(prof, CsvProfile):
             self.vehicles[vid].profile_file = str(prof.path)
@@ -388,6 +398,7 @@ class Controller:
             {k: np.array([veh[i].style[k] for i in idx]) for k in veh[idx[0]].style} if veh[idx[0]].style else None
             for _, idx, _ in self._groups
         ]
+        self._watched = np.array([i for i, x in enumerate(veh) if x.profile is None and x.policy is not None], dtype=int)
         self._driven = np.zeros(len(ids), dtype=bool)
         for _, idx, _ in self._groups:
             self._driven[idx] = True
@@ -423,12 +434,14 @@ class Controller:
             self._end_profile(vid)
         if ended:  # same vehicles in the same order: only the groups change, the policy takes over this step
             self._rebuild()
+        obey = self.mode == "rl"
         for (policy, idx, gids), style in zip(self._groups, self._group_styles):
-            g, lv = gap[idx], vl[idx]
-            if self.dead_ends:
-                g, lv = self._lane_end_obstacles(gids, g, lv)
+            obs = self.look.scan(t, gids, idx, v, gap, vl, obey)
             set_ids += gids
-            set_v.append(next_speeds(self.models[policy], v[idx], a[idx], lv, g, self.dt, style))
+            nv = next_speeds(self.models[policy], v[idx], a[idx], vl[idx], gap[idx], self.dt, style, obs)
+            set_v.append(np.minimum(nv, self.look.speed_caps(gids, v[idx])))
+        if not obey and self._watched.size:
+            self.look.scan(t, [ids[i] for i in self._watched], self._watched, v, gap, vl, obey)
         if set_ids:
             sim.set_speeds(set_ids, np.concatenate(set_v))
 
@@ -456,20 +469,6 @@ class Controller:
         x.profile_end_s = self.sim.time_s()
         if not (self.mode == "rl" and x.policy is not None):
             self.sim.release(vid)
-
-    def _lane_end_obstacles(self, ids: list[str], gap: np.ndarray, vl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The end of a lane that stops (lane drop) as a standing leader, if nearer than the real one."""
-        lanes = self.sim.lanes(ids)
-        hit = [i for i, lane in enumerate(lanes) if lane in self.dead_ends]
-        if not hit:
-            return gap, vl
-        gap, vl = gap.copy(), vl.copy()
-        pos = self.sim.lane_positions_m([ids[i] for i in hit])
-        for i, p in zip(hit, pos):
-            to_end = self.dead_ends[lanes[i]] - p
-            if to_end < gap[i]:
-                gap[i], vl[i] = to_end, 0.0
-        return gap, vl
 
     def _count_collisions(self, t: float) -> None:
         now = self.sim.collisions()
@@ -595,6 +594,8 @@ class Controller:
             "collisions": len(self.collision_events),
             "collision_events": self.collision_events[:1000],
             "teleports": self.teleports,
+            **self.look.figures(),
+            "arrived": sum(1 for m in per_vehicle.values() if m["policy"] is not None and m["arrival"] is not None),
             "controlled_vehicles": sum(1 for m in per_vehicle.values() if m["policy"] is not None),
             "rl_share": None
             if self.opt.rl_share_pct is None
@@ -691,7 +692,7 @@ def simulate(prep: Prepared, mode: str, out_dir: Path, options: RunOptions, capt
         add = out_dir / "idm_vtypes.add.xml"
         add.write_text(idm_vtypes_xml(prep.selection.types(prep.scenario), prep.scenario, models, prep.styles))
         extra.append(add)
-    args = sumo_args(prep.scenario, options, extra)
+    args = sumo_args(prep.scenario, options, extra, out_dir / "tripinfo.xml")
     traj = (out_dir / "trajectories.csv").open("w", newline="") if options.trajectory_period_s > 0 else None
     try:
         with _sumo_output_to(out_dir / "sumo.log" if capture_log else None) as progress:
@@ -703,4 +704,7 @@ def simulate(prep: Prepared, mode: str, out_dir: Path, options: RunOptions, capt
     finally:
         if traj:
             traj.close()
-    return {"metrics": ctl.metrics(wall), "series": ctl.series()}
+    metrics = ctl.metrics(wall)
+    selected = {k for k, m in metrics["vehicles"].items() if m["policy"] is not None}
+    metrics.update(tripinfo_figures(out_dir / "tripinfo.xml", selected))
+    return {"metrics": metrics, "series": ctl.series()}

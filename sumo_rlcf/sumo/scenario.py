@@ -51,6 +51,8 @@ class Scenario:
     ballistic: bool | None
     """As the config says; the run forces the ballistic update."""
     time_to_teleport_s: float | None
+    check_junctions: bool | None = None
+    """The config's ``collision.check-junctions`` (``None``: not set; runs then check junctions)."""
     vtypes: dict[str, VType] = field(default_factory=dict)
     distributions: dict[str, list[str]] = field(default_factory=dict)
     """vTypeDistribution id -> member vType ids."""
@@ -110,6 +112,7 @@ def load_scenario(path: str | Path) -> Scenario:
         step_length_s=_number(cfg, opts, "step-length", None),
         ballistic=_bool(cfg, opts, "step-method.ballistic"),
         time_to_teleport_s=_number(cfg, opts, "time-to-teleport", None),
+        check_junctions=_bool(cfg, opts, "collision.check-junctions"),
     )
     if sc.end_s is not None and sc.end_s <= sc.begin_s:
         raise ScenarioError(f"{cfg}: end {sc.end_s} s is not after begin {sc.begin_s} s")

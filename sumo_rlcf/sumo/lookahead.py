@@ -1,0 +1,199 @@
+"""The road ahead of each observed vehicle: signals, right of way, queues beyond junctions, speed limits, stops.
+
+Each step, for the vehicles close enough to their lane's end to need it, SUMO
+is asked for the links ahead (``getNextLinks``: state, whether SUMO's
+junction model lets the vehicle go now, the internal lane's length) and the
+lane position; the decisions are ``sumo_rlcf.sumo.obstacles``'. A vehicle far
+from its lane's end is asked again only when it could have come within its
+attention distance, so long edges cost nothing. The same scan counts, for RL
+vehicles and their IDM stand-ins alike, entries into a link while it shows red
+and time spent standing inside a junction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sumo_rlcf.sumo import obstacles as ob
+from sumo_rlcf.sumo.adapter import Simulation
+
+STANDING_MPS = 0.1
+"""Below this speed a vehicle counts as standing (SUMO's halting threshold)."""
+ATTENTION_EXTRA_S = 3.0
+"""Attention distance beyond the comfortable stopping distance, in seconds at the vehicle's top speed."""
+
+
+@dataclass
+class Driver:
+    """What the scan needs to know of one observed vehicle, set at departure."""
+
+    length_m: float
+    g_min_m: float
+    T_s: float
+    b_comf: float
+    v_cap_mps: float
+    """The model's desired speed: a limit at or above it changes nothing."""
+    speed_factor: float
+    route: tuple[str, ...]
+    """The route's edges: a lane that does not lead to the next one must be left before its end."""
+    has_stops: bool
+    route_index: int = 0
+    next_check_s: float = -np.inf
+    edge: str = ""
+    lane: str = ""
+    first_state: str = ""
+    """State of the first link ahead at the last scan (for the red-light count)."""
+    passing_yellow: str = ""
+    """The lane beyond the yellow link the vehicle decided to pass (it keeps the decision)."""
+    limit_now_mps: float = np.inf
+    """The speed limit of its lane (times its speed factor) at the last scan."""
+    junction_standing_s: float = 0.0
+    max_junction_standing_s: float = 0.0
+
+    @property
+    def attention_m(self) -> float:
+        v = self.v_cap_mps
+        return v * v / (2.0 * self.b_comf) + ATTENTION_EXTRA_S * v + 20.0
+
+
+def _edge(lane: str) -> str:
+    return lane.rpartition("_")[0]
+
+
+@dataclass
+class Lookahead:
+    """Per-vehicle scan state and the run's red-light and junction figures."""
+
+    sim: Simulation
+    dt_s: float
+    drivers: dict[str, Driver] = field(default_factory=dict)
+    red_light_violations: int = 0
+    violation_events: list[dict] = field(default_factory=list)
+
+    def add(self, vid: str, driver: Driver) -> None:
+        self.drivers[vid] = driver
+
+    def remove(self, vid: str) -> None:
+        self.drivers.pop(vid, None)
+
+    def scan(self, t: float, ids: list[str], idx: np.ndarray, speed: np.ndarray, gap: np.ndarray,
+             leader_speed: np.ndarray, obey: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """Obstacles of the vehicles ``ids`` (rows ``idx`` of the step's arrays): ``(rows, gap m, speed m/s)``,
+        one entry per obstacle, ``rows`` indexing ``ids``. ``obey=False`` (an IDM run) only counts."""
+        rows: list[int] = []
+        gaps: list[float] = []
+        speeds: list[float] = []
+        sim = self.sim
+        for j, vid in enumerate(ids):
+            d = self.drivers.get(vid)
+            if d is None:
+                continue
+            i = idx[j]
+            if t >= d.next_check_s or d.lane.startswith(":"):
+                self._scan_one(t, vid, d, j, float(speed[i]), float(gap[i]), float(leader_speed[i]), rows, gaps, speeds, sim)
+            elif d.limit_now_mps < d.v_cap_mps:
+                g, v = ob.limit_leader(0.0, d.limit_now_mps, d.g_min_m, d.T_s)
+                rows.append(j), gaps.append(float(g)), speeds.append(float(v))
+        if not obey:
+            return np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
+        return np.array(rows, dtype=int), np.array(gaps), np.array(speeds)
+
+    def speed_caps(self, ids: list[str], speed: np.ndarray) -> np.ndarray:
+        """The highest speed each vehicle may be set to next (:func:`obstacles.speed_cap`; ``inf``: no limit)."""
+        limit = np.array([self.drivers[v].limit_now_mps if v in self.drivers else np.inf for v in ids])
+        b = np.array([self.drivers[v].b_comf if v in self.drivers else 1.0 for v in ids])
+        return ob.speed_cap(speed, limit, b, self.dt_s)
+
+    def _scan_one(self, t, vid, d: Driver, j, v, gap, vl, rows, gaps, speeds, sim) -> None:
+        lane = sim.lanes([vid])[0]
+        if not lane:
+            return
+        edge = _edge(lane)
+        if edge != d.edge:
+            if d.edge and not d.lane.startswith(":") and d.first_state in ob.RED_STATES:
+                self.red_light_violations += 1
+                if len(self.violation_events) < 1000:
+                    self.violation_events.append({"time": round(t, 3), "vehicle": vid, "from_lane": d.lane, "to_lane": lane})
+            if not lane.startswith(":"):
+                d.passing_yellow = ""
+        inside = lane.startswith(":")
+        if inside and v < STANDING_MPS:
+            d.junction_standing_s += self.dt_s
+            d.max_junction_standing_s = max(d.max_junction_standing_s, d.junction_standing_s)
+        else:
+            d.junction_standing_s = 0.0
+        d.edge, d.lane = edge, lane
+        pos = float(sim.lane_positions_m([vid])[0])
+        length, limit = sim.lane_info(lane)
+        d.limit_now_mps = limit * d.speed_factor
+        to_end = length - pos
+        attention = d.attention_m
+        found = []  # (gap, speed) of this vehicle's obstacles
+        if d.limit_now_mps < d.v_cap_mps:
+            found.append(ob.limit_leader(0.0, d.limit_now_mps, d.g_min_m, d.T_s))
+        d.first_state = ""
+        if to_end <= attention or inside:
+            links = sim.next_links(vid)
+            dist = to_end
+            for k, (approached, _prio, is_open, _foe, via, state, _dir, _len) in enumerate(links):
+                if k == 0:
+                    d.first_state = state
+                if dist > attention:
+                    break
+                if state in ob.YELLOW_STATES and d.passing_yellow != approached:
+                    if not ob.link_stops(state, is_open, dist, v, d.b_comf):
+                        d.passing_yellow = approached
+                stops = ob.link_stops(state, is_open, dist, v, d.b_comf, d.passing_yellow == approached,
+                                      ob.FOE_VISIBILITY_M + d.g_min_m)  # fmt: skip
+                via_len = sim.lane_info(via)[0] if via else 0.0
+                if not stops and k == 0:
+                    stops = ob.queue_blocks(gap, vl, dist, via_len, d.length_m, d.g_min_m)
+                if stops:
+                    found.append(ob.stop_leader(dist))
+                    break
+                next_len, next_limit = sim.lane_info(approached)
+                lim = next_limit * d.speed_factor
+                if lim < min(d.limit_now_mps, d.v_cap_mps):
+                    found.append(ob.limit_leader(dist + via_len, lim, d.g_min_m, d.T_s))
+                dist += via_len + next_len
+            if not inside and self._lane_leaves_route(d, lane, edge):
+                found.append(ob.stop_leader(to_end))  # the lane does not go on along the route: change lanes first
+        if d.has_stops:
+            stop = sim.next_stop(vid)
+            if stop is None:
+                d.has_stops = False
+            else:
+                stop_lane, end_pos, _reached = stop
+                if sim.is_stopped(vid):
+                    found.append(ob.stop_leader(0.0))
+                else:
+                    s_edge = _edge(stop_lane)
+                    dist = end_pos - pos if s_edge == edge else sim.driving_distance_m(vid, s_edge, end_pos)
+                    if dist < attention + to_end:
+                        found.append(ob.stop_leader(dist + d.g_min_m + ob.STOP_OVERSHOOT_M))
+        for g, s in found:
+            rows.append(j), gaps.append(float(g)), speeds.append(float(s))
+        if to_end > attention and not inside and not d.has_stops:
+            d.next_check_s = t + (to_end - attention) / max(d.v_cap_mps, v, 1.0)
+        else:
+            d.next_check_s = t
+
+    def _lane_leaves_route(self, d: Driver, lane: str, edge: str) -> bool:
+        """Whether the route goes on beyond this edge but the lane has no link to the next route edge."""
+        try:
+            d.route_index = d.route.index(edge, d.route_index)
+        except ValueError:
+            return False  # rerouted or off its route: SUMO's lane-change model decides
+        if d.route_index + 1 >= len(d.route):
+            return False
+        return d.route[d.route_index + 1] not in self.sim.lane_successors(lane)
+
+    def figures(self) -> dict:
+        """Run figures: red-light entries and the longest time a vehicle stood inside a junction."""
+        return {
+            "red_light_violations": self.red_light_violations,
+            "red_light_events": self.violation_events,
+            "max_junction_standing_s": round(max((d.max_junction_standing_s for d in self.drivers.values()), default=0.0), 3),
+        }

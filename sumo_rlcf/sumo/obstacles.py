@@ -1,0 +1,97 @@
+"""What makes a SUMO driver stop or slow down besides the vehicle ahead, as standing or moving obstacles.
+
+Pure functions of SUMO's readings (link states, distances, lane speeds), no
+SUMO calls: the controller asks SUMO, these decide, and each obstacle becomes
+one more leader ``(gap, speed)`` of the vehicle. The model's acceleration is
+the minimum over the real leader and every obstacle, the paper's arbitration
+rule (``min``) carried over to several constraints.
+
+Link states are SUMO's (``vehicle.getNextLinks``): ``G`` green, ``g`` green
+but yield, ``r`` red, ``u`` red-yellow, ``y``/``Y`` yellow, ``s`` stop sign or
+right-turn-on-red arrow, ``w`` all-way stop, ``m`` minor road, ``M`` major
+road, ``=`` right before left (equal rank), ``Z`` zipper, ``o`` blinking
+(yield), ``O`` signal off (priority), ``-`` dead end.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+RED_STATES = frozenset("ru")
+"""Signal states a vehicle must not pass (red, red-yellow)."""
+YELLOW_STATES = frozenset("yY")
+"""Yellow: stop where the vehicle can still do so at its comfortable deceleration, as SUMO's drivers do."""
+YIELD_STATES = frozenset("gmsw=Zo")
+"""Links where SUMO's right-of-way logic may make the vehicle wait (``isOpen`` says whether it may go now)."""
+PASS_STATES = frozenset("GMO")
+"""Links with priority: no stop."""
+DEAD_END = "-"
+FOE_VISIBILITY_M = 4.5
+"""SUMO's default foe visibility: a driver on a minor road approaches as if it had to stop until it is this close
+to the stop line, then goes if the junction is free (``netconvert``'s ``visibility`` default)."""
+LIMIT_GAP_FRACTION = 1.0
+"""A speed limit is a virtual leader driving at the limit, ``g_min + T v_lim`` (the reward's optimal gap) ahead of
+the zone's start (inside the zone: ahead of the vehicle), so a follower in equilibrium behind it reaches the zone at
+the limit; inside the zone :func:`speed_cap` holds it there."""
+STOP_OVERSHOOT_M = -1.0
+"""A ``<stop>``'s obstacle stands ``g_min - 1 m`` beyond its end position: the policy halts about its standstill
+gap short of a standing obstacle, so the vehicle comes to rest just before the end position, inside the stop."""
+QUEUE_SPEED_MPS = 2.0
+"""A leader beyond the junction slower than this is a queue the vehicle must not drive into the junction behind."""
+
+
+def link_stops(state: str, is_open: bool, dist_m: float, speed_mps: float, b_comf: float,
+               passing_yellow: bool = False, visibility_m: float = FOE_VISIBILITY_M) -> bool:  # fmt: skip
+    """Whether the stop line of a link ahead is a standing obstacle now.
+
+    Red: always. Yellow: if the vehicle can still stop before the line braking at ``b_comf`` (and did not already
+    decide to pass). Yield links: until the vehicle is within ``visibility_m`` of the line and SUMO's junction model
+    says the link is open. Priority links: never.
+    """
+    if state in RED_STATES or state == DEAD_END:
+        return True
+    if state in YELLOW_STATES:
+        return not passing_yellow and speed_mps * speed_mps <= 2.0 * b_comf * max(dist_m, 1e-6)
+    if state in YIELD_STATES:
+        return not (is_open and dist_m <= visibility_m)
+    return False
+
+
+def queue_blocks(leader_gap_m: float, leader_speed_mps: float, link_dist_m: float, junction_m: float,
+                 length_m: float, g_min_m: float) -> bool:  # fmt: skip
+    """Whether a slow leader beyond the junction leaves too little room behind it for the vehicle to clear the
+    junction: then the stop line is the obstacle, so no vehicle stops inside a junction and blocks it."""
+    if not np.isfinite(leader_gap_m) or leader_gap_m <= link_dist_m:
+        return False
+    room = leader_gap_m - link_dist_m - junction_m
+    return leader_speed_mps < QUEUE_SPEED_MPS and room < length_m + g_min_m
+
+
+def limit_leader(dist_m: np.ndarray, limit_mps: np.ndarray, g_min_m, T_s) -> tuple[np.ndarray, np.ndarray]:
+    """The virtual leader of a speed limit: gap (m) and speed (m/s) for a zone starting ``dist_m`` ahead (0 or
+    less: the vehicle is in it). Its back is :data:`LIMIT_GAP_FRACTION` of the model's optimal gap at the limit
+    beyond the zone's start, so a follower in equilibrium behind it reaches the zone at the limit."""
+    d = np.maximum(np.asarray(dist_m, dtype=float), 0.0)
+    v = np.asarray(limit_mps, dtype=float)
+    return d + np.asarray(g_min_m) + LIMIT_GAP_FRACTION * np.asarray(T_s) * v, v
+
+
+def speed_cap(speed_mps: np.ndarray, limit_mps: np.ndarray, b_comf, dt_s: float) -> np.ndarray:
+    """The highest speed to set next: the lane's limit, but never more than ``b_comf dt`` below the current speed
+    (a vehicle that entered a zone too fast slows down at ``b_comf``, not at once)."""
+    return np.maximum(np.asarray(limit_mps, dtype=float), np.asarray(speed_mps) - np.asarray(b_comf) * dt_s)
+
+
+def stop_leader(dist_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A standing obstacle ``dist_m`` ahead (a stop line, a stop position, a lane's end): gap and speed 0."""
+    d = np.asarray(dist_m, dtype=float)
+    return np.maximum(d, 0.0), np.zeros_like(d)
+
+
+def min_over_constraints(n: int, base_accel: np.ndarray, rows: np.ndarray, extra_accel: np.ndarray) -> np.ndarray:
+    """``base_accel`` (one per vehicle) lowered to the accelerations of the extra constraints: ``rows[j]`` is the
+    vehicle of constraint ``j``; a vehicle's acceleration is the minimum over its leader and its constraints."""
+    out = np.array(base_accel, dtype=float, copy=True)
+    if rows.size:
+        np.minimum.at(out, rows, extra_accel)
+    return out
