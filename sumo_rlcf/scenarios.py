@@ -1,8 +1,11 @@
 """Writers of the SUMO scenario files in ``scenarios/`` (one folder per scenario).
 
 ``python -m sumo_rlcf.scenarios`` rewrites the shipped scenarios 1, 2, 4, 5 and 6
-(route files, configs, the section 5.1 leader profile); the files are plain
-SUMO XML, committed, and may be edited by hand afterwards.
+(route files, configs, the section 5.1 leader profile) and the city scenarios
+8-11 (``sumo_rlcf.city_scenarios``: networks built by netconvert, drawn trips,
+bus stops, loops); the files are plain SUMO XML, committed, and may be edited
+by hand afterwards. ``python -m sumo_rlcf.scenarios city [NAME ...]`` rewrites
+only the city scenarios (all, or the folders named).
 ``python -m sumo_rlcf.scenarios real-leader [--data DIR] [--source FILE]``
 converts a measured leader-follower recording from ``../shared/data`` into
 scenario 3's canonical CSV and departure states (never committed: the
@@ -309,7 +312,9 @@ def real_leader(source: Path, n_followers: int = 5) -> tuple[dict[str, str], flo
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.scenarios", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd")
-    sub.add_parser("build", help="rewrite the shipped scenarios 1, 2, 4, 5, 6 (default)")
+    sub.add_parser("build", help="rewrite the shipped scenarios 1, 2, 4, 5, 6 and 8-11 (default)")
+    city = sub.add_parser("city", help="rewrite the city scenarios 8-11 (networks, demand, stops, loops)")
+    city.add_argument("names", nargs="*", help="scenario folders, e.g. 8_signal_grid (default: all)")
     rl = sub.add_parser("real-leader", help="convert a measured recording into scenario 3's input")
     rl.add_argument("--data", type=Path, default=DATA, help=f"measured data folder (default {DATA})")
     rl.add_argument(
@@ -336,7 +341,16 @@ def main(argv: list[str] | None = None) -> None:
             f"recording of {duration:.1f} s; run: python -m sumo_rlcf.run scenarios/3_real_leader/real_leader.sumocfg{end}"
         )
         return
-    for name, make in SHIPPED.items():
+    from sumo_rlcf.city_scenarios import CITY  # imports this module: loaded here, not at the top
+
+    if args.cmd == "city":
+        unknown = sorted(set(args.names) - set(CITY))
+        if unknown:
+            raise SystemExit(f"error: unknown city scenario(s) {unknown}; known: {', '.join(CITY)}")
+        makers = {name: make for name, make in CITY.items() if not args.names or name in args.names}
+    else:
+        makers = {**SHIPPED, **CITY}
+    for name, make in makers.items():
         for p in write(make(), SCENARIOS / name):
             print(p)
 
