@@ -32,7 +32,7 @@ def _fails(capsys, tmp_path, args: list[str], expect: str) -> str:
     assert err.startswith("error: ") and "\n" not in err, err
     assert expect in err, err
     assert not out.exists()
-    assert not list(tmp_path.glob(".out.partial*"))
+    assert not list(tmp_path.glob(".out.*"))
     return err
 
 
@@ -88,13 +88,15 @@ def test_bad_profile(capsys, tmp_path, policy):
 
 
 def test_sumo_rejects_a_route(capsys, tmp_path, policy):
-    """A semantic error only SUMO sees (an unknown edge): SUMO's own message, non-zero exit, no output."""
+    """A semantic error only SUMO sees (an unknown edge): SUMO's own message as the one error line on stderr,
+    exit status 2 like every other bad input, no output."""
     cfg = write_scenario(tmp_path, _platoon(policy).replace('edges="road"', 'edges="nowhere"'))
     out = tmp_path / "out"
     rc = main([str(cfg), "--out", str(out)])
     captured = capsys.readouterr()
-    assert rc != 0 and not out.exists() and not list(tmp_path.glob(".out.partial*"))
-    assert "FAILED" in captured.out and "nowhere" in captured.out
+    assert rc == 2 and not out.exists() and not list(tmp_path.glob(".out.*"))
+    assert captured.out == ""
+    assert captured.err.strip() == "error: test: rl run: The edge 'nowhere' within the route 'r' is not known."
 
 
 def test_cli_run_writes_all_outputs(tmp_path, policy):
@@ -117,7 +119,7 @@ def test_cli_run_writes_all_outputs(tmp_path, policy):
     assert set(comp["wall_s"]) == {"rl", "idm"} and comp["idm"]["mode"] == "idm"
     for png in ("platoon.png", "accel_variance.png", "comparison_platoon.png", "idm/platoon.png"):
         assert (out / png).stat().st_size > 10_000
-    assert not list(tmp_path.glob(".out.partial*"))
+    assert not list(tmp_path.glob(".out.*"))
     # the OU leader is reproducible: same seed in the profile, same trajectory in both runs
     lead_rl = [r for r in (out / "trajectories.csv").read_text().splitlines() if r.split(",")[1] == "L"]
     lead_idm = [r for r in (out / "idm" / "trajectories.csv").read_text().splitlines() if r.split(",")[1] == "L"]

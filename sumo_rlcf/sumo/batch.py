@@ -1,10 +1,13 @@
 """Running scenarios as a user asks for them: checks first, one simulation per process, outputs all or nothing.
 
-Every scenario is checked before any simulation starts. Each simulation runs
-in a fresh process (libsumo holds one simulation per process); ``jobs`` of
-them at a time. A scenario's outputs are written into a hidden temporary
-folder beside ``--out`` and renamed into place only when everything is
-written, so a failed run leaves nothing half-written.
+Every scenario and every output folder is checked before any simulation
+starts. Each simulation runs in a fresh process (libsumo holds one simulation
+per process); ``jobs`` of them at a time. Output folders follow
+``sumo_rlcf.outputs``: a scenario's outputs are written into a hidden
+temporary folder beside its ``--out`` and renamed into place only when
+everything is written, so a failed or interrupted run leaves nothing
+half-written, and an existing folder is replaced only when it is an earlier
+run's output holding nothing else.
 """
 
 from __future__ import annotations
@@ -13,20 +16,27 @@ import json
 import math
 import multiprocessing
 import os
-import shutil
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from sumo_rlcf.outputs import Legacy, OutputDir, OutputFile, check_parent
 from sumo_rlcf.sumo import plots
 from sumo_rlcf.sumo.adapter import SumoError
 from sumo_rlcf.sumo.runner import Prepared, RunOptions, prepare, simulate
 from sumo_rlcf.sumo.scenario import ScenarioError
+from sumo_rlcf.workers import worker_signals
 
 DEFAULT_OUT = Path("runs")
-MARKER = "metrics.json"
-"""A folder holding this file is a previous output and may be replaced."""
+COMMAND = "run"
+"""The name in the output folders' marker (``sumo_rlcf.outputs``)."""
+LEGACY = Legacy(
+    "metrics.json",
+    ("metrics.json", "trajectories.csv", "comparison.json", "sumo.log", "*.png", "idm", "idm/metrics.json",
+     "idm/trajectories.csv", "idm/sumo.log", "idm/idm_vtypes.add.xml", "idm/*.png"),
+)  # fmt: skip
+"""A run's folder from before the marker: ``metrics.json`` and nothing but the files a run writes."""
 SPREAD_MIN_VEHICLES = 10
 """From this many vehicles on the road, the speed spread across them is worth a plot."""
 BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -101,22 +111,60 @@ def output_dirs(paths: list[Path], out: Path | None) -> list[Path]:
     return [(out if out is not None else DEFAULT_OUT) / n for n in names]
 
 
-def _check_out(path: Path) -> None:
-    if path.exists() and (not path.is_dir() or (any(path.iterdir()) and not (path / MARKER).is_file())):
-        raise ScenarioError(f"--out {path} exists and is not a previous sumo_rlcf output: choose another folder")
+def _is_summary(path: Path) -> bool:
+    """Is ``path`` a ``summary.json`` an earlier run of several scenarios wrote?"""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and all(
+        isinstance(v, dict) and {"out", "error", "rl", "idm"} <= set(v) for v in data.values()
+    )
 
 
-def _remove_stale_partials(final: Path) -> None:
-    """Remove hidden partial folders of earlier runs that were killed (their process is gone)."""
-    for tmp in final.parent.glob(f".{final.name}.partial-*"):
-        try:
-            os.kill(int(tmp.name.rpartition("-")[2]), 0)
-        except ValueError:
-            continue
-        except ProcessLookupError:
-            shutil.rmtree(tmp, ignore_errors=True)
-        except PermissionError:  # alive, someone else's
-            continue
+def check_outputs(paths: list[Path], out: Path | None) -> tuple[list[OutputDir], OutputFile | None]:
+    """Every output of a run, checked (``sumo_rlcf.outputs``; raises its ``OutputError``): one folder per
+    scenario and, with several, ``summary.json`` beside them."""
+    finals = output_dirs(paths, out)
+    if len(paths) > 1:
+        check_parent(out if out is not None else DEFAULT_OUT)
+    dirs = [OutputDir(f, COMMAND, LEGACY) for f in finals]
+    summary = None
+    if len(paths) > 1:
+        summary = OutputFile((out if out is not None else DEFAULT_OUT) / "summary.json", COMMAND, _is_summary,
+                             what="the summary.json of an earlier run of several scenarios")  # fmt: skip
+    return dirs, summary
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C during the simulations: ``written`` the scenarios' folders already in place, ``unfinished``
+    the names of the others, ``kept`` what became of their folders, in words (nothing of theirs is written)."""
+
+    def __init__(self, written: list[Path], unfinished: list[str], kept: list[str]) -> None:
+        super().__init__(f"{len(unfinished)} scenario(s) unfinished")
+        self.written, self.unfinished, self.kept = written, unfinished, kept
+
+
+def _worker_init() -> None:
+    """A simulation process: Ctrl-C is the parent's to handle (``workers.worker_signals``), and tqdm's lock is a
+    thread lock, so a worker ended by an interrupt leaves no multiprocessing semaphore behind (the resource
+    tracker would warn about each)."""
+    import threading
+
+    from tqdm import tqdm
+
+    worker_signals()
+    tqdm.set_lock(threading.RLock())
+
+
+def _stop_workers(pool: ProcessPoolExecutor, futures) -> None:
+    """End the simulations still running (their workers ignore Ctrl-C: the parent decides); the pool's own
+    shutdown then finds them gone instead of waiting for them."""
+    for f in futures:
+        f.cancel()
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        with suppress(Exception):
+            proc.terminate()
 
 
 def _worker(prep: Prepared, mode: str, out_dir: str, options: RunOptions) -> dict:
@@ -188,8 +236,9 @@ def _write_run(folder: Path, res: dict, title: str) -> None:
         plots.speed_spread(s, folder / "speed_spread.png", f"{title}: speed across all vehicles")
 
 
-def _finish(prep: Prepared, tmp: Path, final: Path, results: dict[str, dict], report: ScenarioReport) -> None:
+def _finish(prep: Prepared, out: OutputDir, results: dict[str, dict], report: ScenarioReport) -> None:
     name = prep.scenario.name
+    tmp = out.tmp
     rl = results["rl"]
     _write_run(tmp, rl, f"{name} (RL)")
     report.metrics = rl["metrics"]
@@ -216,10 +265,7 @@ def _finish(prep: Prepared, tmp: Path, final: Path, results: dict[str, dict], re
             },
         )
         plots.comparison(rl, idm, tmp, name, measured_followers(rl["metrics"]))
-    if final.exists():
-        shutil.rmtree(final)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    os.replace(tmp, final)
+    out.commit()
 
 
 def run_scenarios(
@@ -231,45 +277,50 @@ def run_scenarios(
         raise ScenarioError("no scenario given")
     if jobs < 1:
         raise ScenarioError(f"--jobs must be at least 1, got {jobs}")
+    outs, summary = check_outputs(paths, out)
     preps = [prepare(p, options) for p in paths]
-    finals = output_dirs(paths, out)
-    for f in finals:
-        _check_out(f)
+    for p in preps:
+        if options.end_s is not None and options.end_s <= p.scenario.begin_s:
+            raise ScenarioError(f"--end {options.end_s:g} s is not after {p.scenario.path.name}'s begin, "
+                                f"{p.scenario.begin_s:g} s")  # fmt: skip
     modes = ["rl", "idm"] if compare_idm else ["rl"]
     tasks = [(i, m) for i in range(len(preps)) for m in modes]
-    reports = [ScenarioReport(p.scenario.name, f, warnings=list(p.warnings)) for p, f in zip(preps, finals)]
-    for f in finals:
-        _remove_stale_partials(f)
-    tmps = [f.parent / f".{f.name}.partial-{os.getpid()}" for f in finals]
+    reports = [ScenarioReport(p.scenario.name, o.path, warnings=list(p.warnings)) for p, o in zip(preps, outs)]
     results: list[dict[str, dict]] = [{} for _ in preps]
     try:
-        for t in tmps:
-            if t.exists():
-                shutil.rmtree(t)
-            t.mkdir(parents=True)
+        tmps = [o.stage() for o in outs]
         opts = options if jobs == 1 else _replace(options, progress=False)
         if options.gui:
             done = ((i, m, simulate(preps[i], m, _task_dir(tmps[i], m), options)) for i, m in tasks)
-            _collect(done, preps, tmps, finals, results, reports, len(modes))
+            _collect(done, preps, outs, results, reports, len(modes))
         else:
             ctx = multiprocessing.get_context("spawn")
-            with single_threaded_blas(), ProcessPoolExecutor(min(jobs, len(tasks)), ctx, max_tasks_per_child=1) as pool:
+            with single_threaded_blas(), ProcessPoolExecutor(min(jobs, len(tasks)), ctx, max_tasks_per_child=1,
+                                                             initializer=_worker_init) as pool:  # fmt: skip
                 futs = {pool.submit(_worker, preps[i], m, str(_task_dir(tmps[i], m)), opts): (i, m) for i, m in tasks}
-                done = ((*futs[f], f.result()) for f in _progress(as_completed(futs), len(futs), jobs > 1))
-                _collect(done, preps, tmps, finals, results, reports, len(modes))
+                try:
+                    done = ((*futs[f], f.result()) for f in _progress(as_completed(futs), len(futs), jobs > 1))
+                    _collect(done, preps, outs, results, reports, len(modes))
+                except (KeyboardInterrupt, SystemExit):  # Ctrl-C, or SIGTERM (run's handler exits)
+                    _stop_workers(pool, futs)
+                    raise
+    except KeyboardInterrupt:
+        written = [o.path for o in outs if o.committed]
+        left = [(r.scenario, o.kept()) for r, o in zip(reports, outs) if not o.committed]
+        raise RunInterrupted(written, [n for n, _ in left], [k for _, k in left]) from None
     finally:
-        for t in tmps:
-            if t.exists():
-                shutil.rmtree(t)
-    if len(paths) > 1:
-        _write_summary((out if out is not None else DEFAULT_OUT) / "summary.json", reports)
+        for o in outs:
+            o.discard()  # what did not finish; those in place are untouched
+    if summary is not None:
+        with summary.writing() as tmp:
+            _write_json(tmp, _summary(reports))
     return reports
 
 
 SUMMARY_KEYS = ("collisions", "min_gap", "min_ttc", "mean_speed", "mean_accel_std", "teleports", "wall_s")
 
 
-def _write_summary(path: Path, reports: list[ScenarioReport]) -> None:
+def _summary(reports: list[ScenarioReport]) -> dict:
     """The key figures of several scenarios side by side (e.g. the bottleneck's RL shares)."""
 
     def key(m: dict | None) -> dict | None:
@@ -279,17 +330,13 @@ def _write_summary(path: Path, reports: list[ScenarioReport]) -> None:
         out["sustained_flow_vph"] = {sec: d["sustained_flow_vph"] for sec, d in m["sections"].items()}
         return out
 
-    data = {
+    return {
         r.scenario: {"out": str(r.out_dir), "error": r.error, "rl": key(r.metrics), "idm": key(r.idm_metrics)}
         for r in reports
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    _write_json(tmp, data)
-    os.replace(tmp, path)
 
 
-def _collect(done, preps, tmps, finals, results, reports, n_modes) -> None:
+def _collect(done, preps, outs, results, reports, n_modes) -> None:
     for i, mode, res in done:
         if "error" in res:
             reports[i].error = reports[i].error or f"{mode} run: {res['error']}"
@@ -297,7 +344,7 @@ def _collect(done, preps, tmps, finals, results, reports, n_modes) -> None:
         results[i][mode] = res
         reports[i].warnings += [w for w in res["metrics"]["warnings"] if w not in reports[i].warnings]
         if len(results[i]) == n_modes and not reports[i].error:
-            _finish(preps[i], tmps[i], finals[i], results[i], reports[i])
+            _finish(preps[i], outs[i], results[i], reports[i])
 
 
 def _task_dir(tmp: Path, mode: str) -> Path:
