@@ -9,41 +9,50 @@ a test: it takes minutes.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
 
+from sumo_rlcf import cli
 from sumo_rlcf.config import TRAINING_DIR, load_config
+from sumo_rlcf.outputs import OutputDir
+from sumo_rlcf.train import COMMAND as TRAIN_COMMAND
+from sumo_rlcf.train import LEGACY as TRAIN_LEGACY
+from sumo_rlcf.train import SEED_MAX
 
 PAPER_FOLLOW_STEPS = 8900 * 500
 
 
+@cli.entry
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.benchmark", description=__doc__)
+    ap = cli.Parser(prog="python -m sumo_rlcf.benchmark", description=__doc__)
     ap.add_argument("--config", type=Path, default=TRAINING_DIR / "benchmark_follow.toml",
                     help="training TOML (default: the repository's training/benchmark_follow.toml)")
-    ap.add_argument("--seed", type=int, help="override the config's seed")
-    ap.add_argument("--steps", type=int, help="cap on environment steps (default: the config's total_steps)")
-    ap.add_argument("--out", type=Path, help="also write the run (policy, log, learning curve) here")
+    ap.add_argument("--seed", type=cli.integer(ge=0, le=SEED_MAX, what="a seed"), help="override the config's seed")
+    ap.add_argument("--steps", type=cli.integer(), help="cap on environment steps (default: the config's total_steps)")
+    ap.add_argument("--out", type=Path, help="also write the run (policy, log, learning curve) here, as train does")
     args = ap.parse_args(argv)
     from sumo_rlcf.training import load_free_policy, make_gate
 
     try:
+        folder = OutputDir(args.out, TRAIN_COMMAND, TRAIN_LEGACY) if args.out else None
         cfg = load_config(args.config, seed=args.seed, total_steps=args.steps, stop_after_pass=1)
         free = load_free_policy(cfg.free_policy) if (cfg.kind == "follow" and cfg.free_policy) else None
     except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return cli.error(str(exc))
     import torch
 
     from sumo_rlcf.agents.td3 import save_run, train
 
     print(f"benchmark: {cfg.kind} policy from {args.config}, seed {cfg.seed}, torch {torch.__version__} "
           f"(one intra-op thread), gate every {cfg.eval_every} steps")
-    res = train(cfg, make_gate(cfg, free), progress=True)
-    if args.out:
-        save_run(res, args.out)
+    try:
+        res = train(cfg, make_gate(cfg, free), progress=True)
+        if folder is not None:
+            with folder.writing() as tmp:
+                save_run(res, tmp)
+    except KeyboardInterrupt:
+        return cli.interrupted("the benchmark training (python -m sumo_rlcf.benchmark)", cli.kept(args.out))
     report = {
         "config": str(args.config),
         "seed": cfg.seed,

@@ -12,6 +12,9 @@ is defined). No training: the fitted RL driver is the shipped policy with other 
 Prints and writes ``DIR/calibration.json`` (per model: fitted parameters, SSE(ln g), collisions,
 per-start records) and, for the RL model, ``DIR/vtype_styled.add.xml``: a SUMO vType whose tau,
 minGap, decel, maxSpeed and accel are the fitted style (``rlcf.policy="styled"``).
+``--out`` is checked before the fit starts and written all at once (``sumo_rlcf.outputs``);
+data the fit cannot use (another time step than 0.1 s, under 10 s of the
+follower) is refused up front (``calibration.check_fit_data``).
 """
 
 from __future__ import annotations
@@ -26,9 +29,16 @@ from pathlib import Path
 
 import numpy as np
 
+from sumo_rlcf import cli
+from sumo_rlcf.outputs import Legacy, OutputDir
 from sumo_rlcf.sumo.control import STYLE_ATTRS
 
 MODELS = ("styled", "idm", "both")
+COMMAND = "calibrate"
+LEGACY = Legacy("calibration.json", ("calibration.json", "vtype_styled.add.xml"))
+"""An output folder from before the marker: ``calibration.json`` and at most the vType beside it."""
+SEED_MAX = 2**32 - 1
+"""The optimisers' seeds are numpy seeds."""
 STYLED_DE_GENERATIONS = 150
 """Differential-evolution generations of the styled fit (the IDM's: ``calibration.DE_GENERATIONS``, 60). The
 policy's SSE(ln g) over its styles is rippled: on the human-driven OpenACC follower, 60 generations left the
@@ -109,28 +119,26 @@ def vtype_snippet(style: dict[str, float], vtype_id: str = "rlcf_calibrated", po
     return ET.tostring(root, encoding="unicode") + "\n"
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
 def run_calibration(data: Path, out: Path, which: str = "both", styled_model: str = "styled", n_starts: int = 3,
                     maxiter: int = 40, progress=print, generations: int | None = None, seed: int = 0,
                     de_runs: int | None = None, jobs: int = 1) -> dict:  # fmt: skip
     """Calibrate the chosen models to ``data`` with the same optimiser (``generations`` of differential
     evolution, default ``DE_GENERATIONS``, then ``n_starts`` L-BFGS-B runs; ``seed`` of the evolution and the
     random starts; ``de_runs`` evolutions per model, default 1 for the IDM and ``STYLED_DE_RUNS`` for the styled
-    model, up to ``jobs`` at once); write ``calibration.json`` (and the vType) into ``out``."""
+    model, up to ``jobs`` at once); write ``calibration.json`` (and the vType) into ``out``, a folder checked
+    (``sumo_rlcf.outputs``) before anything is fitted, as the data are (``calibration.check_fit_data``)."""
     from sumo_rlcf import load_model
-    from sumo_rlcf.calibration import DE_RUNS, calibrate_idm, simulate_idm
+    from sumo_rlcf.calibration import DE_RUNS, calibrate_idm, check_fit_data, simulate_idm
     from sumo_rlcf.data import load_any
     from sumo_rlcf.policy import limit_blas_threads
 
     if which not in MODELS:
         raise ValueError(f"--model must be one of {MODELS}, got {which!r}")
+    out = Path(out)
+    folder = OutputDir(out, COMMAND, LEGACY)
     limit_blas_threads(1)
     pl = load_any(data)
+    check_fit_data(pl, data)
     result: dict = {"data": str(data), "platoon": pl.name, "steps": int(pl.time.size), "seed": int(seed), "models": {}}
     model = None
     if which in ("styled", "both"):
@@ -160,16 +168,16 @@ def run_calibration(data: Path, out: Path, which: str = "both", styled_model: st
                                generations=generations, de_runs=STYLED_DE_RUNS if de_runs is None else de_runs,
                                jobs=jobs)  # fmt: skip
         result["models"]["styled"] = {**res, "model": styled_model, "wall_s": time.time() - t0}
-    out.mkdir(parents=True, exist_ok=True)
-    if "styled" in result["models"]:
-        # a shipped name stays a name; a file becomes an absolute path (SUMO resolves relative ones from the .sumocfg)
-        from sumo_rlcf.policy import shipped_models
+    with folder.writing() as tmp:
+        if "styled" in result["models"]:
+            # a shipped name stays a name; a file becomes an absolute path (SUMO resolves relative ones from the .sumocfg)
+            from sumo_rlcf.policy import shipped_models
 
-        ref = styled_model if styled_model in shipped_models() else str(Path(styled_model).resolve())
-        snippet = vtype_snippet(result["models"]["styled"]["params"], policy=ref)
-        _atomic_write(out / "vtype_styled.add.xml", snippet)
-        result["models"]["styled"]["vtype_file"] = str(out / "vtype_styled.add.xml")
-    _atomic_write(out / "calibration.json", json.dumps(result, indent=2))
+            ref = styled_model if styled_model in shipped_models() else str(Path(styled_model).resolve())
+            snippet = vtype_snippet(result["models"]["styled"]["params"], policy=ref)
+            (tmp / "vtype_styled.add.xml").write_text(snippet)
+            result["models"]["styled"]["vtype_file"] = str(out / "vtype_styled.add.xml")
+        (tmp / "calibration.json").write_text(json.dumps(result, indent=2))
     return result
 
 
@@ -202,8 +210,9 @@ def report_calibration(rep, result: dict, path: Path) -> dict:
     return {m: {"sse_ln_gap": r["sse_ln_gap"], "params": r["params"]} for m, r in models.items()}
 
 
+@cli.entry
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
+    ap = cli.Parser(
         prog="python -m sumo_rlcf.calibrate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument(
@@ -214,39 +223,32 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--styled-model", default="styled", help="the style-conditioned model (shipped name or path; default styled)"
     )
-    ap.add_argument("--generations", type=int, default=None,
+    ap.add_argument("--generations", type=cli.integer(ge=0), default=None,
                     help="differential-evolution generations before L-BFGS-B, one batched simulation each "
                          "(default: 60 for the IDM, 150 for the styled model, whose objective is rippled; "
                          "0: L-BFGS-B from random starts only)")
-    ap.add_argument("--starts", type=int, default=3,
+    ap.add_argument("--starts", type=cli.integer(ge=1), default=3,
                     help="L-BFGS-B starts per model: the first from the evolution's best, the others from the best of "
                          "48 random points (default 3)")  # fmt: skip
-    ap.add_argument("--maxiter", type=int, default=40, help="L-BFGS-B iterations per start (default 40)")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the first differential evolution and of the random "
+    ap.add_argument("--maxiter", type=cli.integer(ge=1), default=40, help="L-BFGS-B iterations per start (default 40)")
+    ap.add_argument("--seed", type=cli.integer(ge=0, le=SEED_MAX, what="a seed"), default=0, help="seed of the first differential evolution and of the random "
                     "starts (default 0)")
-    ap.add_argument("--de-runs", type=int, metavar="K", help="differential evolutions per model, from seeds SEED .. "
+    ap.add_argument("--de-runs", type=cli.integer(ge=1), metavar="K", help="differential evolutions per model, from seeds SEED .. "
                     "SEED+K-1, L-BFGS-B from the best (default: 1 for the IDM, 3 for the styled model, whose rippled "
                     "objective makes one evolution's end depend on its path)")
-    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+    ap.add_argument("--jobs", type=cli.integer(ge=1), default=os.cpu_count() or 1,
                     help="evolutions run at once, in forked processes (default: the CPU count)")
     args = ap.parse_args(argv)
     log = lambda m: print(m, file=sys.stderr, flush=True)
     try:
         if not args.data.is_file():
             raise ValueError(f"data file {args.data} does not exist")
-        if args.starts <= 0 or args.maxiter <= 0:
-            raise ValueError("--starts and --maxiter must be positive")
-        if args.generations is not None and args.generations < 0:
-            raise ValueError(f"--generations must be >= 0, got {args.generations}")
-        if args.de_runs is not None and args.de_runs < 1:
-            raise ValueError(f"--de-runs must be >= 1, got {args.de_runs}")
-        if args.jobs < 1:
-            raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
         res = run_calibration(args.data, args.out, args.model, args.styled_model, args.starts, args.maxiter, log,
                               args.generations, args.seed, args.de_runs, args.jobs)  # fmt: skip
     except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return cli.error(str(exc))
+    except KeyboardInterrupt:
+        return cli.interrupted(f"the calibration to {args.data} (python -m sumo_rlcf.calibrate)", cli.kept(args.out))
     print(table(res))
     print(
         f"wrote {args.out / 'calibration.json'}"

@@ -126,6 +126,28 @@ def _de_run(seed: int) -> tuple[np.ndarray, float, int, int]:
     return np.asarray(de.x), float(de.fun), int(de.nit), int(de.nfev)
 
 
+MIN_FIT_S = 10.0
+"""The shortest measured follower a calibration fits, s: five parameters, and an IDM's answer to its leader's
+speed changes plays out over seconds (T 0.3-3 s, b_comf and a_max over several more), so a few rows fit anything
+(a 2-row file reaches SSE 0 with any parameters)."""
+
+
+def check_fit_data(platoon, source) -> None:
+    """Refuse data a calibration cannot use, before any fitting (``ValueError`` naming ``source``): no measured
+    follower with a positive gap at every step, a time step other than the models' 0.1 s (``DT_S``: the RL
+    policies were trained at it, and calibrations are compared across models on the same steps), or fewer than
+    ``MIN_FIT_S`` seconds."""
+    measured_gap(platoon)
+    dt = platoon.dt
+    if abs(dt - DT_S) > 1e-6:
+        raise ValueError(f"{source}: time step {dt:g} s, but the models step {DT_S:g} s: resample the data to "
+                         f"{DT_S:g} s steps")  # fmt: skip
+    need = int(round(MIN_FIT_S / DT_S)) + 1
+    if platoon.time.size < need:
+        raise ValueError(f"{source}: {platoon.time.size} rows ({(platoon.time.size - 1) * dt:.1f} s); a calibration "
+                         f"needs at least {MIN_FIT_S:g} s of the measured follower ({need} rows)")  # fmt: skip
+
+
 def measured_gap(platoon) -> np.ndarray:
     """The measured first follower's gap, m; raises ``ValueError`` when it cannot be calibrated to."""
     if platoon.speed.shape[0] < 2 or not np.all(np.isfinite(platoon.gap[0])):

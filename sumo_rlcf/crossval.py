@@ -20,6 +20,9 @@ follower's speed: how far the reward's own gap target lies from the measured gap
 the lowest SSE(ln g) of any follower whose time gap stays within 20 % of T above 5 m/s), ``fig_5_5_crossval.png``
 and, when training, the runs under ``DIR/train``. Training takes
 ``--steps`` environment steps per policy (default: the shipped configs' 500k/300k, about 10-20 CPU minutes).
+``--out`` and the data are checked before anything is fitted (``sumo_rlcf.outputs``,
+``calibration.check_fit_data``: 0.1 s steps, at least 10 s of the follower); the folder is written all at
+once, so an interrupted or failed run, training included, leaves nothing and an earlier output untouched.
 """
 
 from __future__ import annotations
@@ -33,8 +36,16 @@ from pathlib import Path
 
 import numpy as np
 
+from sumo_rlcf import cli
 from sumo_rlcf.config import TRAINING_DIR
+from sumo_rlcf.outputs import Legacy, OutputDir
 
+COMMAND = "crossval"
+LEGACY = Legacy("crossval.json", ("crossval.json", "fig_5_5_crossval.png", "rl_calibrated.safetensors", "train",
+                                  "train/*"))  # fmt: skip
+"""An output folder from before the marker: ``crossval.json`` and nothing but what crossval writes."""
+SEED_MAX = 2**32 - 1
+"""The training seeds are numpy seeds."""
 CALIBRATED = ("T", "g_min", "a_max", "b_comf", "v_des")
 """The IDM parameters calibrated, also the RL reward's (the paper's Table 4)."""
 
@@ -211,26 +222,34 @@ def run_crossval(data: Path, out: Path, policy: str | None = None, steps_follow:
                  steps_free: int | None = None, n_starts: int = 3, progress=print, free_policy: Path | None = None,
                  seed: int | None = None, fast: bool = False, smooth_frac: float | None = None) -> dict:
     from sumo_rlcf import load_model
-    from sumo_rlcf.calibration import calibrate_idm
+    from sumo_rlcf.calibration import calibrate_idm, check_fit_data
     from sumo_rlcf.data import load_any
     from sumo_rlcf.policy import limit_blas_threads
-    from sumo_rlcf.styled import StyledModel
-    from sumo_rlcf.validation import figures as fg
 
+    out = Path(out)
+    folder = OutputDir(out, COMMAND, LEGACY)
     limit_blas_threads(1)
     t0 = time.time()
     pl = load_any(data)
+    check_fit_data(pl, data)
     model = load_model(policy) if policy is not None else None  # a wrong name fails before the calibration
-    if pl.speed.shape[0] < 2:
-        raise ValueError(f"{data}: needs a measured follower (speed_1 and gap_1)")
     progress(f"calibrating IDM to {pl.name} ({pl.time.size} steps)")
     cal = calibrate_idm(pl, n_starts=n_starts, progress=progress)
     progress(f"calibrated: {cal.params.to_dict()} SSE(ln g) {cal.sse_ln_gap:.2f}")
-    if policy is None:
-        out.mkdir(parents=True, exist_ok=True)
-        policy = str(train_calibrated(cal.params, pl.leader_speed, out, steps_follow, steps_free, progress, free_policy, seed,
-                                      fast, smooth_frac))  # fmt: skip
-        model = load_model(policy)
+    with folder.writing() as tmp:
+        if policy is None:
+            trained = train_calibrated(cal.params, pl.leader_speed, tmp, steps_follow, steps_free, progress, free_policy,
+                                       seed, fast, smooth_frac)  # fmt: skip
+            model = load_model(trained)
+            policy = str(out / trained.relative_to(tmp))  # where it will be
+        return _compare(model, policy, cal, pl, data, tmp, t0, progress)
+
+
+def _compare(model, policy: str, cal, pl, data: Path, folder: Path, t0: float, progress) -> dict:
+    """Table 5 of the calibrated RL model and IDM behind the measured leader, written into ``folder``."""
+    from sumo_rlcf.styled import StyledModel
+    from sumo_rlcf.validation import figures as fg
+
     if isinstance(model, StyledModel):
         progress(f"{model.name}: style-conditioned, driving with the calibrated parameters as its style")
     res = cross_compare(model, cal.params, pl)
@@ -245,13 +264,10 @@ def run_crossval(data: Path, out: Path, policy: str | None = None, steps_follow:
         "wall_s": time.time() - t0,
     }
     t = pl.time - pl.time[0]
-    out.mkdir(parents=True, exist_ok=True)
     fg.crossval_plot(t, pl.leader_speed, pl.speed[1], pl.gap[0],
                      {"RL (calibrated parameters)": (trs["rl"].speed[0], trs["rl"].gap[0]), "IDM (calibrated)": (trs["idm"].speed[0], trs["idm"].gap[0])},
-                     out / "fig_5_5_crossval.png", f"{pl.name}: RL and IDM with the calibrated parameters vs the measured follower (paper Fig. IDMvsRL)")  # fmt: skip
-    tmp = out / "crossval.json.tmp"
-    tmp.write_text(json.dumps(result, indent=2))
-    tmp.replace(out / "crossval.json")
+                     folder / "fig_5_5_crossval.png", f"{pl.name}: RL and IDM with the calibrated parameters vs the measured follower (paper Fig. IDMvsRL)")  # fmt: skip
+    (folder / "crossval.json").write_text(json.dumps(result, indent=2))
     return result
 
 
@@ -305,21 +321,22 @@ def report_crossval(rep, cv: dict, cv_dir: Path, stage: Path) -> None:
               f"RL {cv['accumulated_reward']['rl']:.1f}, IDM {cv['accumulated_reward']['idm']:.1f}", "Table 5: 6.86e3 vs 6.73e3")  # fmt: skip
 
 
+@cli.entry
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.crossval", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.Parser(prog="python -m sumo_rlcf.crossval", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", required=True, type=Path, help="measured leader-follower file (canonical CSV, OpenACC, NGSIM chain)")
     ap.add_argument("--out", type=Path, default=Path("crossval"), help="output directory (default ./crossval)")
     ap.add_argument("--policy", help="evaluate this calibrated model instead of training one; a style-conditioned "
                     "model (such as 'styled') drives with the calibrated parameters as its style, no training")
-    ap.add_argument("--steps", type=int, help="environment steps of the follow training (default: the config's)")
-    ap.add_argument("--free-steps", type=int, help="environment steps of the free training (default: the config's)")
-    ap.add_argument("--starts", type=int, default=3, help="L-BFGS-B starts of the calibration, the first from its "
+    ap.add_argument("--steps", type=cli.integer(ge=1), help="environment steps of the follow training (default: the config's)")
+    ap.add_argument("--free-steps", type=cli.integer(ge=1), help="environment steps of the free training (default: the config's)")
+    ap.add_argument("--starts", type=cli.integer(ge=1), default=3, help="L-BFGS-B starts of the calibration, the first from its "
                     "differential evolution's best (default 3)")
     ap.add_argument("--free-policy", type=Path, help="reuse this free policy (trained with the same parameters) instead of training one")
-    ap.add_argument("--seed", type=int, help="override the training configs' seeds")
+    ap.add_argument("--seed", type=cli.integer(ge=0, le=SEED_MAX, what="a seed"), help="override the training configs' seeds")
     ap.add_argument("--fast", action="store_true", help="train with the benchmark's trainer settings (48 environments, "
                     "fewer updates on larger batches; minutes instead of tens of minutes)")
-    ap.add_argument("--smooth-frac", type=float, metavar="F", help="share of the training leaders lagged by 2 s "
+    ap.add_argument("--smooth-frac", type=cli.number(ge=0, le=1, what="a share"), metavar="F", help="share of the training leaders lagged by 2 s "
                     "(default: the config's 0.5; 1 = no raw OU profile)")
     args = ap.parse_args(argv)
     log = lambda m: print(m, file=sys.stderr, flush=True)
@@ -328,13 +345,12 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"data file {args.data} does not exist")
         if args.free_policy is not None and not args.free_policy.is_file():
             raise ValueError(f"free policy {args.free_policy} does not exist")
-        if args.smooth_frac is not None and not 0.0 <= args.smooth_frac <= 1.0:
-            raise ValueError(f"--smooth-frac must be in [0, 1], got {args.smooth_frac:g}")
         cv = run_crossval(args.data, args.out, args.policy, args.steps, args.free_steps, args.starts, log, args.free_policy,
                           args.seed, args.fast, args.smooth_frac)  # fmt: skip
     except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return cli.error(str(exc))
+    except KeyboardInterrupt:
+        return cli.interrupted(f"the cross-validation on {args.data} (python -m sumo_rlcf.crossval)", cli.kept(args.out))
     print("IDM parameters: " + ", ".join(f"{k}={v:.3f}" for k, v in cv["idm_params"].items()))
     print(table(cv))
     print(f"wrote {args.out}/crossval.json and fig_5_5_crossval.png")

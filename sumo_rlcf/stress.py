@@ -29,6 +29,13 @@ from pathlib import Path
 
 import numpy as np
 
+from sumo_rlcf import cli
+from sumo_rlcf.outputs import Legacy, OutputDir
+
+COMMAND = "stress"
+LEGACY = Legacy("stress.json", ("stress.json",))
+"""An output folder from before the marker: ``stress.json`` alone."""
+
 from sumo_rlcf.dynamics import DT_S
 from sumo_rlcf.leader import OUParams
 from sumo_rlcf.reward import RewardParams
@@ -153,10 +160,11 @@ def run_stress(model, quick: bool = False, include_idm: bool = True) -> list[Fam
     return out
 
 
+@cli.entry
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.stress", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.Parser(prog="python -m sumo_rlcf.stress", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--policy", default="default", help="shipped model name or model file")
-    ap.add_argument("--out", type=Path, help="directory for stress.json")
+    ap.add_argument("--out", type=Path, help="directory for stress.json (written all at once: sumo_rlcf.outputs)")
     ap.add_argument("--quick", action="store_true", help="a few scenarios per family (tests)")
     args = ap.parse_args(argv)
     from sumo_rlcf import load_model
@@ -164,11 +172,14 @@ def main(argv: list[str] | None = None) -> int:
 
     limit_blas_threads(1)
     try:
+        folder = OutputDir(args.out, COMMAND, LEGACY) if args.out else None
         model = load_model(args.policy)
     except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    res = run_stress(model, args.quick)
+        return cli.error(str(exc))
+    try:
+        res = run_stress(model, args.quick)
+    except KeyboardInterrupt:
+        return cli.interrupted(f"the stress suite of {args.policy} (python -m sumo_rlcf.stress)", cli.kept(args.out))
     print(f"{'family':14s} {'model':11s} {'n':>6s} {'coll.':>6s} {'avoid.':>7s} {'coll.avoid.':>11s} {'coll.clear':>10s} {'min gap':>8s} {'min TTC':>8s}  worst avoidable case")
     for r in res:
         print(f"{r.family:14s} {r.model:11s} {r.n:6d} {r.collisions:6d} {r.avoidable:7d} {r.collisions_avoidable:11d} {r.collisions_clear:10d} "
@@ -180,11 +191,9 @@ def main(argv: list[str] | None = None) -> int:
     alone = [r for r in res if r.model == "RL-policies"]
     if alone:
         print(f"RL-policies (no emergency brake): {sum(r.collisions_avoidable for r in alone)} avoidable collisions")
-    if args.out:
-        args.out.mkdir(parents=True, exist_ok=True)
-        tmp = args.out / "stress.json.tmp"
-        tmp.write_text(json.dumps({"model": model.name, "results": [asdict(r) for r in res]}, indent=2))
-        tmp.replace(args.out / "stress.json")
+    if folder is not None:
+        with folder.writing() as tmp:
+            (tmp / "stress.json").write_text(json.dumps({"model": model.name, "results": [asdict(r) for r in res]}, indent=2))
         print(f"wrote {args.out}/stress.json")
     return 0 if bad == 0 else 1
 

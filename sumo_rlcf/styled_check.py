@@ -11,7 +11,8 @@
 2. At T = 1.0, 1.5, 2.0 (Table 3 otherwise): accumulated reward (eq. rt2 summed) of the styled model
    and of the dedicated per-style model on the same 1000 paper OU episodes (``gate.ou_episodes``).
 
-Writes ``styled_check.json``, ``styled_check.md`` and ``styled_time_gap.png`` into ``--out``.
+Writes ``styled_check.json``, ``styled_check.md`` and ``styled_time_gap.png`` into ``--out`` (checked before
+the check starts, written all at once: ``sumo_rlcf.outputs``).
 """
 
 from __future__ import annotations
@@ -25,6 +26,13 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+
+from sumo_rlcf import cli
+from sumo_rlcf.outputs import Legacy, OutputDir
+
+COMMAND = "styled_check"
+LEGACY = Legacy("styled_check.json", ("styled_check.json", "styled_check.md", "styled_time_gap.png"))
+"""An output folder from before the marker: the check's three files, nothing else."""
 
 GRID_T = (0.6, 1.0, 1.5, 2.0, 2.5)
 GRID_G_MIN = (1.0, 2.5, 5.0)
@@ -191,6 +199,7 @@ def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path |
     from sumo_rlcf.data import default_data_dir, ngsim_leaders
     from sumo_rlcf.policy import limit_blas_threads
 
+    folder = OutputDir(out, COMMAND, LEGACY)
     limit_blas_threads(1)
     t0 = time.time()
     model = load_model(model_name)
@@ -243,18 +252,12 @@ def run_check(model_name: str, out: Path, episodes: int = 1000, data_dir: Path |
         "string_stable_styles": sum(g["gain_max"] <= 1.0 and g["collisions"] == 0 for g in gains),
         "max_gain": max(g["gain_max"] for g in gains),
     }
-    out.mkdir(parents=True, exist_ok=True)
-    _atomic_write(out / "styled_check.json", json.dumps(res, indent=1))
-    _atomic_write(out / "styled_check.md", report_md(res))
-    if tgs:
-        time_gap_plot(tgs, out / "styled_time_gap.png")
+    with folder.writing() as tmp:
+        (tmp / "styled_check.json").write_text(json.dumps(res, indent=1))
+        (tmp / "styled_check.md").write_text(report_md(res))
+        if tgs:
+            time_gap_plot(tgs, tmp / "styled_time_gap.png")
     return res
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
 def report_md(res: dict) -> str:
@@ -333,30 +336,30 @@ def time_gap_plot(tgs: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+@cli.entry
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
+    ap = cli.Parser(
         prog="python -m sumo_rlcf.styled_check",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     ap.add_argument("--model", default="styled", help="styled model (shipped name or path)")
     ap.add_argument("--out", type=Path, default=Path("runs/styled_check"))
-    ap.add_argument("--episodes", type=int, default=1000, help="OU episodes per style (default 1000)")
+    ap.add_argument("--episodes", type=cli.integer(ge=1), default=1000, help="OU episodes per style (default 1000)")
     ap.add_argument("--data", type=Path, help="measured data folder (default ../shared/data or SUMO_RLCF_DATA)")
-    ap.add_argument("--seed", type=int, default=12345, help="seed of the OU episodes (default 12345)")
+    ap.add_argument("--seed", type=cli.integer(ge=0, le=2**32 - 1, what="a seed"), default=12345, help="seed of the OU episodes (default 12345)")
     ap.add_argument("--policies-only", action="store_true",
                     help="check the paper's arbitration of the two policies alone, without the emergency brake")
     args = ap.parse_args(argv)
     try:
-        if args.episodes <= 0:
-            raise ValueError("--episodes must be positive")
         res = run_check(
             args.model, args.out, args.episodes, args.data, lambda m: print(m, file=sys.stderr, flush=True), args.seed,
             args.policies_only,
         )
     except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return cli.error(str(exc))
+    except KeyboardInterrupt:
+        return cli.interrupted(f"the check of {args.model} (python -m sumo_rlcf.styled_check)", cli.kept(args.out))
     print(report_md(res))
     s = res["summary"]
     ok = (

@@ -1,34 +1,49 @@
-"""``python -m sumo_rlcf.train {free,follow} --config training/NAME.toml --out DIR``."""
+"""``python -m sumo_rlcf.train {free,follow} --config training/NAME.toml --out DIR``.
+
+``--out`` is checked before training starts and written all at once when it ends (``sumo_rlcf.outputs``).
+"""
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
+from sumo_rlcf import cli
 from sumo_rlcf.config import load_config
+from sumo_rlcf.outputs import Legacy, OutputDir
+
+COMMAND = "train"
+LEGACY = Legacy("train_log.json", ("train_log.json", "policy.safetensors", "learning_curve.png", "checkpoints",
+                                   "checkpoints/step_*"))  # fmt: skip
+"""A run folder from before the marker: the training log beside what ``agents.td3.save_run`` writes, nothing else."""
+SEED_MAX = 2**32 - 1
+"""Training seeds are numpy seeds."""
 
 
+@cli.entry
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.train", description=__doc__)
+    ap = cli.Parser(prog="python -m sumo_rlcf.train", description=__doc__)
     ap.add_argument("kind", choices=["free", "follow"], help="which policy to train")
     ap.add_argument("--config", required=True, type=Path, help="training TOML (see training/)")
     ap.add_argument("--out", required=True, type=Path, help="output directory")
-    ap.add_argument("--seed", type=int, help="override the config's seed")
-    ap.add_argument("--steps", type=int, help="override total_steps (environment steps)")
+    ap.add_argument("--seed", type=cli.integer(ge=0, le=SEED_MAX, what="a seed"), help="override the config's seed")
+    ap.add_argument("--steps", type=cli.integer(), help="override total_steps (environment steps)")
     ap.add_argument("--free-policy", help="free policy/model used in the follow gate (overrides the config)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     try:
+        folder = OutputDir(args.out, COMMAND, LEGACY)
         cfg = load_config(args.config, seed=args.seed, total_steps=args.steps, free_policy=args.free_policy)
         if cfg.kind != args.kind:
             raise ValueError(f"{args.config} configures a {cfg.kind!r} policy, but {args.kind!r} was asked for")
         from sumo_rlcf.training import run_training
 
-        res = run_training(cfg, args.out, progress=not args.no_progress)
+        with folder.writing() as tmp:
+            res = run_training(cfg, tmp, progress=not args.no_progress)
     except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return cli.error(str(exc))
+    except KeyboardInterrupt:
+        return cli.interrupted(f"the training of the {args.kind} policy (python -m sumo_rlcf.train)", cli.kept(args.out))
     g = res.best_gate
     print(f"{res.steps} env steps in {res.wall_s:.1f} s ({res.env_steps_per_s:.0f} steps/s)")
     if res.first_pass_step is not None:

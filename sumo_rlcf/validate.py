@@ -2,10 +2,12 @@
 
 Writes the figures, ``report.md``, a self-contained ``report.html`` and
 ``summary.json`` into ``--out``; each item names the paper figure or table it
-reproduces and states PASS/FAIL against the issue-4 targets. Outputs are
-staged in ``OUT.partial`` and moved into place only when the whole run
-succeeded. Exit status 0 when every evaluated target passed, 1 otherwise,
-2 on bad input.
+reproduces and states PASS/FAIL against the issue-4 targets. ``--out`` is
+checked before anything runs and written all at once (``sumo_rlcf.outputs``):
+the results are staged in a hidden folder beside it and moved into place only
+when the whole run succeeded; an existing folder is replaced only when it is
+an earlier validation's output holding nothing else. Exit status 0 when every
+evaluated target passed, 1 otherwise, 2 on bad input, 130 on Ctrl-C.
 """
 
 from __future__ import annotations
@@ -13,17 +15,22 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import shutil
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from sumo_rlcf import cli
+from sumo_rlcf.outputs import Legacy, OutputDir
+
 HUMAN_DRIVEN_OPENACC = ("ASta_040719_platoon3_new", "ASta_040719_platoon10_new")
 """OpenACC laps with a human-driven follower (see ../shared/data/README.md)."""
 TTC_TARGET_S = 1.5
 RUNTIME_TARGET_S = 600.0
+COMMAND = "validate"
+LEGACY = Legacy("summary.json", ("summary.json", "report.md", "report.html", "*.png"))
+"""An output folder from before the marker: ``summary.json`` beside the report and figures, nothing else."""
 ATTRIBUTION = "OpenACC data: European Commission, Joint Research Centre, Open ACC Database (CC BY 4.0). NGSIM I-80: US DOT NGSIM program."
 
 
@@ -57,6 +64,7 @@ def run_validation(policy: str, data_dir: Path | None, out: Path, quick: bool = 
 
     log = progress or Progress(False)
     t_start = time.time()
+    folder = OutputDir(out, COMMAND, LEGACY)
     limit_blas_threads(1)
     model = parse_model_spec(policy)
     style_models = {}
@@ -75,23 +83,10 @@ def run_validation(policy: str, data_dir: Path | None, out: Path, quick: bool = 
     if calibration_json is not None and not Path(calibration_json).is_file():
         raise ValueError(f"calibration file {calibration_json} does not exist")
 
-    out = Path(out)
-    stage = out.with_name(out.name + ".partial")
-    if stage.exists():
-        shutil.rmtree(stage)
-    stage.mkdir(parents=True)
-    try:
-        summary = _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, style_models, crossval_json, log,
-                       t_start, ex, fg, Report, evaluate_gate, GateLimits, external_leader_run, external_leader, follow,
-                       calibration_json)  # fmt: skip
-        out.mkdir(parents=True, exist_ok=True)
-        for f in stage.iterdir():
-            f.replace(out / f.name)
-        stage.rmdir()
-    except BaseException:
-        shutil.rmtree(stage, ignore_errors=True)
-        raise
-    return summary
+    with folder.writing() as stage:
+        return _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, style_models, crossval_json, log,
+                    t_start, ex, fg, Report, evaluate_gate, GateLimits, external_leader_run, external_leader, follow,
+                    calibration_json)  # fmt: skip
 
 
 def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, style_models, crossval_json, log, t_start,
@@ -542,8 +537,9 @@ def default_styles(policy: str, model) -> tuple[str, str, str]:
     return ("T1.0", "", "T2.0")
 
 
+@cli.entry
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.validate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.Parser(prog="python -m sumo_rlcf.validate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, help="measured data directory (default ../shared/data or $SUMO_RLCF_DATA)")
     ap.add_argument("--out", type=Path, default=Path("validation"), help="output directory (default ./validation)")
     ap.add_argument("--policy", default="default", help="shipped model name or model file, optionally with a style "
@@ -562,8 +558,9 @@ def main(argv: list[str] | None = None) -> int:
         s = run_validation(args.policy, args.data, args.out, args.quick, styles, args.crossval, Progress(not args.quiet),
                            args.calibration)  # fmt: skip
     except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return cli.error(str(exc))
+    except KeyboardInterrupt:
+        return cli.interrupted("the validation (python -m sumo_rlcf.validate)", cli.kept(args.out))
     for name, mark in s["checks"].items():
         print(f"{mark:7s} {name}")
     print(f"wrote {args.out}/report.md, report.html, summary.json and figures")

@@ -242,9 +242,9 @@ def test_bad_sweep_files_stop_before_anything_runs(tmp_path, capsys, body, expec
 def test_bad_command_line(tmp_path, capsys, local_run):
     path, done = local_run
     for args, expect in [
-        (["--workers", "0"], "--workers must be at least 1"),
-        (["--timeout", "-1"], "--timeout must be a positive"),
-        (["--benchmark", "--repeat", "0"], "--repeat must be at least 1"),
+        (["--workers", "0"], "argument --workers: expected an integer >= 1"),
+        (["--timeout", "-1"], "argument --timeout: expected a number of seconds > 0"),
+        (["--benchmark", "--repeat", "0"], "argument --repeat: expected an integer >= 1"),
         (["--out", str(done)], "holds a sweep already"),
         (["--out", str(REPO / "scenarios")], "is not a sweep's output"),
     ]:

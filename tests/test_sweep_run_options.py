@@ -56,7 +56,9 @@ def test_rl_share_and_scale_in_a_run(flow_scenario, tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("flag", "value", "expect"), [("--rl-share", "120", "--rl-share must be"), ("--scale", "0", "--scale must be")]
+    ("flag", "value", "expect"),
+    [("--rl-share", "120", "argument --rl-share: expected a percentage from 0 to 100"),
+     ("--scale", "0", "argument --scale: expected a factor > 0")],
 )
 def test_bad_share_or_scale(flow_scenario, tmp_path, capsys, flag, value, expect):
     out = tmp_path / "out"

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import signal
 import statistics
 import sys
@@ -24,6 +23,8 @@ import threading
 import time
 from pathlib import Path
 
+from sumo_rlcf import cli
+from sumo_rlcf.outputs import Legacy, OutputDir, OutputError
 from sumo_rlcf.sweep import plots
 from sumo_rlcf.sweep.engine import Interrupted, check_out, make_pool, run_sweep
 from sumo_rlcf.sweep.spec import Sweep, SweepError, check_runs, load_sweep
@@ -32,25 +33,28 @@ from sumo_rlcf.sweep.table import WALL_COLUMNS, atomic_write
 DEFAULT_OUT = Path("runs/sweeps")
 BENCHMARK_TARGET = 1.8
 """Speed-up of 2 workers over 1 the issue asks for."""
+BENCHMARK_COMMAND = "sweep --benchmark"
+BENCHMARK_LEGACY = Legacy("benchmark.json", ("benchmark.json", "[0-9]*"))
+"""A benchmark folder from before the marker: ``benchmark.json`` beside the numbered passes, nothing else."""
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.sweep", description=__doc__.split("\n")[0])
+    ap = cli.Parser(prog="python -m sumo_rlcf.sweep", description=__doc__.split("\n")[0])
     ap.add_argument("sweep", type=Path, metavar="SWEEP.toml", help="the sweep file (see scenarios/6_sweeps/)")
     ap.add_argument("--out", type=Path, help=f"output folder (default {DEFAULT_OUT}/NAME)")
-    ap.add_argument("--workers", type=int, metavar="N",
+    ap.add_argument("--workers", type=cli.integer(ge=1), metavar="N",
                     help="cells run at once (default: this machine's CPUs; with --ray: the cluster's)")  # fmt: skip
     ap.add_argument("--ray", metavar="auto|local|ADDRESS",
                     help="run the cells as Ray tasks: 'auto' joins the running cluster, 'local' starts Ray here, "
                     "or a cluster address (needs pip install 'sumo_rlcf[cluster]')")  # fmt: skip
     ap.add_argument("--resume", action="store_true", help="continue the sweep in --out: run only the cells not done")
-    ap.add_argument("--retries", type=int, metavar="N", help="reruns of a failed cell (default: the file's, else 1)")
-    ap.add_argument("--timeout", type=float, metavar="S", help="limit per attempt, s (default: the file's timeout_s)")
+    ap.add_argument("--retries", type=cli.integer(ge=0), metavar="N", help="reruns of a failed cell (default: the file's, else 1)")
+    ap.add_argument("--timeout", type=cli.number(gt=0, what="a number of seconds"), metavar="S", help="limit per attempt, s (default: the file's timeout_s)")
     ap.add_argument("--dry-run", action="store_true", help="check the sweep and list its cells; run nothing")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--benchmark", action="store_true",
                     help="run the whole sweep on 1 worker, then on --workers (default 2), and report the speed-up")  # fmt: skip
-    ap.add_argument("--repeat", type=int, default=1, metavar="N",
+    ap.add_argument("--repeat", type=cli.integer(ge=1), default=1, metavar="N",
                     help="with --benchmark: alternate the two passes N times and report the median speed-up")  # fmt: skip
     return ap
 
@@ -59,19 +63,13 @@ def _sigterm(signum, frame) -> None:
     raise KeyboardInterrupt  # like Ctrl-C: end the running cells, keep what finished
 
 
+@cli.entry
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _sigterm)
+    out = args.out
     try:
-        if args.retries is not None and args.retries < 0:
-            raise SweepError(f"--retries must be >= 0, got {args.retries}")
-        if args.timeout is not None and not args.timeout > 0:
-            raise SweepError(f"--timeout must be a positive number of seconds, got {args.timeout:g}")
-        if args.repeat < 1:
-            raise SweepError(f"--repeat must be at least 1, got {args.repeat}")
-        if args.workers is not None and args.workers < 1:
-            raise SweepError(f"--workers must be at least 1, got {args.workers}")
         sweep = load_sweep(args.sweep)
         inputs = check_runs(sweep)
         out = (
@@ -85,12 +83,16 @@ def main(argv: list[str] | None = None) -> int:
         check_out(out, args.resume)
         pool = make_pool(args.workers, args.ray)
         res = _run(sweep, out, pool, args, inputs)
-    except SweepError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except (SweepError, OutputError) as exc:
+        return cli.error(str(exc))
     except Interrupted as exc:
+        if args.benchmark:
+            return cli.interrupted(f"the sweep benchmark ({exc.done} of {exc.total} cells of a pass recorded)",
+                                   cli.kept(out))  # fmt: skip
         print(f"{exc}; the table has them. Continue with: --resume", file=sys.stderr)
         return 130
+    except KeyboardInterrupt:
+        return cli.interrupted("the sweep (python -m sumo_rlcf.sweep)", cli.kept(out))
     return _report(sweep, out, res, pool.name)
 
 
@@ -163,12 +165,14 @@ def _benchmark(sweep: Sweep, out: Path, args, inputs: dict[str, str]) -> int:
     """The same cells on 1 worker and on N (default 2), ``--repeat`` times in turn; wall times, the speed-up of
     each repetition and their median, how busy other processes kept the machine, whether the tables agree."""
     n_workers = args.workers or 2
-    if out.exists():
-        if not (out / "benchmark.json").is_file():
-            check_out(out, resume=False)
-        shutil.rmtree(out)
-    out.mkdir(parents=True)
+    folder = OutputDir(out, BENCHMARK_COMMAND, BENCHMARK_LEGACY)
     args.resume = False
+    with folder.writing() as tmp:
+        return _benchmark_into(tmp, out, sweep, args, inputs, n_workers)
+
+
+def _benchmark_into(tmp: Path, out: Path, sweep: Sweep, args, inputs: dict[str, str], n_workers: int) -> int:
+    """The benchmark's passes and ``benchmark.json`` into ``tmp``, which becomes ``out``."""
     passes, tables = [], []
     for rep in range(1, args.repeat + 1):
         for w in (1, n_workers):
@@ -176,7 +180,7 @@ def _benchmark(sweep: Sweep, out: Path, args, inputs: dict[str, str]) -> int:
             load = os.getloadavg()
             busy0, ours0 = _busy_cpu_s(), _own_cpu_s()
             t0 = time.perf_counter()
-            res = _run(sweep, out / f"{rep}" / f"{w}-worker{'s' if w > 1 else ''}", pool, args, inputs)
+            res = _run(sweep, tmp / f"{rep}" / f"{w}-worker{'s' if w > 1 else ''}", pool, args, inputs)
             wall = time.perf_counter() - t0
             others = None
             if busy0 is not None and not args.ray:  # Ray's workers are not our children: their CPU is not ours
@@ -205,7 +209,7 @@ def _benchmark(sweep: Sweep, out: Path, args, inputs: dict[str, str]) -> int:
         "tables_equal_except_wall_times": same,
         "when": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
-    atomic_write(out / "benchmark.json", (json.dumps(result, indent=1) + "\n").encode())
+    atomic_write(tmp / "benchmark.json", (json.dumps(result, indent=1) + "\n").encode())
     verdict = "met" if result["target_met"] else "MISSED"
     each = f" (each: {', '.join(f'{r:.2f}x' for r in ratios)})" if len(ratios) > 1 else ""
     print(

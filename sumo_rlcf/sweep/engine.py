@@ -28,6 +28,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from sumo_rlcf.outputs import OutputError, check_parent
 from sumo_rlcf.sweep import table
 from sumo_rlcf.sweep.cell import Job, Outcome, Stopped, attempt
 from sumo_rlcf.sweep.spec import Cell, Sweep, SweepError, check_runs, policy_argument
@@ -137,11 +138,15 @@ def make_pool(workers: int | None, ray: str | None):
 
 # -- the output folder ---------------------------------------------------------------------------------------------
 def check_out(out: Path, resume: bool) -> None:
-    """Refuse an output folder that is not ours, or an earlier sweep's without ``--resume``."""
+    """Refuse an output folder that is not ours, or an earlier sweep's without ``--resume``, and the places no
+    command writes (``outputs.check_parent``: ``.``, ``..``, the home folder, a file, ...). A sweep's folder is
+    written as it goes (``--resume`` continues it), so its journal, not ``outputs.MARKER``, marks it."""
+    try:
+        check_parent(out)
+    except OutputError as exc:
+        raise SweepError(str(exc)) from None
     if not out.exists():
         return
-    if not out.is_dir():
-        raise SweepError(f"--out {out} is a file: choose a folder")
     journal = (out / JOURNAL).is_file()
     if journal and not resume:
         raise SweepError(f"--out {out} holds a sweep already: continue it with --resume, or choose another folder")
