@@ -123,6 +123,7 @@ class Simulation:
         self._next_links = fast("getNextLinks", v.getNextLinks)
         self._lane_cache: dict[str, tuple[float, float]] = {}
         self._succ_cache: dict[str, frozenset[str]] = {}
+        self._via_cache: dict[str, tuple[str, ...]] = {}
         self._step = self._t.simulationStep
 
     # -- time ------------------------------------------------------------------------------------------------
@@ -255,6 +256,13 @@ class Simulation:
         ``is_open`` is SUMO's junction model's answer for now (signal and foes), ``state`` SUMO's link state."""
         return [tuple(c) for c in self._next_links(veh)]
 
+    def junction_foes(self, veh: str, dist_m: float) -> list[tuple]:
+        """``vehicle.getJunctionFoes``: vehicles whose paths cross or merge with the ego's at junctions within
+        ``dist_m``, each ``(foe, ego_dist, foe_dist, ego_exit_dist, foe_exit_dist, ego_lane, foe_lane,
+        ego_must_yield, foe_must_yield)``: distances (m) of each front to the conflict area's start and end, and
+        SUMO's right-of-way answer for the pair."""
+        return [tuple(f) for f in self._t.vehicle.getJunctionFoes(veh, dist_m)]
+
     def lane_info(self, lane: str) -> tuple[float, float]:
         """``(length m, speed limit m/s)`` of a lane (``lane.getLength``, ``lane.getMaxSpeed``), read once."""
         info = self._lane_cache.get(lane)
@@ -268,6 +276,17 @@ class Simulation:
         if succ is None:
             succ = self._succ_cache[lane] = frozenset(c[0].rpartition("_")[0] for c in self._t.lane.getLinks(lane))
         return succ
+
+    def lane_vias(self, lane: str) -> tuple[str, ...]:
+        """The junction-internal lanes a lane's links drive through (``lane.getLinks``), read once."""
+        vias = self._via_cache.get(lane)
+        if vias is None:
+            vias = self._via_cache[lane] = tuple(c[4] for c in self._t.lane.getLinks(lane) if c[4])
+        return vias
+
+    def lane_vehicles(self, lane: str) -> tuple[str, ...]:
+        """Vehicles on a lane in the last step (``lane.getLastStepVehicleIDs``)."""
+        return self._t.lane.getLastStepVehicleIDs(lane)
 
     def speed_factor(self, veh: str) -> float:
         """The vehicle's speed factor (``vehicle.getSpeedFactor``): it drives up to this times a lane's limit."""

@@ -21,6 +21,9 @@ from sumo_rlcf.sumo.adapter import Simulation
 
 STANDING_MPS = 0.1
 """Below this speed a vehicle counts as standing (SUMO's halting threshold)."""
+JUNCTION_WATCH_M = 30.0
+"""Junction foes are looked at from the comfortable stopping distance plus this before the stop line, and as far
+beyond it (the junction itself)."""
 ATTENTION_EXTRA_S = 3.0
 """Attention distance beyond the comfortable stopping distance, in seconds at the vehicle's top speed."""
 
@@ -33,6 +36,7 @@ class Driver:
     g_min_m: float
     T_s: float
     b_comf: float
+    a_max: float
     v_cap_mps: float
     """The model's desired speed: a limit at or above it changes nothing."""
     speed_factor: float
@@ -71,12 +75,19 @@ class Lookahead:
     drivers: dict[str, Driver] = field(default_factory=dict)
     red_light_violations: int = 0
     violation_events: list[dict] = field(default_factory=list)
+    _lengths: dict[str, float] = field(default_factory=dict)
 
     def add(self, vid: str, driver: Driver) -> None:
         self.drivers[vid] = driver
 
     def remove(self, vid: str) -> None:
         self.drivers.pop(vid, None)
+
+    def teleported(self, vid: str) -> None:
+        """A teleport is no drive through a red light: forget where the vehicle was."""
+        d = self.drivers.get(vid)
+        if d is not None:
+            d.edge, d.lane, d.first_state, d.next_check_s = "", "", "", -np.inf
 
     def scan(self, t: float, ids: list[str], idx: np.ndarray, speed: np.ndarray, gap: np.ndarray,
              leader_speed: np.ndarray, obey: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
@@ -160,6 +171,19 @@ class Lookahead:
                 dist += via_len + next_len
             if not inside and self._lane_leaves_route(d, lane, edge):
                 found.append(ob.stop_leader(to_end))  # the lane does not go on along the route: change lanes first
+        if inside or to_end <= v * v / (2.0 * d.b_comf) + JUNCTION_WATCH_M:
+            for foe, e_dist, f_dist, e_exit, f_exit, _el, _fl, e_yield, _f_yield in sim.junction_foes(vid, to_end + JUNCTION_WATCH_M):
+                if f_dist > 0 and not e_yield:
+                    continue
+                f_speed = float(sim.speeds_mps([foe])[0]) if f_dist > 0 else 0.0
+                stop_at = ob.conflict_stop(e_dist, e_exit, f_dist, f_exit, f_speed, e_yield, v, d.length_m, d.a_max, d.v_cap_mps)
+                if stop_at is not None:
+                    # not yet in the junction: wait at the stop line, where a waiting vehicle blocks no other movement
+                    found.append(ob.stop_leader(stop_at if inside else min(stop_at, to_end)))
+            if not inside and links and links[0][4]:
+                blocked = self._sibling_blocked(lane, links[0][4])
+                if blocked:
+                    found.append(ob.stop_leader(to_end))
         if d.has_stops:
             stop = sim.next_stop(vid)
             if stop is None:
@@ -179,6 +203,21 @@ class Lookahead:
             d.next_check_s = t + (to_end - attention) / max(d.v_cap_mps, v, 1.0)
         else:
             d.next_check_s = t
+
+    def _sibling_blocked(self, lane: str, via: str) -> bool:
+        """Whether a vehicle that left this lane for another movement still stands in the part of the junction
+        the movements share (SUMO does not count vehicles of one origin lane as each other's junction foes)."""
+        sim = self.sim
+        for other in sim.lane_vias(lane):
+            if other == via:
+                continue
+            for w in sim.lane_vehicles(other):
+                if w not in self._lengths:
+                    self._lengths[w] = sim.length_m(w)
+                back = float(sim.lane_positions_m([w])[0]) - self._lengths[w]
+                if back < ob.SHARED_START_M and float(sim.speeds_mps([w])[0]) < ob.QUEUE_SPEED_MPS:
+                    return True
+        return False
 
     def _lane_leaves_route(self, d: Driver, lane: str, edge: str) -> bool:
         """Whether the route goes on beyond this edge but the lane has no link to the next route edge."""

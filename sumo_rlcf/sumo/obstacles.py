@@ -36,6 +36,9 @@ the limit; inside the zone :func:`speed_cap` holds it there."""
 STOP_OVERSHOOT_M = -1.0
 """A ``<stop>``'s obstacle stands ``g_min - 1 m`` beyond its end position: the policy halts about its standstill
 gap short of a standing obstacle, so the vehicle comes to rest just before the end position, inside the stop."""
+SHARED_START_M = 5.0
+"""Movements that leave one lane share the first metres of the junction: a slow vehicle whose back is within this
+of its internal lane's start blocks the other movements of its lane."""
 QUEUE_SPEED_MPS = 2.0
 """A leader beyond the junction slower than this is a queue the vehicle must not drive into the junction behind."""
 
@@ -95,3 +98,45 @@ def min_over_constraints(n: int, base_accel: np.ndarray, rows: np.ndarray, extra
     if rows.size:
         np.minimum.at(out, rows, extra_accel)
     return out
+
+
+CONFLICT_GAP_S = 1.0
+"""Time a yielding vehicle keeps between clearing a conflict area and a priority foe's arrival there (SUMO's
+junction model asks for about as much)."""
+CONFLICT_MARGIN_M = 1.0
+"""A vehicle waiting for a foe stops this far before the conflict area."""
+COMMIT_DECEL_MPS2 = 4.5
+"""A vehicle that could stop before a conflict area only by braking harder than this is committed and goes on."""
+
+
+def time_to_cover(dist_m: float, speed_mps: float, a_max: float, v_cap_mps: float) -> float:
+    """Seconds to drive ``dist_m`` from ``speed_mps``, accelerating at ``a_max`` up to ``v_cap_mps``."""
+    if dist_m <= 0:
+        return 0.0
+    v, a = max(speed_mps, 0.0), max(a_max, 1e-3)
+    v_top = max(v_cap_mps, v, 0.1)
+    d_acc = (v_top * v_top - v * v) / (2.0 * a)
+    if dist_m <= d_acc:
+        return (np.sqrt(v * v + 2.0 * a * dist_m) - v) / a
+    return (v_top - v) / a + (dist_m - d_acc) / v_top
+
+
+def conflict_stop(ego_dist_m: float, ego_exit_m: float, foe_dist_m: float, foe_exit_m: float, foe_speed_mps: float,
+                  ego_must_yield: bool, speed_mps: float, length_m: float, a_max: float, v_cap_mps: float,
+                  foe_length_m: float = 5.0) -> float | None:  # fmt: skip
+    """Where the vehicle must stop for one junction foe (m ahead, before the conflict area), or ``None``.
+
+    A foe inside the conflict area blocks it for everyone. A foe the vehicle must yield to (SUMO's answer)
+    blocks it if it arrives before the vehicle has cleared the area with :data:`CONFLICT_GAP_S` to spare. A
+    vehicle already inside the area, or too close to stop at :data:`COMMIT_DECEL_MPS2`, goes on.
+    """
+    if ego_dist_m <= 0.0 or speed_mps * speed_mps > 2.0 * COMMIT_DECEL_MPS2 * max(ego_dist_m - CONFLICT_MARGIN_M, 0.0):
+        return None
+    stop_at = max(ego_dist_m - CONFLICT_MARGIN_M, 0.0)
+    if foe_dist_m <= 0.0 < foe_exit_m + foe_length_m:
+        return stop_at
+    if not ego_must_yield or foe_dist_m <= 0.0:
+        return None
+    t_foe = foe_dist_m / max(foe_speed_mps, 0.1)
+    t_clear = time_to_cover(ego_exit_m + length_m, speed_mps, a_max, v_cap_mps)
+    return stop_at if t_foe < t_clear + CONFLICT_GAP_S else None

@@ -50,6 +50,8 @@ from sumo_rlcf.sumo.scenario import PROFILE_KEY, Scenario, ScenarioError, load_s
 
 LOOKAHEAD_M = 200.0
 """Leader search distance, m (the model's g_max)."""
+LATE_WARNINGS = 3
+"""Late insertions warned about one by one; the rest are counted in one line (in city demand they are routine)."""
 SERIES_VEHICLES = 8
 """Vehicles (the first to depart) whose full time series are kept for the plots."""
 TRAJECTORY_COLUMNS = [
@@ -219,6 +221,7 @@ class Controller:
         self.collision_events: list[dict] = []
         self._colliding: set[tuple[str, str]] = set()
         self.teleports = 0
+        self._late: list[tuple[str, float]] = []
         self.steps = 0
         self.share_candidates = 0
         """Selected vehicles that departed, before the ``--rl-share`` draw."""
@@ -283,6 +286,7 @@ class Controller:
                 self._dirty = True
         for vid in sim.teleport_started():
             self.teleports += 1
+            self.look.teleported(vid)
             if vid in self.vehicles and vid in self._active:
                 self._active.remove(vid)
                 self.stats.break_jerk(self.vehicles[vid].slot)
@@ -324,18 +328,20 @@ class Controller:
                 )
         delay = sim.depart_delay_s(vid)
         if delay > 0.5 * self.dt and (self.sc.vehicles.get(vid) is not None):
-            self._warn(
-                f"vehicle {vid!r} was inserted {delay:.1f} s late: its departure is unsafe for its vType's "
-                "carFollowModel (SUMO's insertion check)"
-            )
+            self._late.append((vid, delay))
+            if len(self._late) <= LATE_WARNINGS:
+                self._warn(
+                    f"vehicle {vid!r} was inserted {delay:.1f} s late: its departure is unsafe for its vType's "
+                    "carFollowModel (SUMO's insertion check)"
+                )
         role = "profile" if speeds is not None else self.mode
         self.vehicles[vid] = _Vehicle(self.stats.new_slot(), vtype, policy, speeds, k, sim.min_gap_m(vid), role, t, style=style)
         if policy is not None and speeds is None:  # its mean following time gap, with the RL driver's g_min and v_des
             p = self.models[policy].params
-            driver = {"g_min": p.g_min, "v_des": p.v_des, "T": p.T, "b_comf": p.b_comf, **(style or {})}
+            driver = {"g_min": p.g_min, "v_des": p.v_des, "T": p.T, "b_comf": p.b_comf, "a_max": p.a_max, **(style or {})}
             self.stats.set_driver(self.vehicles[vid].slot, driver["g_min"], driver["v_des"])
             self.look.add(vid, Driver(length_m=sim.length_m(vid), g_min_m=driver["g_min"], T_s=driver["T"],
-                                      b_comf=driver["b_comf"], v_cap_mps=driver["v_des"],
+                                      b_comf=driver["b_comf"], a_max=driver["a_max"], v_cap_mps=driver["v_des"],
                                       speed_factor=sim.speed_factor(vid), route=sim.route_edges(vid),
                                       has_stops=sim.next_stop(vid) is not None))  # fmt: skip
         prof = self._profiles.get(spec) if spec else None
@@ -559,6 +565,11 @@ class Controller:
     # -- results --------------------------------------------------------------------------------------------------
     def metrics(self, wall_s: float) -> dict:
         """Everything ``metrics.json`` holds (SI units; ``None`` where a figure does not exist)."""
+        if len(self._late) > LATE_WARNINGS:
+            self._warn(
+                f"{len(self._late) - LATE_WARNINGS} more vehicles were inserted late (up to "
+                f"{max(d for _, d in self._late):.1f} s): SUMO's insertion check found no safe gap at their departure"
+            )
         per_vehicle = {}
         for vid, x in self.vehicles.items():
             per_vehicle[vid] = {
