@@ -54,6 +54,25 @@ def follow_observation(
     )
 
 
+def follow_observation_into(
+    out: np.ndarray, speed_mps: np.ndarray, accel_mps2: np.ndarray, leader_speed_mps: np.ndarray, gap_m: np.ndarray,
+    params: RewardParams,
+) -> np.ndarray:
+    """``follow_observation`` (speeds divided by ``v_des``) written into ``out`` ``(n, 4)``, for float arrays ``(n,)``
+    as ``Model.acceleration`` checks them (gap not NaN). The same operations, so the same values to the bit; its
+    first two columns are ``free_observation``. Returns ``out``."""
+    v, a, vl, g = speed_mps, accel_mps2, leader_speed_mps, gap_m
+    np.divide(v, params.v_des, out=out[:, 0])
+    np.subtract(a, params.a_min, out=out[:, 1])
+    np.divide(out[:, 1], params.a_max - params.a_min, out=out[:, 1])
+    np.subtract(vl, v, out=out[:, 2])
+    np.divide(out[:, 2], params.v_des, out=out[:, 2])
+    np.copyto(out[:, 2], 0.0, where=~np.isfinite(g))  # no leader: its speed is the follower's, (v - v) / v_des
+    np.minimum(g, params.g_max, out=out[:, 3])  # no leader (inf): g_max
+    np.divide(out[:, 3], params.g_max, out=out[:, 3])
+    return out
+
+
 def action_to_accel(action: np.ndarray, params: RewardParams) -> np.ndarray:
     """Map the actor's tanh output in ``[-1, 1]`` to ``min(|a_min| * a, a_max)``, m/s^2."""
     return np.minimum(-params.a_min * np.asarray(action, dtype=float), params.a_max)

@@ -10,7 +10,11 @@ actions. No torch needed.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
+import os
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -23,16 +27,81 @@ from sumo_rlcf.observation import (
     StyleRanges,
     action_to_accel,
     follow_observation,
+    follow_observation_into,
     free_observation,
 )
 from sumo_rlcf.reward import RewardParams
-from sumo_rlcf.safety import emergency_brake
+from sumo_rlcf.safety import EMERGENCY_MARGIN_M, EMERGENCY_TRIGGER_MPS2, emergency_brake
 
 META_KEY = "sumo_rlcf"
 POLICY_FORMAT = "sumo_rlcf.policy/1"
 MODEL_FORMAT = "sumo_rlcf.model/1"
 KINDS = ("free", "follow")
 OBS_DIM = {"free": FREE_OBS_DIM, "follow": FOLLOW_OBS_DIM}
+
+CHUNK_ROWS = 2048
+"""Rows per pass of the batched inference (a multiple of 16, see ``_chunks``): a chunk's hidden activations stay in
+the core's cache, and the memory beyond the inputs and the result stays a few hundred kB at any batch size."""
+ONE_THREAD_GEMM_MNK = 65536 * 4
+"""OpenBLAS runs a matrix product ``(m, k) @ (k, n)`` on the calling thread when ``m k n`` is at most this
+(``SMP_THRESHOLD_MIN * GEMM_MULTITHREAD_THRESHOLD``), a matrix-vector product ``(m, k) @ (k,)`` when ``m k`` is
+below ``ONE_THREAD_GEMV_MK``; above, it splits the product over its threads."""
+ONE_THREAD_GEMV_MK = 2304 * 4
+BIAS_TILE_ROWS = 16
+"""Rows a bias is added to in one go: ``h + b`` loops over 16 rows at once instead of once per row."""
+
+
+class _Layers:
+    """A policy's layers prepared for batched float64 inference: each hidden layer's weight as ``(in, out)`` and
+    its bias, also repeated for ``BIAS_TILE_ROWS`` rows, and the output layer's weight as a contiguous vector.
+    Activations go into buffers allocated once per call and reused chunk after chunk; biases and ReLUs are applied
+    in place. The operations and their order are those of ``h = max(h @ W.T + b, 0)``, ``h @ w.T + b``, so the
+    results are the same to the bit."""
+
+    def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        # W.T as a view of W (out, in), not a copy: BLAS then takes the same kernels as for ``h @ W.T``; a copy
+        # would take others for one row (a matrix-vector product), rounded otherwise in the last bit
+        self.hidden = [(np.asarray(w, dtype=np.float64).T, np.asarray(b, dtype=np.float64)) for w, b in weights[:-1]]
+        self.bias_tiles = [np.tile(b, BIAS_TILE_ROWS) for _, b in self.hidden]
+        w, b = weights[-1]
+        self.w_out = np.ascontiguousarray(np.asarray(w, dtype=np.float64)[0])
+        self.b_out = np.asarray(b, dtype=np.float64)
+        self.widths = [w.shape[1] for w, _ in self.hidden]
+        rows = [ONE_THREAD_GEMM_MNK // (w.shape[0] * w.shape[1]) for w, _ in self.hidden]
+        self.one_thread_rows = min(rows + [(ONE_THREAD_GEMV_MK - 1) // self.w_out.size])
+        """Rows up to which OpenBLAS computes every product on the calling thread."""
+
+    def buffers(self, rows: int) -> list[np.ndarray]:
+        return [np.empty((rows, k)) for k in self.widths]
+
+    def forward(self, x: np.ndarray, out: np.ndarray, bufs: list[np.ndarray]) -> np.ndarray:
+        """The actor's output before its tanh for the rows ``x`` ``(c, in)``, written into ``out`` ``(c,)``."""
+        c = x.shape[0]
+        tiled = c - c % BIAS_TILE_ROWS
+        h = x
+        for (w, b), tile, buf in zip(self.hidden, self.bias_tiles, bufs):
+            o = buf[:c]
+            np.matmul(h, w, out=o)
+            if tiled:  # h + b as one long loop over whole tiles of rows, not one short loop per row
+                t = o[:tiled].reshape(-1, tile.size)
+                np.add(t, tile, out=t)
+            if tiled < c:
+                np.add(o[tiled:], b, out=o[tiled:])
+            np.maximum(o, 0.0, out=o)
+            h = o
+        np.matmul(h, self.w_out, out=out)
+        return np.add(out, self.b_out, out=out)
+
+
+def _chunks(n: int) -> list[tuple[int, int]]:
+    """``(start, stop)`` of the chunks of at most ``CHUNK_ROWS`` rows covering ``n`` rows, starting at multiples of
+    16 rows. A product's rows are then grouped into BLAS's register blocks (4, 8 or 16 rows) as in one product
+    over all ``n`` rows, so each result is the same to the bit. The last chunk never has one row unless ``n`` is 1
+    (BLAS would take it as a matrix-vector product, rounded otherwise): it takes 16 more rows then."""
+    bounds = [(s, min(n, s + CHUNK_ROWS)) for s in range(0, n, CHUNK_ROWS)]
+    if len(bounds) > 1 and bounds[-1][1] - bounds[-1][0] == 1:
+        bounds[-2:] = [(bounds[-2][0], n - 17), (n - 17, n)]
+    return bounds
 
 
 @dataclass
@@ -59,18 +128,32 @@ class Policy:
         if dim != 1:
             raise ValueError(f"{self.kind} policy must end in 1 output, got {dim}")
         self.params = RewardParams.from_dict(self.meta.get("reward_params", {}))
+        self._layers = _Layers(self.weights)
+        self._layers_of = self.weights
 
     @property
     def hidden(self) -> list[int]:
         return [w.shape[0] for w, _ in self.weights[:-1]]
 
+    @property
+    def layers(self) -> _Layers:
+        """The weights prepared for inference (prepared again if ``weights`` was replaced)."""
+        if self._layers_of is not self.weights:
+            self._layers, self._layers_of = _Layers(self.weights), self.weights
+        return self._layers
+
     def action(self, obs: np.ndarray) -> np.ndarray:
-        """Actor output in ``[-1, 1]`` for observations ``(n, obs_dim)``."""
-        h = np.asarray(obs, dtype=np.float64)
-        for w, b in self.weights[:-1]:
-            h = np.maximum(h @ w.T + b, 0.0)
-        w, b = self.weights[-1]
-        return np.tanh(h @ w.T + b)[:, 0]
+        """Actor output in ``[-1, 1]`` for observations ``(n, obs_dim)``: in chunks of ``CHUNK_ROWS`` rows, on one
+        BLAS thread (``one_blas_thread``)."""
+        x = np.asarray(obs, dtype=np.float64)
+        layers = self.layers
+        n = x.shape[0]
+        out = np.empty(n)
+        bufs = layers.buffers(min(n, CHUNK_ROWS))
+        with one_blas_thread(min(n, CHUNK_ROWS) > layers.one_thread_rows):
+            for s, e in _chunks(n):
+                np.tanh(layers.forward(x[s:e], out[s:e], bufs), out=out[s:e])
+        return out
 
     def accel(self, obs: np.ndarray) -> np.ndarray:
         """Acceleration in m/s^2 for observations ``(n, obs_dim)``."""
@@ -79,18 +162,34 @@ class Policy:
     def drive(self, speed, accel, leader_speed=None, gap=None, params: RewardParams | None = None) -> np.ndarray:
         """Acceleration (m/s^2) of drivers with ``params`` (default: the trained ones; fields scalars or
         ``(n,)``): the observation, the style inputs if the policy takes them, the action mapping with
-        each driver's a_max. Inputs as ``Model.acceleration``."""
+        each driver's a_max. Inputs as ``Model.acceleration``. In chunks of ``CHUNK_ROWS`` rows, on one BLAS
+        thread."""
         p = self.params if params is None else params
-        if self.kind == "free":
-            obs = free_observation(speed, accel, p)
-        else:
-            obs = follow_observation(speed, accel, leader_speed, gap, p, self.style.speed_scale or None)
-        if self.style:
-            n = obs.shape[:1]
-            v_in = np.broadcast_to(np.asarray(speed, dtype=float), n)
-            g_in = None if gap is None else np.broadcast_to(np.asarray(gap, dtype=float), n)
-            obs = np.concatenate([obs, self.style.inputs(p, v_in, g_in)], axis=1)
-        return action_to_accel(self.action(obs), p)
+        xs = [None if x is None else np.asarray(x, dtype=float) for x in (speed, accel, leader_speed, gap)]
+        shape = np.broadcast_shapes(*(x.shape for x in xs if x is not None),
+                                    *(np.shape(getattr(p, f.name)) for f in dataclasses.fields(p)))  # fmt: skip
+        if len(shape) != 1:
+            raise ValueError(f"drive takes speeds, accelerations, gaps and parameters of shape (n,) or scalars, "
+                             f"which broadcast to shape {shape}")  # fmt: skip
+        n = shape[0]
+        xs = [None if x is None else np.broadcast_to(x, shape) for x in xs]
+        layers = self.layers
+        out = np.empty(n)
+        bufs = layers.buffers(min(n, CHUNK_ROWS))
+        with one_blas_thread(min(n, CHUNK_ROWS) > layers.one_thread_rows):
+            for s, e in _chunks(n):
+                v, a, vl, g = (None if x is None else x[s:e] for x in xs)
+                q = param_rows(p, s, e, n)
+                if self.kind == "free":
+                    obs = free_observation(v, a, q)
+                else:
+                    obs = follow_observation(v, a, vl, g, q, self.style.speed_scale or None)
+                if self.style:
+                    obs = np.concatenate([obs, self.style.inputs(q, v, g)], axis=1)
+                u = np.tanh(layers.forward(obs, out[s:e], bufs), out=out[s:e])
+                np.multiply(u, -np.asarray(q.a_min, dtype=float), out=u)  # action_to_accel, in place
+                np.minimum(u, q.a_max, out=u)
+        return out
 
     # -- files -------------------------------------------------------------------------------------------------
     def tensors(self, prefix: str = "") -> dict[str, np.ndarray]:
@@ -206,9 +305,28 @@ class Model:
         leader; its leader speed is then ignored and may be NaN).
         """
         v, a, vl, g = _check_inputs(speed, accel, leader_speed, gap)
-        a_free = self.free.accel(free_observation(v, a, self.free.params))
-        a_follow = self.follow.accel(follow_observation(v, a, vl, g, self.follow.params))
-        return self._braked(np.minimum(a_free, a_follow), v, vl, g)
+        n = v.shape[0]
+        rows = min(n, CHUNK_ROWS)
+        free, follow = self.free.layers, self.follow.layers
+        fp = self.follow.params  # v_des, a_min and a_max as the free policy's (checked in __init__)
+        out = np.empty(n)
+        obs, z_free = np.empty((rows, FOLLOW_OBS_DIM)), np.empty(rows)
+        bufs_free, bufs_follow = free.buffers(rows), follow.buffers(rows)
+        with one_blas_thread(rows > min(free.one_thread_rows, follow.one_thread_rows)):
+            for s, e in _chunks(n):
+                c = e - s
+                x = follow_observation_into(obs[:c], v[s:e], a[s:e], vl[s:e], g[s:e], fp)
+                zf = free.forward(x[:, :FREE_OBS_DIM], z_free[:c], bufs_free)  # free_observation: the first columns
+                acc = follow.forward(x, out[s:e], bufs_follow)
+                # min(map(tanh(z_free)), map(tanh(z_follow))) as map(tanh(min(z_free, z_follow))): both policies
+                # map their action alike (a_min, a_max checked in __init__), and tanh and the map are monotone
+                np.minimum(zf, acc, out=acc)
+                np.tanh(acc, out=acc)
+                np.multiply(acc, -fp.a_min, out=acc)  # action_to_accel, in place
+                np.minimum(acc, fp.a_max, out=acc)
+                if self.emergency_brake:
+                    _brake_in_place(acc, v[s:e], vl[s:e], g[s:e], fp.a_min)
+        return out
 
     def save(self, path: str | Path) -> None:
         from safetensors.numpy import save_file
@@ -225,6 +343,27 @@ class Model:
 
     def __repr__(self) -> str:
         return f"Model({self.name!r}, free={self.free.hidden}, follow={self.follow.hidden}, params={self.params})"
+
+
+def _brake_in_place(acc: np.ndarray, v: np.ndarray, vl: np.ndarray, g: np.ndarray, a_min: float) -> np.ndarray:
+    """``acc = min(acc, emergency_brake(g, v, vl, a_min))``, with the brake evaluated only where it can fire.
+
+    ``required_deceleration`` is at most ``(v - min(v_l, 0))^2 / (2 max(g - margin, 1 mm))``: its closing term is that
+    with ``v - v_l`` (at most ``v - min(v_l, 0)``), its stopping term that with ``v`` over a larger gap, and rounding
+    keeps the order. Rows where this bound stays below the trigger (a 1e-9 margin for its rounding) cannot brake;
+    the others (rare: cut-ins, standing leaders close ahead) get ``emergency_brake`` itself. No leader (gap inf)
+    bounds at 0."""
+    vv = np.minimum(vl, 0.0)
+    np.subtract(v, vv, out=vv)
+    np.multiply(vv, vv, out=vv)
+    room = g - EMERGENCY_MARGIN_M
+    np.maximum(room, 1e-3, out=room)
+    np.multiply(room, 2.0 * EMERGENCY_TRIGGER_MPS2 * (1.0 - 1e-9), out=room)
+    idx = np.flatnonzero(vv >= room)
+    if idx.size:
+        acc[idx] = np.minimum(acc[idx], emergency_brake(g[idx], v[idx], vl[idx], a_min, EMERGENCY_TRIGGER_MPS2,
+                                                        EMERGENCY_MARGIN_M))  # fmt: skip
+    return acc
 
 
 def _check_inputs(speed, accel, leader_speed, gap) -> tuple[np.ndarray, ...]:
@@ -263,13 +402,81 @@ def _check_inputs(speed, accel, leader_speed, gap) -> tuple[np.ndarray, ...]:
 
 
 def limit_blas_threads(n: int = 1) -> None:
-    """Cap BLAS threads process-wide: the policies' small batched matmuls run 2-100x slower on several
-    BLAS threads than on one (measured here on 2 cores), and training runs share the cores."""
+    """Cap BLAS threads process-wide, for the other numpy work of a process sharing its cores (training runs,
+    parallel workers). The model API needs no cap: its products run on one thread (``one_blas_thread``)."""
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:  # optional speed-up only
         return
     threadpool_limits(n)
+
+
+_blas_lock = threading.Lock()
+_blas_libraries: list | None = None
+_blas_users = 0
+_blas_saved: list = []
+
+
+def _blas_after_fork() -> None:
+    global _blas_lock, _blas_users, _blas_saved
+    _blas_lock, _blas_users, _blas_saved = threading.Lock(), 0, []
+
+
+os.register_at_fork(after_in_child=_blas_after_fork)
+
+
+def _blas_controllers() -> list:
+    global _blas_libraries
+    if _blas_libraries is None:
+        try:
+            from threadpoolctl import ThreadpoolController
+
+            _blas_libraries = [c for c in ThreadpoolController().lib_controllers if c.user_api == "blas"]
+        except Exception:  # no threadpoolctl, or a library it cannot drive: products as BLAS threads them
+            _blas_libraries = []
+    return _blas_libraries
+
+
+@contextmanager
+def one_blas_thread(active: bool = True):
+    """BLAS on one thread inside, restored after (``active`` False: nothing changes).
+
+    The policies' products are small, ``(n, 4) @ (4, 32)``, ``(n, 32) @ (32, 32)``: on several threads BLAS spends
+    more on starting and joining them than on the arithmetic, and on cores other work holds it waits for them
+    (measured on 2 cores: 1.1-7 times slower than one thread at n = 1000-10^6). The cap is process-wide while it
+    holds, so BLAS calls of other Python threads in that time run on one thread too; overlapping uses (threads)
+    share one cap, restored when the last ends."""
+    global _blas_users, _blas_saved
+    if not active or not _blas_controllers():
+        yield
+        return
+    with _blas_lock:
+        if _blas_users == 0:
+            _blas_saved = [(c, k) for c in _blas_libraries if (k := c.get_num_threads()) not in (None, 1)]
+            for c, _ in _blas_saved:
+                c.set_num_threads(1)
+        _blas_users += 1
+    try:
+        yield
+    finally:
+        with _blas_lock:
+            _blas_users -= 1
+            if _blas_users == 0:
+                for c, k in _blas_saved:
+                    c.set_num_threads(k)
+                _blas_saved = []
+
+
+def param_rows(p: RewardParams, start: int, stop: int, n: int) -> RewardParams:
+    """``p`` for the drivers ``start:stop`` of ``n``: its ``(n,)`` array fields cut to those rows, the rest as they
+    are. Not validated again (rows of valid arrays are valid)."""
+    cut = {f.name: x[start:stop] for f in dataclasses.fields(p) if np.shape(x := getattr(p, f.name)) == (n,)}
+    if not cut:
+        return p
+    q = copy.copy(p)
+    for k, x in cut.items():
+        object.__setattr__(q, k, x)
+    return q
 
 
 def shipped_models() -> list[str]:

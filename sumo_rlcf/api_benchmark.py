@@ -1,0 +1,216 @@
+"""``python -m sumo_rlcf.api_benchmark [--model NAME ...] [--sizes N,N,...] [--repeats N] [--json PATH]``.
+
+Speed, memory and agreement of the model API, ``load_model(NAME).acceleration``, on random batches of n
+vehicles (speeds 0-30 m/s, accelerations -3 to 2 m/s^2, gaps 1-200 m, a fifth without a leader; the styled
+model with a style drawn per vehicle over its trained ranges), against ``reference_acceleration``, the plain
+float64 implementation the chunked one replaced:
+
+* decisions per second, the fastest of ``--repeats`` timings, with one BLAS thread (``threadpoolctl``) and with
+  the process's default threads, for the API and the reference;
+* peak memory allocated during one call at the largest n (``tracemalloc``), as a multiple of the inputs' size;
+* the largest absolute difference to the reference, m/s^2, and how many results differ at all.
+
+A benchmark, not a test: timings vary with what else runs on the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_SIZES = (100, 1000, 10_000, 100_000, 1_000_000)
+NO_LEADER_SHARE = 0.2
+
+
+def _reference_action(policy, obs: np.ndarray) -> np.ndarray:
+    h = np.asarray(obs, dtype=np.float64)
+    for w, b in policy.weights[:-1]:
+        h = np.maximum(h @ w.T + b, 0.0)
+    w, b = policy.weights[-1]
+    return np.tanh(h @ w.T + b)[:, 0]
+
+
+def _reference_drive(policy, speed, accel, leader_speed=None, gap=None, params=None) -> np.ndarray:
+    from sumo_rlcf.observation import action_to_accel, follow_observation, free_observation
+
+    p = policy.params if params is None else params
+    if policy.kind == "free":
+        obs = free_observation(speed, accel, p)
+    else:
+        obs = follow_observation(speed, accel, leader_speed, gap, p, policy.style.speed_scale or None)
+    if policy.style:
+        n = obs.shape[:1]
+        v_in = np.broadcast_to(np.asarray(speed, dtype=float), n)
+        g_in = None if gap is None else np.broadcast_to(np.asarray(gap, dtype=float), n)
+        obs = np.concatenate([obs, policy.style.inputs(p, v_in, g_in)], axis=1)
+    return action_to_accel(_reference_action(policy, obs), p)
+
+
+def reference_acceleration(model, speed, accel, leader_speed, gap, **style) -> np.ndarray:
+    """``model.acceleration(speed, accel, leader_speed, gap, **style)`` as computed before the chunked inference:
+    whole-batch float64 products on the transposed weights, a new array for every bias and ReLU. Inputs unchecked."""
+    from sumo_rlcf.observation import action_to_accel, follow_observation, free_observation
+    from sumo_rlcf.safety import emergency_brake
+    from sumo_rlcf.styled import StyledModel
+
+    v, a, vl, g = (np.asarray(x, dtype=float) for x in (speed, accel, leader_speed, gap))
+    if isinstance(model, StyledModel):
+        params = model.style_params(v.shape[0], **style)
+        acc = _reference_drive(model.follow, v, a, vl, g, model.policy_inputs(params))
+        a_free = _reference_drive(model.free, v, a, params=params)
+        acc = np.where(g >= params.g_max, a_free, np.minimum(acc, a_free))
+    else:
+        free, follow = model.free, model.follow
+        a_free = action_to_accel(_reference_action(free, free_observation(v, a, free.params)), free.params)
+        a_follow = action_to_accel(_reference_action(follow, follow_observation(v, a, vl, g, follow.params)), follow.params)
+        acc = np.minimum(a_free, a_follow)
+    if model.emergency_brake:
+        acc = np.minimum(acc, emergency_brake(g, v, vl, model.params.a_min))
+    return acc
+
+
+def random_inputs(model, n: int, seed: int = 0) -> tuple[tuple[np.ndarray, ...], dict[str, np.ndarray]]:
+    """``(speed, accel, leader_speed, gap)`` of ``n`` vehicles, a fifth without a leader (gap inf, leader speed NaN),
+    and for a style-conditioned model a style per vehicle, uniform over its trained ranges (else ``{}``)."""
+    from sumo_rlcf.styled import StyledModel
+
+    rng = np.random.default_rng(seed)
+    v = rng.uniform(0.0, 30.0, n)
+    a = rng.uniform(-3.0, 2.0, n)
+    vl = rng.uniform(0.0, 30.0, n)
+    g = rng.uniform(1.0, 200.0, n)
+    alone = rng.random(n) < NO_LEADER_SHARE
+    g[alone], vl[alone] = np.inf, np.nan
+    style = {}
+    if isinstance(model, StyledModel):
+        style = {k: rng.uniform(*model.style.bounds(k), n) for k in model.style.names}
+    return (v, a, vl, g), style
+
+
+def _rate(fn, n: int, repeats: int) -> float:
+    """Decisions per second of ``fn()`` on ``n`` vehicles: the fastest of ``repeats`` timings, each of enough calls
+    to take about 20 ms."""
+    calls = max(1, int(2e4 // max(n, 1)))
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / calls)
+    return n / best
+
+
+def _peak_ratio(fn, inputs_bytes: int) -> float:
+    """Peak memory allocated during ``fn()``, as a multiple of ``inputs_bytes``."""
+    tracemalloc.start()
+    try:
+        fn()
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    return peak / inputs_bytes
+
+
+def benchmark_model(name: str, sizes=DEFAULT_SIZES, repeats: int = 5, reference: bool = True) -> dict:
+    """Figures of one model (see the module docstring)."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from sumo_rlcf.policy import load_model
+
+    model = load_model(name)
+    blas = [f"{i['internal_api']} {i['version']}, {i['num_threads']} threads" for i in threadpool_info() if i["user_api"] == "blas"]
+    out: dict = {"model": name, "blas": blas, "repeats": repeats, "sizes": []}
+    for n in sizes:
+        (v, a, vl, g), style = random_inputs(model, n, seed=n)
+        api = lambda: model.acceleration(v, a, vl, g, **style)  # noqa: E731
+        ref = lambda: reference_acceleration(model, v, a, vl, g, **style)  # noqa: E731
+        got, want = api(), reference_acceleration(model, v, a, vl, g, **style)
+        row = {"n": n, "max_abs_diff": float(np.max(np.abs(got - want))), "differing": int(np.sum(got != want))}
+        for label, fn in (("api", api), ("reference", ref)) if reference else (("api", api),):
+            with threadpool_limits(1, user_api="blas"):
+                row[f"{label}_1_thread_per_s"] = _rate(fn, n, repeats)
+            row[f"{label}_default_threads_per_s"] = _rate(fn, n, repeats)
+        out["sizes"].append(row)
+    n = max(sizes)
+    (v, a, vl, g), style = random_inputs(model, n, seed=n)
+    nbytes = sum(x.nbytes for x in (v, a, vl, g, *style.values()))
+    out["memory"] = {"n": n, "inputs_mb": nbytes / 1e6,
+                     "api_peak_ratio": _peak_ratio(lambda: model.acceleration(v, a, vl, g, **style), nbytes)}  # fmt: skip
+    if reference:
+        out["memory"]["reference_peak_ratio"] = _peak_ratio(lambda: reference_acceleration(model, v, a, vl, g, **style), nbytes)
+    return out
+
+
+def report(res: dict) -> str:
+    """The figures of ``benchmark_model`` as a table, M decisions/s."""
+    ref = "reference_1_thread_per_s" in res["sizes"][0]
+    lines = [f"{res['model']}: M decisions/s, fastest of {res['repeats']} ({'; '.join(res['blas']) or 'no BLAS found'})",
+             "       n   1 thread   default" + ("   reference: 1 thread   default" if ref else "")
+             + "   max |diff| m/s^2   differing"]  # fmt: skip
+    for r in res["sizes"]:
+        line = f"{r['n']:>8} {r['api_1_thread_per_s'] / 1e6:10.2f} {r['api_default_threads_per_s'] / 1e6:9.2f}"
+        if ref:
+            line += f" {r['reference_1_thread_per_s'] / 1e6:21.2f} {r['reference_default_threads_per_s'] / 1e6:9.2f}"
+        lines.append(line + f" {r['max_abs_diff']:18.1e} {r['differing']:11d}")
+    m = res["memory"]
+    mem = f"peak memory of one call at n = {m['n']} ({m['inputs_mb']:.0f} MB of inputs): {m['api_peak_ratio']:.2f}x the inputs"
+    if ref:
+        mem += f" (reference {m['reference_peak_ratio']:.1f}x)"
+    lines.append(mem)
+    return "\n".join(lines)
+
+
+def _sizes(text: str) -> list[int]:
+    try:
+        sizes = [int(float(s)) for s in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of vehicle counts") from None
+    if not sizes or any(n < 1 or n > 10**8 for n in sizes):
+        raise argparse.ArgumentTypeError(f"vehicle counts must lie from 1 to 1e8, got {text!r}")
+    return sizes
+
+
+def _repeats(text: str) -> int:
+    try:
+        k = int(text)
+    except ValueError:
+        k = 0
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"repeats must be a whole number >= 1, got {text!r}")
+    return k
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.api_benchmark", description=__doc__.split("\n\n")[1])
+    ap.add_argument("--model", nargs="+", default=["default"], help="shipped names or model files (default: default)")
+    ap.add_argument("--sizes", type=_sizes, default=list(DEFAULT_SIZES),
+                    help="vehicle counts, comma-separated (default: 100,1000,10000,100000,1000000)")  # fmt: skip
+    ap.add_argument("--repeats", type=_repeats, default=5, help="timings per figure, the fastest kept (default 5)")
+    ap.add_argument("--no-reference", action="store_true", help="skip timing the reference implementation")
+    ap.add_argument("--json", type=Path, help="also write the figures here")
+    args = ap.parse_args(argv)
+    from sumo_rlcf.policy import load_model
+
+    for name in args.model:
+        try:
+            load_model(name)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+    results = []
+    for name in args.model:
+        results.append(benchmark_model(name, args.sizes, args.repeats, reference=not args.no_reference))
+        print(report(results[-1]), flush=True)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
