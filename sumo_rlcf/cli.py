@@ -34,7 +34,8 @@ class Parser(argparse.ArgumentParser):
 
 def entry(main: Callable[..., int]) -> Callable[..., int]:
     """Decorate a command's ``main(argv)``: bad arguments return 2 like any other bad input, whether it runs as a
-    program or is called (``--help`` still exits)."""
+    program or is called (``--help`` still exits); a Ctrl-C the command does not report itself (before its work
+    started, say) is the one interrupt line too: outputs are written only when complete, so nothing was."""
 
     @functools.wraps(main)
     def wrapped(*args, **kwargs) -> int:
@@ -42,8 +43,18 @@ def entry(main: Callable[..., int]) -> Callable[..., int]:
             return main(*args, **kwargs)
         except BadArguments as exc:
             return int(exc.code)
+        except KeyboardInterrupt:
+            return interrupted(_prog(main), "nothing written (earlier outputs are as they were)")
 
     return wrapped
+
+
+def _prog(main: Callable) -> str:
+    mod = main.__module__
+    if mod == "__main__":  # run as python -m PACKAGE.MODULE
+        spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+        mod = spec.name if spec is not None else mod
+    return "python -m " + mod.removesuffix(".__main__")
 
 
 def _bounds_text(gt, ge, le, lt) -> str:

@@ -244,3 +244,14 @@ def test_ctrl_c_during_a_run_keeps_the_earlier_output(world, tmp_path):
     assert proc.returncode == 130, err
     assert err == f"interrupted: the simulation of test (python -m sumo_rlcf.run); {out} kept as it was\n"
     assert listing(tmp_path) == before
+
+
+def test_ctrl_c_before_the_work_started_is_the_same_one_line(world, monkeypatch, capsys):
+    import sumo_rlcf.run
+
+    monkeypatch.setattr(sumo_rlcf.run, "run_scenarios", _interrupt)  # as if while the scenario loads
+    monkeypatch.chdir(world["cwd"])
+    assert sumo_rlcf.run.main([world["scenario"], "--out", "o"]) == 130
+    assert capsys.readouterr().err == (
+        "interrupted: python -m sumo_rlcf.run; nothing written (earlier outputs are as they were)\n"
+    )
