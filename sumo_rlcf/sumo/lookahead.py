@@ -76,6 +76,9 @@ class Lookahead:
     red_light_violations: int = 0
     violation_events: list[dict] = field(default_factory=list)
     _lengths: dict[str, float] = field(default_factory=dict)
+    _mirror_t: float = -1.0
+    _mirror_cur: dict[str, list[tuple]] = field(default_factory=dict)
+    _mirror_prev: dict[str, list[tuple]] = field(default_factory=dict)
 
     def add(self, vid: str, driver: Driver) -> None:
         self.drivers[vid] = driver
@@ -172,7 +175,7 @@ class Lookahead:
             if not inside and self._lane_leaves_route(d, lane, edge):
                 found.append(ob.stop_leader(to_end))  # the lane does not go on along the route: change lanes first
         if inside or to_end <= v * v / (2.0 * d.b_comf) + JUNCTION_WATCH_M:
-            for foe, e_dist, f_dist, e_exit, f_exit, _el, _fl, e_yield, _f_yield in sim.junction_foes(vid, to_end + JUNCTION_WATCH_M):
+            for foe, e_dist, f_dist, e_exit, f_exit, _el, _fl, e_yield, _f_yield in self._foes(t, vid, v, to_end):
                 if f_dist > 0 and not e_yield:
                     continue
                 f_speed = float(sim.speeds_mps([foe])[0]) if f_dist > 0 else 0.0
@@ -181,9 +184,7 @@ class Lookahead:
                     # not yet in the junction: wait at the stop line, where a waiting vehicle blocks no other movement
                     found.append(ob.stop_leader(stop_at if inside else min(stop_at, to_end)))
             if not inside and links and links[0][4]:
-                blocked = self._sibling_blocked(lane, links[0][4])
-                if blocked:
-                    found.append(ob.stop_leader(to_end))
+                found += self._sibling_leaders(lane, links[0][4], to_end)
         if d.has_stops:
             stop = sim.next_stop(vid)
             if stop is None:
@@ -204,10 +205,34 @@ class Lookahead:
         else:
             d.next_check_s = t
 
-    def _sibling_blocked(self, lane: str, via: str) -> bool:
-        """Whether a vehicle that left this lane for another movement still stands in the part of the junction
-        the movements share (SUMO does not count vehicles of one origin lane as each other's junction foes)."""
+    def _foes(self, t: float, vid: str, v: float, to_end: float) -> list[tuple]:
+        """The vehicle's junction foes: SUMO's list for it, and the pairs in which other vehicles named it (SUMO
+        lists some conflicts, e.g. a turning vehicle's with oncoming traffic, only on the other side)."""
+        if t != self._mirror_t:
+            self._mirror_prev, self._mirror_cur, self._mirror_t = self._mirror_cur, {}, t
+        own = self.sim.junction_foes(vid, to_end + JUNCTION_WATCH_M)
+        for foe, e_dist, f_dist, e_exit, f_exit, e_lane, f_lane, e_yield, f_yield in own:
+            self._mirror_cur.setdefault(foe, []).append((vid, f_dist, e_dist, f_exit, e_exit, f_lane, e_lane, f_yield, e_yield))
+        seen = {f[0] for f in own}
+        out = list(own)
+        for f in self._mirror_cur.get(vid, []):
+            if f[0] not in seen:
+                seen.add(f[0])
+                out.append(f)
+        step = v * self.dt_s  # a pair named in the previous step: the vehicle has moved on since
+        for f in self._mirror_prev.get(vid, []):
+            if f[0] not in seen:
+                seen.add(f[0])
+                out.append((f[0], f[1] - step, f[2], f[3] - step, *f[4:]))
+        return out
+
+    def _sibling_leaders(self, lane: str, via: str, to_end: float) -> list[tuple[float, float]]:
+        """Vehicles that left this lane for another movement and are still where the movements share the
+        junction, as leaders ``(gap m, speed m/s)``: one whose back is still on the lane is an ordinary leader
+        there; a slow one within the shared metres blocks the stop line. SUMO counts neither as a junction foe,
+        and ``getLeader`` follows the ego's own movement only."""
         sim = self.sim
+        out = []
         for other in sim.lane_vias(lane):
             if other == via:
                 continue
@@ -215,9 +240,14 @@ class Lookahead:
                 if w not in self._lengths:
                     self._lengths[w] = sim.length_m(w)
                 back = float(sim.lane_positions_m([w])[0]) - self._lengths[w]
-                if back < ob.SHARED_START_M and float(sim.speeds_mps([w])[0]) < ob.QUEUE_SPEED_MPS:
-                    return True
-        return False
+                if back >= ob.SHARED_START_M:
+                    continue
+                speed = float(sim.speeds_mps([w])[0])
+                if back < 0.0:
+                    out.append((to_end + back, speed))
+                elif speed < ob.QUEUE_SPEED_MPS:
+                    out.append(ob.stop_leader(to_end))
+        return out
 
     def _lane_leaves_route(self, d: Driver, lane: str, edge: str) -> bool:
         """Whether the route goes on beyond this edge but the lane has no link to the next route edge."""

@@ -226,7 +226,8 @@ class Controller:
         self.share_candidates = 0
         """Selected vehicles that departed, before the ``--rl-share`` draw."""
         self.look = Lookahead(sim, self.dt)
-        self.loops = {d: LoopCounter(self.begin_s) for d in sim.loops()}
+        declared = set(self.sc.loops)  # not the loops SUMO adds for its actuated signals
+        self.loops = {d: LoopCounter(self.begin_s) for d in sim.loops() if d in declared}
         self._loop_where = {d: (sim.loop_lane(d), sim.loop_position_m(d)) for d in self.loops}
         self._loop_edge = {d: sim.lane_edge(lane) for d, (lane, _) in self._loop_where.items()}
         self._series: list[tuple] = []
