@@ -54,12 +54,14 @@ def _reference_drive(policy, speed, accel, leader_speed=None, gap=None, params=N
 
 def reference_acceleration(model, speed, accel, leader_speed, gap, **style) -> np.ndarray:
     """``model.acceleration(speed, accel, leader_speed, gap, **style)`` as computed before the chunked inference:
-    whole-batch float64 products on the transposed weights, a new array for every bias and ReLU. Inputs unchecked."""
+    the same input checks, then whole-batch float64 products on the transposed weights, a new array for every bias
+    and ReLU, the emergency brake evaluated on every row."""
     from sumo_rlcf.observation import action_to_accel, follow_observation, free_observation
+    from sumo_rlcf.policy import _check_inputs
     from sumo_rlcf.safety import emergency_brake
     from sumo_rlcf.styled import StyledModel
 
-    v, a, vl, g = (np.asarray(x, dtype=float) for x in (speed, accel, leader_speed, gap))
+    v, a, vl, g = _check_inputs(speed, accel, leader_speed, gap)
     if isinstance(model, StyledModel):
         params = model.style_params(v.shape[0], **style)
         acc = _reference_drive(model.follow, v, a, vl, g, model.policy_inputs(params))
@@ -75,16 +77,29 @@ def reference_acceleration(model, speed, accel, leader_speed, gap, **style) -> n
     return acc
 
 
-def random_inputs(model, n: int, seed: int = 0) -> tuple[tuple[np.ndarray, ...], dict[str, np.ndarray]]:
+STATES = ("traffic", "uniform")
+
+
+def random_inputs(model, n: int, seed: int = 0, states: str = "traffic") -> tuple[tuple[np.ndarray, ...], dict]:
     """``(speed, accel, leader_speed, gap)`` of ``n`` vehicles, a fifth without a leader (gap inf, leader speed NaN),
-    and for a style-conditioned model a style per vehicle, uniform over its trained ranges (else ``{}``)."""
+    and for a style-conditioned model a style per vehicle, uniform over its trained ranges (else ``{}``).
+
+    Speeds 0-30 m/s, accelerations -3 to 2 m/s^2; ``states``: ``traffic``, vehicles following at time gaps of
+    0.5-3 s (gap 2 m + v * gap), leaders within about 2 m/s of their followers' speed (a few need the emergency
+    brake); ``uniform``, gaps 1-200 m and leader speeds 0-30 m/s drawn independently (about 5 % brake)."""
     from sumo_rlcf.styled import StyledModel
 
+    if states not in STATES:
+        raise ValueError(f"states {states!r} is not one of {STATES}")
     rng = np.random.default_rng(seed)
     v = rng.uniform(0.0, 30.0, n)
     a = rng.uniform(-3.0, 2.0, n)
-    vl = rng.uniform(0.0, 30.0, n)
-    g = rng.uniform(1.0, 200.0, n)
+    if states == "traffic":
+        g = 2.0 + v * rng.uniform(0.5, 3.0, n)
+        vl = np.maximum(v + rng.normal(0.0, 2.0, n), 0.0)
+    else:
+        g = rng.uniform(1.0, 200.0, n)
+        vl = rng.uniform(0.0, 30.0, n)
     alone = rng.random(n) < NO_LEADER_SHARE
     g[alone], vl[alone] = np.inf, np.nan
     style = {}
@@ -93,17 +108,22 @@ def random_inputs(model, n: int, seed: int = 0) -> tuple[tuple[np.ndarray, ...],
     return (v, a, vl, g), style
 
 
-def _rate(fn, n: int, repeats: int) -> float:
-    """Decisions per second of ``fn()`` on ``n`` vehicles: the fastest of ``repeats`` timings, each of enough calls
-    to take about 20 ms."""
-    calls = max(1, int(2e4 // max(n, 1)))
-    best = np.inf
+def _rates(fns: dict, n: int, repeats: int) -> dict[str, float]:
+    """Decisions per second of each ``fn()`` on ``n`` vehicles, keyed as ``fns``: the fastest of ``repeats`` timings,
+    each of enough calls to take about 20 ms, taken in turns (so a busy spell of the machine meets all alike).
+    ``fns``: ``{key: (fn, one_thread)}``, ``one_thread`` timing under ``threadpool_limits(1)``."""
+    from threadpoolctl import threadpool_limits
+
+    calls = max(1, int(2e4 // n))
+    best = {k: np.inf for k in fns}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / calls)
-    return n / best
+        for k, (fn, one_thread) in fns.items():
+            with threadpool_limits(1 if one_thread else None, user_api="blas"):
+                t0 = time.perf_counter()
+                for _ in range(calls):
+                    fn()
+                best[k] = min(best[k], (time.perf_counter() - t0) / calls)
+    return {k: n / t for k, t in best.items()}
 
 
 def _peak_ratio(fn, inputs_bytes: int) -> float:
@@ -117,28 +137,29 @@ def _peak_ratio(fn, inputs_bytes: int) -> float:
     return peak / inputs_bytes
 
 
-def benchmark_model(name: str, sizes=DEFAULT_SIZES, repeats: int = 5, reference: bool = True) -> dict:
+def benchmark_model(name: str, sizes=DEFAULT_SIZES, repeats: int = 5, reference: bool = True,
+                    states: str = "traffic") -> dict:  # fmt: skip
     """Figures of one model (see the module docstring)."""
-    from threadpoolctl import threadpool_info, threadpool_limits
+    from threadpoolctl import threadpool_info
 
     from sumo_rlcf.policy import load_model
 
     model = load_model(name)
     blas = [f"{i['internal_api']} {i['version']}, {i['num_threads']} threads" for i in threadpool_info() if i["user_api"] == "blas"]
-    out: dict = {"model": name, "blas": blas, "repeats": repeats, "sizes": []}
+    out: dict = {"model": name, "states": states, "blas": blas, "repeats": repeats, "sizes": []}
     for n in sizes:
-        (v, a, vl, g), style = random_inputs(model, n, seed=n)
+        (v, a, vl, g), style = random_inputs(model, n, seed=n, states=states)
         api = lambda: model.acceleration(v, a, vl, g, **style)  # noqa: E731
         ref = lambda: reference_acceleration(model, v, a, vl, g, **style)  # noqa: E731
         got, want = api(), reference_acceleration(model, v, a, vl, g, **style)
         row = {"n": n, "max_abs_diff": float(np.max(np.abs(got - want))), "differing": int(np.sum(got != want))}
-        for label, fn in (("api", api), ("reference", ref)) if reference else (("api", api),):
-            with threadpool_limits(1, user_api="blas"):
-                row[f"{label}_1_thread_per_s"] = _rate(fn, n, repeats)
-            row[f"{label}_default_threads_per_s"] = _rate(fn, n, repeats)
+        fns = {"api_1_thread_per_s": (api, True), "api_default_threads_per_s": (api, False)}
+        if reference:
+            fns.update(reference_1_thread_per_s=(ref, True), reference_default_threads_per_s=(ref, False))
+        row.update(_rates(fns, n, repeats))
         out["sizes"].append(row)
     n = max(sizes)
-    (v, a, vl, g), style = random_inputs(model, n, seed=n)
+    (v, a, vl, g), style = random_inputs(model, n, seed=n, states=states)
     nbytes = sum(x.nbytes for x in (v, a, vl, g, *style.values()))
     out["memory"] = {"n": n, "inputs_mb": nbytes / 1e6,
                      "api_peak_ratio": _peak_ratio(lambda: model.acceleration(v, a, vl, g, **style), nbytes)}  # fmt: skip
@@ -150,7 +171,8 @@ def benchmark_model(name: str, sizes=DEFAULT_SIZES, repeats: int = 5, reference:
 def report(res: dict) -> str:
     """The figures of ``benchmark_model`` as a table, M decisions/s."""
     ref = "reference_1_thread_per_s" in res["sizes"][0]
-    lines = [f"{res['model']}: M decisions/s, fastest of {res['repeats']} ({'; '.join(res['blas']) or 'no BLAS found'})",
+    lines = [f"{res['model']}, {res['states']} states: M decisions/s, fastest of {res['repeats']} "
+             f"({'; '.join(res['blas']) or 'no BLAS found'})",
              "       n   1 thread   default" + ("   reference: 1 thread   default" if ref else "")
              + "   max |diff| m/s^2   differing"]  # fmt: skip
     for r in res["sizes"]:
@@ -192,6 +214,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", type=_sizes, default=list(DEFAULT_SIZES),
                     help="vehicle counts, comma-separated (default: 100,1000,10000,100000,1000000)")  # fmt: skip
     ap.add_argument("--repeats", type=_repeats, default=5, help="timings per figure, the fastest kept (default 5)")
+    ap.add_argument("--states", choices=STATES, default="traffic",
+                    help="traffic: following at 0.5-3 s time gaps (default); uniform: gaps and leader speeds drawn "
+                         "independently")  # fmt: skip
     ap.add_argument("--no-reference", action="store_true", help="skip timing the reference implementation")
     ap.add_argument("--json", type=Path, help="also write the figures here")
     args = ap.parse_args(argv)
@@ -205,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     results = []
     for name in args.model:
-        results.append(benchmark_model(name, args.sizes, args.repeats, reference=not args.no_reference))
+        results.append(benchmark_model(name, args.sizes, args.repeats, not args.no_reference, args.states))
         print(report(results[-1]), flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))

@@ -14,7 +14,6 @@ import dataclasses
 import json
 import os
 import threading
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -40,8 +39,12 @@ KINDS = ("free", "follow")
 OBS_DIM = {"free": FREE_OBS_DIM, "follow": FOLLOW_OBS_DIM}
 
 CHUNK_ROWS = 2048
-"""Rows per pass of the batched inference (a multiple of 16, see ``_chunks``): a chunk's hidden activations stay in
-the core's cache, and the memory beyond the inputs and the result stays a few hundred kB at any batch size."""
+"""Rows per pass through a policy's layers (a multiple of 16, see ``chunks``): a chunk's hidden activations stay in
+the core's cache."""
+BLOCK_ROWS = 16384
+"""Rows per pass of the work around the layers (observation, action mapping, emergency brake; a multiple of
+``CHUNK_ROWS``): long enough that numpy's cost per call vanishes, short enough that the memory beyond the inputs
+and the result stays a few MB at any batch size."""
 ONE_THREAD_GEMM_MNK = 65536 * 4
 """OpenBLAS runs a matrix product ``(m, k) @ (k, n)`` on the calling thread when ``m k n`` is at most this
 (``SMP_THRESHOLD_MIN * GEMM_MULTITHREAD_THRESHOLD``), a matrix-vector product ``(m, k) @ (k,)`` when ``m k`` is
@@ -75,7 +78,13 @@ class _Layers:
         return [np.empty((rows, k)) for k in self.widths]
 
     def forward(self, x: np.ndarray, out: np.ndarray, bufs: list[np.ndarray]) -> np.ndarray:
-        """The actor's output before its tanh for the rows ``x`` ``(c, in)``, written into ``out`` ``(c,)``."""
+        """The actor's output before its tanh for the rows ``x`` ``(c, in)``, written into ``out`` ``(c,)``, in
+        chunks of ``CHUNK_ROWS`` rows (``bufs``: ``buffers(min(c, CHUNK_ROWS))`` or more rows)."""
+        for s, e in chunks(x.shape[0]):
+            self._forward(x[s:e], out[s:e], bufs)
+        return out
+
+    def _forward(self, x: np.ndarray, out: np.ndarray, bufs: list[np.ndarray]) -> np.ndarray:
         c = x.shape[0]
         tiled = c - c % BIAS_TILE_ROWS
         h = x
@@ -93,12 +102,14 @@ class _Layers:
         return np.add(out, self.b_out, out=out)
 
 
-def _chunks(n: int) -> list[tuple[int, int]]:
-    """``(start, stop)`` of the chunks of at most ``CHUNK_ROWS`` rows covering ``n`` rows, starting at multiples of
-    16 rows. A product's rows are then grouped into BLAS's register blocks (4, 8 or 16 rows) as in one product
-    over all ``n`` rows, so each result is the same to the bit. The last chunk never has one row unless ``n`` is 1
-    (BLAS would take it as a matrix-vector product, rounded otherwise): it takes 16 more rows then."""
-    bounds = [(s, min(n, s + CHUNK_ROWS)) for s in range(0, n, CHUNK_ROWS)]
+def chunks(n: int, size: int | None = None) -> list[tuple[int, int]]:
+    """``(start, stop)`` of the chunks of at most ``size`` rows (a multiple of 16; default ``CHUNK_ROWS``) covering
+    ``n`` rows, starting at multiples of 16 rows. A product's rows are then grouped into BLAS's register blocks (4, 8
+    or 16 rows) as in one product over all ``n`` rows, so each result is the same to the bit. The last chunk never
+    has one row unless ``n`` is 1 (BLAS would take it as a matrix-vector product, rounded otherwise): it takes 16
+    more rows then."""
+    size = CHUNK_ROWS if size is None else size
+    bounds = [(s, min(n, s + size)) for s in range(0, n, size)]
     if len(bounds) > 1 and bounds[-1][1] - bounds[-1][0] == 1:
         bounds[-2:] = [(bounds[-2][0], n - 17), (n - 17, n)]
     return bounds
@@ -149,11 +160,9 @@ class Policy:
         layers = self.layers
         n = x.shape[0]
         out = np.empty(n)
-        bufs = layers.buffers(min(n, CHUNK_ROWS))
         with one_blas_thread(min(n, CHUNK_ROWS) > layers.one_thread_rows):
-            for s, e in _chunks(n):
-                np.tanh(layers.forward(x[s:e], out[s:e], bufs), out=out[s:e])
-        return out
+            layers.forward(x, out, layers.buffers(min(n, CHUNK_ROWS)))
+        return np.tanh(out, out=out)
 
     def accel(self, obs: np.ndarray) -> np.ndarray:
         """Acceleration in m/s^2 for observations ``(n, obs_dim)``."""
@@ -162,7 +171,7 @@ class Policy:
     def drive(self, speed, accel, leader_speed=None, gap=None, params: RewardParams | None = None) -> np.ndarray:
         """Acceleration (m/s^2) of drivers with ``params`` (default: the trained ones; fields scalars or
         ``(n,)``): the observation, the style inputs if the policy takes them, the action mapping with
-        each driver's a_max. Inputs as ``Model.acceleration``. In chunks of ``CHUNK_ROWS`` rows, on one BLAS
+        each driver's a_max. Inputs as ``Model.acceleration``. In blocks of ``BLOCK_ROWS`` rows, on one BLAS
         thread."""
         p = self.params if params is None else params
         xs = [None if x is None else np.asarray(x, dtype=float) for x in (speed, accel, leader_speed, gap)]
@@ -177,7 +186,7 @@ class Policy:
         out = np.empty(n)
         bufs = layers.buffers(min(n, CHUNK_ROWS))
         with one_blas_thread(min(n, CHUNK_ROWS) > layers.one_thread_rows):
-            for s, e in _chunks(n):
+            for s, e in chunks(n, BLOCK_ROWS):
                 v, a, vl, g = (None if x is None else x[s:e] for x in xs)
                 q = param_rows(p, s, e, n)
                 if self.kind == "free":
@@ -288,7 +297,10 @@ class Model:
     def _braked(self, acc: np.ndarray, v: np.ndarray, vl: np.ndarray, g: np.ndarray) -> np.ndarray:
         if not self.emergency_brake:
             return acc
-        return np.minimum(acc, emergency_brake(g, v, vl, self.params.a_min))
+        acc, v, vl, g = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (acc, v, vl, g)))
+        if acc.ndim != 1:
+            return np.minimum(acc, emergency_brake(g, v, vl, self.params.a_min))
+        return _brake_in_place(acc.copy(), v, vl, g, self.params.a_min)
 
     @property
     def params(self) -> RewardParams:
@@ -306,14 +318,15 @@ class Model:
         """
         v, a, vl, g = _check_inputs(speed, accel, leader_speed, gap)
         n = v.shape[0]
-        rows = min(n, CHUNK_ROWS)
         free, follow = self.free.layers, self.follow.layers
         fp = self.follow.params  # v_des, a_min and a_max as the free policy's (checked in __init__)
         out = np.empty(n)
+        rows = min(n, BLOCK_ROWS)
         obs, z_free = np.empty((rows, FOLLOW_OBS_DIM)), np.empty(rows)
+        rows = min(n, CHUNK_ROWS)
         bufs_free, bufs_follow = free.buffers(rows), follow.buffers(rows)
         with one_blas_thread(rows > min(free.one_thread_rows, follow.one_thread_rows)):
-            for s, e in _chunks(n):
+            for s, e in chunks(n, BLOCK_ROWS):
                 c = e - s
                 x = follow_observation_into(obs[:c], v[s:e], a[s:e], vl[s:e], g[s:e], fp)
                 zf = free.forward(x[:, :FREE_OBS_DIM], z_free[:c], bufs_free)  # free_observation: the first columns
@@ -345,24 +358,43 @@ class Model:
         return f"Model({self.name!r}, free={self.free.hidden}, follow={self.follow.hidden}, params={self.params})"
 
 
-def _brake_in_place(acc: np.ndarray, v: np.ndarray, vl: np.ndarray, g: np.ndarray, a_min: float) -> np.ndarray:
-    """``acc = min(acc, emergency_brake(g, v, vl, a_min))``, with the brake evaluated only where it can fire.
+BRAKE_SCREEN_ROWS = 2048
+"""From this many rows on, ``_brake_in_place`` first screens for the rows that can brake (below, numpy's cost per
+call outweighs what the screen saves)."""
 
-    ``required_deceleration`` is at most ``(v - min(v_l, 0))^2 / (2 max(g - margin, 1 mm))``: its closing term is that
-    with ``v - v_l`` (at most ``v - min(v_l, 0)``), its stopping term that with ``v`` over a larger gap, and rounding
-    keeps the order. Rows where this bound stays below the trigger (a 1e-9 margin for its rounding) cannot brake;
-    the others (rare: cut-ins, standing leaders close ahead) get ``emergency_brake`` itself. No leader (gap inf)
-    bounds at 0."""
-    vv = np.minimum(vl, 0.0)
-    np.subtract(v, vv, out=vv)
-    np.multiply(vv, vv, out=vv)
-    room = g - EMERGENCY_MARGIN_M
+
+def _brake_in_place(acc: np.ndarray, v: np.ndarray, vl: np.ndarray, g: np.ndarray, a_min: float) -> np.ndarray:
+    """``acc = min(acc, emergency_brake(g, v, vl, a_min))`` for arrays ``(n,)``, the brake evaluated only on the
+    rows where it can fire.
+
+    The brake fires where ``required_deceleration`` reaches the trigger ``D``: where its closing term does,
+    ``max(v - v_l, 0)^2 >= 2 D g'``, or its stopping term, ``v^2 >= 2 D (g' + v_l^2 / (2 b))`` (``g'`` the gap less
+    the margin, at least 1 mm; ``b = -a_min``). These two tests, with ``D`` lowered by 1e-9 against rounding, pick
+    the candidates; no leader (gap inf) is none. The candidates (rare in traffic: cut-ins, fast approaches, standing
+    leaders close ahead) get ``emergency_brake`` itself, so the result is the same to the bit."""
+    if acc.size < BRAKE_SCREEN_ROWS:
+        return np.minimum(acc, emergency_brake(g, v, vl, a_min, EMERGENCY_TRIGGER_MPS2, EMERGENCY_MARGIN_M), out=acc)
+    d2 = 2.0 * EMERGENCY_TRIGGER_MPS2 * (1.0 - 1e-9)
+    room = np.subtract(g, EMERGENCY_MARGIN_M)
     np.maximum(room, 1e-3, out=room)
-    np.multiply(room, 2.0 * EMERGENCY_TRIGGER_MPS2 * (1.0 - 1e-9), out=room)
-    idx = np.flatnonzero(vv >= room)
-    if idx.size:
-        acc[idx] = np.minimum(acc[idx], emergency_brake(g[idx], v[idx], vl[idx], a_min, EMERGENCY_TRIGGER_MPS2,
-                                                        EMERGENCY_MARGIN_M))  # fmt: skip
+    np.multiply(room, d2, out=room)
+    closing = np.subtract(v, vl)
+    np.maximum(closing, 0.0, out=closing)
+    np.multiply(closing, closing, out=closing)
+    can = closing >= room
+    stopping = np.multiply(vl, vl, out=closing)
+    np.multiply(stopping, d2 / (2.0 * -a_min), out=stopping)
+    np.add(stopping, room, out=stopping)
+    np.multiply(v, v, out=room)
+    can |= room >= stopping
+    k = np.count_nonzero(can)
+    if k == 0:
+        return acc
+    if 8 * k > acc.size:  # many: all rows, rather than a gather and a scatter
+        return np.minimum(acc, emergency_brake(g, v, vl, a_min, EMERGENCY_TRIGGER_MPS2, EMERGENCY_MARGIN_M), out=acc)
+    idx = np.flatnonzero(can)
+    acc[idx] = np.minimum(acc[idx], emergency_brake(g[idx], v[idx], vl[idx], a_min, EMERGENCY_TRIGGER_MPS2,
+                                                    EMERGENCY_MARGIN_M))  # fmt: skip
     return acc
 
 
@@ -437,34 +469,38 @@ def _blas_controllers() -> list:
     return _blas_libraries
 
 
-@contextmanager
-def one_blas_thread(active: bool = True):
+class one_blas_thread:  # noqa: N801 - used as a function, ``with one_blas_thread(): ...``
     """BLAS on one thread inside, restored after (``active`` False: nothing changes).
 
     The policies' products are small, ``(n, 4) @ (4, 32)``, ``(n, 32) @ (32, 32)``: on several threads BLAS spends
-    more on starting and joining them than on the arithmetic, and on cores other work holds it waits for them
-    (measured on 2 cores: 1.1-7 times slower than one thread at n = 1000-10^6). The cap is process-wide while it
-    holds, so BLAS calls of other Python threads in that time run on one thread too; overlapping uses (threads)
-    share one cap, restored when the last ends."""
-    global _blas_users, _blas_saved
-    if not active or not _blas_controllers():
-        yield
-        return
-    with _blas_lock:
-        if _blas_users == 0:
-            _blas_saved = [(c, k) for c in _blas_libraries if (k := c.get_num_threads()) not in (None, 1)]
-            for c, _ in _blas_saved:
-                c.set_num_threads(1)
-        _blas_users += 1
-    try:
-        yield
-    finally:
-        with _blas_lock:
-            _blas_users -= 1
-            if _blas_users == 0:
-                for c, k in _blas_saved:
-                    c.set_num_threads(k)
-                _blas_saved = []
+    more on starting and joining them than on the arithmetic, and on cores other work holds it waits for them. The
+    cap is process-wide while it holds, so BLAS calls of other Python threads in that time run on one thread too;
+    overlapping uses (threads) share one cap, restored when the last ends. Costs about 10 us."""
+
+    __slots__ = ("active",)
+
+    def __init__(self, active: bool = True) -> None:
+        self.active = bool(active) and bool(_blas_controllers())
+
+    def __enter__(self) -> None:
+        global _blas_users, _blas_saved
+        if self.active:
+            with _blas_lock:
+                if _blas_users == 0:
+                    _blas_saved = [(c, k) for c in _blas_libraries if (k := c.get_num_threads()) not in (None, 1)]
+                    for c, _ in _blas_saved:
+                        c.set_num_threads(1)
+                _blas_users += 1
+
+    def __exit__(self, *exc) -> None:
+        global _blas_users, _blas_saved
+        if self.active:
+            with _blas_lock:
+                _blas_users -= 1
+                if _blas_users == 0:
+                    for c, k in _blas_saved:
+                        c.set_num_threads(k)
+                    _blas_saved = []
 
 
 def param_rows(p: RewardParams, start: int, stop: int, n: int) -> RewardParams:

@@ -230,7 +230,7 @@ class StyledModel(Model):
         ``a_max`` m/s^2, ``gap_sd_frac`` (the gap tolerance) and ``j_comf`` m/s^3 if the model takes them, each a scalar or ``(n,)``
         (or all in ``style``, a dict); default Table 3.
         """
-        from sumo_rlcf.policy import _check_inputs
+        from sumo_rlcf.policy import BLOCK_ROWS, _check_inputs, chunks, param_rows
 
         v, a, vl, g = _check_inputs(speed, accel, leader_speed, gap)
         kw = {"T": T, "g_min": g_min, "b_comf": b_comf, "v_des": v_des, "a_max": a_max, "gap_sd_frac": gap_sd_frac,
@@ -240,7 +240,12 @@ class StyledModel(Model):
             if clash:
                 raise ValueError(f"style parameter(s) {clash} given twice (keyword and style=)")
             kw.update(style)
-        return self._accel_fn(self.style_params(v.shape[0], **kw))(v, a, vl, g)
+        n = v.shape[0]
+        params = self.style_params(n, **kw)
+        out = np.empty(n)
+        for s, e in chunks(n, BLOCK_ROWS):  # the time-gap map and the policies block by block: bounded memory
+            out[s:e] = self._accel_fn(param_rows(params, s, e, n))(v[s:e], a[s:e], vl[s:e], g[s:e])
+        return out
 
     def with_style(self, **style):
         """``accel_fn(speed, accel, leader_speed, gap)`` of drivers with this style, for rollouts
