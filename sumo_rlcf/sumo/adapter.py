@@ -124,6 +124,7 @@ class Simulation:
         self._lane_cache: dict[str, tuple[float, float]] = {}
         self._succ_cache: dict[str, frozenset[str]] = {}
         self._via_cache: dict[str, tuple[str, ...]] = {}
+        self._next_cache: dict[str, str] = {}
         self._step = self._t.simulationStep
 
     # -- time ------------------------------------------------------------------------------------------------
@@ -283,6 +284,14 @@ class Simulation:
         if vias is None:
             vias = self._via_cache[lane] = tuple(c[4] for c in self._t.lane.getLinks(lane) if c[4])
         return vias
+
+    def lane_next(self, lane: str) -> str:
+        """The lane a junction-internal lane leads to (its one link), read once; ``''`` if none."""
+        nxt = self._next_cache.get(lane)
+        if nxt is None:
+            links = self._t.lane.getLinks(lane)
+            nxt = self._next_cache[lane] = (links[0][4] or links[0][0]) if links else ""  # via an internal junction
+        return nxt
 
     def lane_vehicles(self, lane: str) -> tuple[str, ...]:
         """Vehicles on a lane in the last step (``lane.getLastStepVehicleIDs``)."""

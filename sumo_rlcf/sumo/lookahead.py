@@ -44,6 +44,8 @@ class Driver:
     """The route's edges: a lane that does not lead to the next one must be left before its end."""
     has_stops: bool
     route_index: int = 0
+    origin: str = ""
+    """The last lane outside a junction."""
     next_check_s: float = -np.inf
     edge: str = ""
     lane: str = ""
@@ -139,6 +141,8 @@ class Lookahead:
         else:
             d.junction_standing_s = 0.0
         d.edge, d.lane = edge, lane
+        if not inside:
+            d.origin = lane
         pos = float(sim.lane_positions_m([vid])[0])
         length, limit = sim.lane_info(lane)
         d.limit_now_mps = limit * d.speed_factor
@@ -150,7 +154,7 @@ class Lookahead:
         d.first_state = ""
         if to_end <= attention or inside:
             links = sim.next_links(vid)
-            dist = to_end
+            dist = to_end + (self._rest_of_junction(lane) if inside else 0.0)
             for k, (approached, _prio, is_open, _foe, via, state, _dir, _len) in enumerate(links):
                 if k == 0:
                     d.first_state = state
@@ -185,6 +189,8 @@ class Lookahead:
                     found.append(ob.stop_leader(stop_at if inside else min(stop_at, to_end)))
             if not inside and links and links[0][4]:
                 found += self._sibling_leaders(lane, links[0][4], to_end)
+            elif inside and d.origin and lane in sim.lane_vias(d.origin):
+                found += self._sibling_leaders(d.origin, lane, -pos)
         if d.has_stops:
             stop = sim.next_stop(vid)
             if stop is None:
@@ -204,6 +210,20 @@ class Lookahead:
             d.next_check_s = t + (to_end - attention) / max(d.v_cap_mps, v, 1.0)
         else:
             d.next_check_s = t
+
+    def _rest_of_junction(self, lane: str) -> float:
+        """From the end of a junction-internal lane to the next link ``getNextLinks`` reports (which skips the
+        links inside a junction): the rest of the junction and the lane after it, m."""
+        sim, rest = self.sim, 0.0
+        for _ in range(8):
+            nxt = sim.lane_next(lane)
+            if not nxt:
+                break
+            rest += sim.lane_info(nxt)[0]
+            if not nxt.startswith(":"):
+                break
+            lane = nxt
+        return rest
 
     def _foes(self, t: float, vid: str, v: float, to_end: float) -> list[tuple]:
         """The vehicle's junction foes: SUMO's list for it, and the pairs in which other vehicles named it (SUMO
@@ -227,26 +247,25 @@ class Lookahead:
         return out
 
     def _sibling_leaders(self, lane: str, via: str, to_end: float) -> list[tuple[float, float]]:
-        """Vehicles that left this lane for another movement and are still where the movements share the
-        junction, as leaders ``(gap m, speed m/s)``: one whose back is still on the lane is an ordinary leader
-        there; a slow one within the shared metres blocks the stop line. SUMO counts neither as a junction foe,
-        and ``getLeader`` follows the ego's own movement only."""
+        """Vehicles that left this lane for another movement and whose back is still where the movements share
+        the junction (or still on the lane), as leaders ``(gap m, speed m/s)``; ``to_end``: the ego's distance to
+        the stop line (negative inside). SUMO counts them as no junction foe, and ``getLeader`` follows the
+        ego's own movement only."""
         sim = self.sim
         out = []
         for other in sim.lane_vias(lane):
             if other == via:
                 continue
-            for w in sim.lane_vehicles(other):
-                if w not in self._lengths:
-                    self._lengths[w] = sim.length_m(w)
-                back = float(sim.lane_positions_m([w])[0]) - self._lengths[w]
-                if back >= ob.SHARED_START_M:
-                    continue
-                speed = float(sim.speeds_mps([w])[0])
-                if back < 0.0:
-                    out.append((to_end + back, speed))
-                elif speed < ob.QUEUE_SPEED_MPS:
-                    out.append(ob.stop_leader(to_end))
+            offset = 0.0  # a movement may run through several internal lanes (an internal junction)
+            while other.startswith(":") and offset < ob.SHARED_START_M:
+                for w in sim.lane_vehicles(other):
+                    if w not in self._lengths:
+                        self._lengths[w] = sim.length_m(w)
+                    back = offset + float(sim.lane_positions_m([w])[0]) - self._lengths[w]
+                    if back < ob.SHARED_START_M:
+                        out.append((to_end + back, float(sim.speeds_mps([w])[0])))
+                offset += sim.lane_info(other)[0]
+                other = sim.lane_next(other)
         return out
 
     def _lane_leaves_route(self, d: Driver, lane: str, edge: str) -> bool:
