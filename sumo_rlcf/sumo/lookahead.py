@@ -74,6 +74,8 @@ class Lookahead:
 
     sim: Simulation
     dt_s: float
+    yellow_decel: float = 3.0
+    """SUMO's ``tls.yellow.min-decel``: at yellow a driver stops if it can with ``max(b_comf, this)``."""
     drivers: dict[str, Driver] = field(default_factory=dict)
     red_light_violations: int = 0
     violation_events: list[dict] = field(default_factory=list)
@@ -160,10 +162,11 @@ class Lookahead:
                     d.first_state = state
                 if dist > attention:
                     break
+                b_stop = max(d.b_comf, self.yellow_decel)
                 if state in ob.YELLOW_STATES and d.passing_yellow != approached:
-                    if not ob.link_stops(state, is_open, dist, v, d.b_comf):
+                    if not ob.link_stops(state, is_open, dist, v, b_stop):
                         d.passing_yellow = approached
-                stops = ob.link_stops(state, is_open, dist, v, d.b_comf, d.passing_yellow == approached,
+                stops = ob.link_stops(state, is_open, dist, v, b_stop, d.passing_yellow == approached,
                                       ob.FOE_VISIBILITY_M + d.g_min_m)  # fmt: skip
                 via_len = sim.lane_info(via)[0] if via else 0.0
                 if not stops and k == 0:

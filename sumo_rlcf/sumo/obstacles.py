@@ -20,7 +20,8 @@ import numpy as np
 RED_STATES = frozenset("ru")
 """Signal states a vehicle must not pass (red, red-yellow)."""
 YELLOW_STATES = frozenset("yY")
-"""Yellow: stop where the vehicle can still do so at its comfortable deceleration, as SUMO's drivers do."""
+"""Yellow: stop where the vehicle can still do so at its comfortable deceleration (or SUMO's
+``tls.yellow.min-decel`` if larger), as SUMO's drivers do."""
 YIELD_STATES = frozenset("gmsw=Zo")
 """Links where SUMO's right-of-way logic may make the vehicle wait (``isOpen`` says whether it may go now)."""
 PASS_STATES = frozenset("GMO")

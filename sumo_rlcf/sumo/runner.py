@@ -225,7 +225,7 @@ class Controller:
         self.steps = 0
         self.share_candidates = 0
         """Selected vehicles that departed, before the ``--rl-share`` draw."""
-        self.look = Lookahead(sim, self.dt)
+        self.look = Lookahead(sim, self.dt, self.sc.yellow_min_decel)
         declared = set(self.sc.loops)  # not the loops SUMO adds for its actuated signals
         self.loops = {d: LoopCounter(self.begin_s) for d in sim.loops() if d in declared}
         self._loop_where = {d: (sim.loop_lane(d), sim.loop_position_m(d)) for d in self.loops}

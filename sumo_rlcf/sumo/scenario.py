@@ -53,6 +53,9 @@ class Scenario:
     time_to_teleport_s: float | None
     check_junctions: bool | None = None
     """The config's ``collision.check-junctions`` (``None``: not set; runs then check junctions)."""
+    yellow_min_decel: float = 3.0
+    """The config's ``tls.yellow.min-decel`` (SUMO's default 3 m/s^2): drivers stop at yellow if they can with this."""
+    """The config's ``collision.check-junctions`` (``None``: not set; runs then check junctions)."""
     vtypes: dict[str, VType] = field(default_factory=dict)
     distributions: dict[str, list[str]] = field(default_factory=dict)
     """vTypeDistribution id -> member vType ids."""
@@ -113,6 +116,7 @@ def load_scenario(path: str | Path) -> Scenario:
         ballistic=_bool(cfg, opts, "step-method.ballistic"),
         time_to_teleport_s=_number(cfg, opts, "time-to-teleport", None),
         check_junctions=_bool(cfg, opts, "collision.check-junctions"),
+        yellow_min_decel=_number(cfg, opts, "tls.yellow.min-decel", 3.0),
     )
     if sc.end_s is not None and sc.end_s <= sc.begin_s:
         raise ScenarioError(f"{cfg}: end {sc.end_s} s is not after begin {sc.begin_s} s")
