@@ -64,6 +64,20 @@ class Driver:
         return v * v / (2.0 * self.b_comf) + ATTENTION_EXTRA_S * v + 20.0
 
 
+@dataclass
+class _Binding:
+    ids: list[str]
+    drivers: list[Driver | None]
+    known: np.ndarray
+    next_check: np.ndarray
+    limit: np.ndarray
+    v_cap: np.ndarray
+    b_comf: np.ndarray
+    g_min: np.ndarray
+    T: np.ndarray
+    inside: np.ndarray
+
+
 def _edge(lane: str) -> str:
     return lane.rpartition("_")[0]
 
@@ -80,6 +94,7 @@ class Lookahead:
     red_light_violations: int = 0
     violation_events: list[dict] = field(default_factory=list)
     _lengths: dict[str, float] = field(default_factory=dict)
+    _bound: dict[int, _Binding] = field(default_factory=dict)
     _mirror_t: float = -1.0
     _mirror_cur: dict[str, list[tuple]] = field(default_factory=dict)
     _mirror_prev: dict[str, list[tuple]] = field(default_factory=dict)
@@ -96,33 +111,54 @@ class Lookahead:
         if d is not None:
             d.edge, d.lane, d.first_state, d.next_check_s = "", "", "", -np.inf
 
+    def unbind(self) -> None:
+        """The controller's vehicle lists changed: drop the arrays built for the old ones."""
+        self._bound.clear()
+
+    def _binding(self, ids: list[str]) -> _Binding:
+        """Per-vehicle arrays for one of the controller's id lists (built once per list, kept in step with the
+        drivers by ``_scan_one``), so the vehicles not due for a scan cost no Python per step."""
+        b = self._bound.get(id(ids))
+        if b is None or b.ids is not ids:
+            ds = [self.drivers.get(v) for v in ids]
+            known = np.array([d is not None for d in ds], dtype=bool)
+
+            def arr(name: str, missing: float) -> np.ndarray:
+                return np.array([getattr(d, name) if d is not None else missing for d in ds], dtype=float)
+
+            b = self._bound[id(ids)] = _Binding(
+                ids, ds, known,
+                np.where(known, arr("next_check_s", np.inf), np.inf),
+                arr("limit_now_mps", np.inf), arr("v_cap_mps", np.inf), arr("b_comf", 1.0), arr("g_min_m", 0.0),
+                arr("T_s", 0.0), np.array([d is not None and d.lane.startswith(":") for d in ds], dtype=bool),
+            )  # fmt: skip
+        return b
+
     def scan(self, t: float, ids: list[str], idx: np.ndarray, speed: np.ndarray, gap: np.ndarray,
              leader_speed: np.ndarray, obey: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
         """Obstacles of the vehicles ``ids`` (rows ``idx`` of the step's arrays): ``(rows, gap m, speed m/s)``,
         one entry per obstacle, ``rows`` indexing ``ids``. ``obey=False`` (an IDM run) only counts."""
+        b = self._binding(ids)
+        due_mask = b.known & ((b.next_check <= t) | b.inside)
         rows: list[int] = []
         gaps: list[float] = []
         speeds: list[float] = []
         sim = self.sim
-        for j, vid in enumerate(ids):
-            d = self.drivers.get(vid)
-            if d is None:
-                continue
-            i = idx[j]
-            if t >= d.next_check_s or d.lane.startswith(":"):
-                self._scan_one(t, vid, d, j, float(speed[i]), float(gap[i]), float(leader_speed[i]), rows, gaps, speeds, sim)
-            elif d.limit_now_mps < d.v_cap_mps:
-                g, v = ob.limit_leader(0.0, d.limit_now_mps, d.g_min_m, d.T_s)
-                rows.append(j), gaps.append(float(g)), speeds.append(float(v))
+        for j in np.flatnonzero(due_mask).tolist():
+            d, i = b.drivers[j], idx[j]
+            self._scan_one(t, ids[j], d, j, float(speed[i]), float(gap[i]), float(leader_speed[i]), rows, gaps, speeds, sim)
+            b.next_check[j], b.limit[j], b.inside[j] = d.next_check_s, d.limit_now_mps, d.lane.startswith(":")
         if not obey:
             return np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
-        return np.array(rows, dtype=int), np.array(gaps), np.array(speeds)
+        held = np.flatnonzero(~due_mask & (b.limit < b.v_cap))  # a lower limit on the lane, between scans
+        g, v = ob.limit_leader(np.zeros(held.size), b.limit[held], b.g_min[held], b.T[held])
+        return (np.concatenate([np.array(rows, dtype=int), held]), np.concatenate([np.array(gaps), g]),
+                np.concatenate([np.array(speeds), v]))  # fmt: skip
 
     def speed_caps(self, ids: list[str], speed: np.ndarray) -> np.ndarray:
         """The highest speed each vehicle may be set to next (:func:`obstacles.speed_cap`; ``inf``: no limit)."""
-        limit = np.array([self.drivers[v].limit_now_mps if v in self.drivers else np.inf for v in ids])
-        b = np.array([self.drivers[v].b_comf if v in self.drivers else 1.0 for v in ids])
-        return ob.speed_cap(speed, limit, b, self.dt_s)
+        b = self._binding(ids)
+        return ob.speed_cap(speed, b.limit, b.b_comf, self.dt_s)
 
     def _scan_one(self, t, vid, d: Driver, j, v, gap, vl, rows, gaps, speeds, sim) -> None:
         lane = sim.lanes([vid])[0]

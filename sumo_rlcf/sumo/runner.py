@@ -406,6 +406,8 @@ class Controller:
             for _, idx, _ in self._groups
         ]
         self._watched = np.array([i for i, x in enumerate(veh) if x.profile is None and x.policy is not None], dtype=int)
+        self._watched_ids = [ids[i] for i in self._watched]
+        self.look.unbind()
         self._driven = np.zeros(len(ids), dtype=bool)
         for _, idx, _ in self._groups:
             self._driven[idx] = True
@@ -448,7 +450,7 @@ class Controller:
             nv = next_speeds(self.models[policy], v[idx], a[idx], vl[idx], gap[idx], self.dt, style, obs)
             set_v.append(np.minimum(nv, self.look.speed_caps(gids, v[idx])))
         if not obey and self._watched.size:
-            self.look.scan(t, [ids[i] for i in self._watched], self._watched, v, gap, vl, obey)
+            self.look.scan(t, self._watched_ids, self._watched, v, gap, vl, obey)
         if set_ids:
             sim.set_speeds(set_ids, np.concatenate(set_v))
 
