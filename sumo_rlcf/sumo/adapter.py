@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import shutil
+from itertools import repeat
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -227,11 +228,15 @@ class Simulation:
         is added back. No leader: id ``''`` and gap ``inf``. A gap below 0
         means the two overlap (a collision).
         """
-        res = [r if r is not None else ("", -1.0) for r in map(self._get_leader, vehs, [lookahead_m] * len(vehs))]
-        ids = [r[0] for r in res]
-        gaps = np.fromiter((r[1] for r in res), dtype=float, count=len(res)) + min_gaps_m
-        gaps[np.array([not i for i in ids], dtype=bool)] = np.inf
-        return ids, gaps
+        if not vehs:
+            return [], np.zeros(0)
+        res = map(self._get_leader, vehs, repeat(lookahead_m))
+        ids, raw = zip(*(r if r is not None else ("", -1.0) for r in res))
+        gaps = np.array(raw, dtype=float)
+        maybe_none = np.flatnonzero(gaps == -1.0)  # SUMO's 'no leader'; an overlap can give -1 too
+        gaps += min_gaps_m
+        gaps[[i for i in maybe_none.tolist() if not ids[i]]] = np.inf
+        return list(ids), gaps
 
     def lanes(self, vehs: Sequence[str]) -> list[str]:
         """``vehicle.getLaneID`` of each vehicle."""

@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import os
 import time
+from itertools import repeat
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -463,8 +464,7 @@ class Controller:
 
     def _leader_speeds(self, leaders: list[str], v: np.ndarray) -> np.ndarray:
         """Leader speeds, m/s (NaN: no leader): from this step's readings, or asked of SUMO for unobserved leaders."""
-        get = self._index.get
-        j = np.fromiter((get(lead, -1) for lead in leaders), dtype=int, count=len(leaders))
+        j = np.fromiter(map(self._index.get, leaders, repeat(-1)), dtype=int, count=len(leaders))
         vl = np.where(j >= 0, v[j], np.nan)
         unknown = [i for i in np.flatnonzero(j < 0).tolist() if leaders[i]]
         if unknown:
