@@ -132,6 +132,8 @@ def prepare(path: str | Path, options: RunOptions) -> Prepared:
         warnings.append(
             f"{sc.path.name} asks for the Euler update: running with the ballistic update, as the model was trained"
         )
+    for feature, count in sc.unsupported.items():
+        warnings.append(f"{sc.net_file.name} has {count} x {feature}: not obeyed by the RL drivers yet")
     return Prepared(sc, selection, warnings, styles)
 
 

@@ -9,6 +9,7 @@ still checks the semantics (unknown edges, ...) when it loads them.
 
 from __future__ import annotations
 
+import gzip
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -67,6 +68,8 @@ class Scenario:
     """Vehicle or flow id -> its ``<param>`` children."""
     loops: list[str] = field(default_factory=list)
     """Induction loop ids."""
+    unsupported: dict[str, int] = field(default_factory=dict)
+    """Network features the RL drivers do not obey yet -> how many the network has (each a warning)."""
 
     @property
     def folder(self) -> Path:
@@ -123,6 +126,12 @@ def load_scenario(path: str | Path) -> Scenario:
     for el, depth in _stream(sc.net_file, "network", cfg):
         if depth == -1 and el.tag != "net":
             raise ScenarioError(f"network file {sc.net_file}: root element <{el.tag}> is not <net>")
+        if depth == 1:
+            feature = _unsupported(el)
+            if feature:
+                sc.unsupported[feature] = sc.unsupported.get(feature, 0) + 1
+    if opts.get("lateral-resolution", "") not in ("", "-1"):
+        sc.unsupported["the sublane model (lateral-resolution)"] = 1
     for f in sc.additional_files + sc.route_files:
         _collect(sc, f, cfg)
     for dist, members in sc.distributions.items():
@@ -156,7 +165,7 @@ def _stream(path: Path, what: str, cfg: Path | None = None):
         raise _missing(path, what, cfg)
     depth = 0
     try:
-        for event, el in ET.iterparse(path, events=("start", "end")):
+        for event, el in ET.iterparse(_open(path), events=("start", "end")):
             if event == "start":
                 if depth == 0:
                     yield el, -1
@@ -168,6 +177,11 @@ def _stream(path: Path, what: str, cfg: Path | None = None):
                 el.clear()
     except ET.ParseError as exc:
         raise ScenarioError(f"{what} file {path} is not well-formed XML: {exc}") from None
+
+
+def _open(path: Path):
+    """A file for reading, gzip-compressed ones (``.gz``, as SUMO reads them) unpacked on the fly."""
+    return gzip.open(path, "rb") if path.suffix == ".gz" else open(path, "rb")
 
 
 def _number(cfg: Path, opts: dict, key: str, default):
@@ -188,6 +202,21 @@ def _bool(cfg: Path, opts: dict, key: str) -> bool | None:
     if val in ("false", "0", "no", "off", "-"):
         return False
     raise ScenarioError(f"{cfg}: <{key} value={opts[key]!r}/> is not a boolean")
+
+
+UNSUPPORTED_JUNCTIONS = {
+    "rail_crossing": "rail crossings (RL vehicles do not stop for trains)",
+    "rail_signal": "rail signals",
+}
+
+
+def _unsupported(el: ET.Element) -> str | None:
+    """The unsupported feature a top-level network element is, if any."""
+    if el.tag == "junction":
+        return UNSUPPORTED_JUNCTIONS.get(el.get("type", ""))
+    if el.tag == "edge" and el.get("function") == "crossing":
+        return "pedestrian crossings (RL drivers see pedestrians only through SUMO's link state; not tested)"
+    return None
 
 
 def _params(el: ET.Element) -> dict[str, str]:
