@@ -92,6 +92,10 @@ def _one_line(m: dict) -> str:
         f"{m['controlled_vehicles']} selected vehicles, {m['collisions']} collisions, min gap {num(m['min_gap'], 'm')}, "
         f"min TTC {num(m['min_ttc'], 's')}, mean speed {num(m['mean_speed'], 'm/s')}, wall {m['wall_s']:.1f} s"
     )
+    if m.get("red_light_violations") or m.get("teleports"):
+        text += f", {m['red_light_violations']} red-light entries, {m['teleports']} teleports"
+    if m.get("trips"):
+        text += f", {m['arrived']} arrived, mean travel time {num(m['mean_travel_time'], 's', '.1f')}"
     flows = [
         f"{e} {d['sustained_flow_vph']:.0f}" for e, d in m["sections"].items() if d["sustained_flow_vph"] is not None
     ]
@@ -246,7 +250,8 @@ def _finish(prep: Prepared, out: OutputDir, results: dict[str, dict], report: Sc
         idm = results["idm"]
         _write_run(tmp / "idm", idm, f"{name} (IDM)")
         report.idm_metrics = idm["metrics"]
-        keys = ["collisions", "min_gap", "min_ttc", "mean_speed", "mean_accel_std", "max_peak_jerk", "teleports"]
+        keys = ["collisions", "red_light_violations", "teleports", "arrived", "mean_travel_time", "mean_time_loss",
+                "mean_speed", "max_junction_standing_s", "min_gap", "min_ttc", "mean_accel_std", "max_peak_jerk"]
         summary = {k: {"rl": rl["metrics"][k], "idm": idm["metrics"][k]} for k in keys}
         for sec in rl["metrics"]["sections"]:
             for k in ("sustained_flow_vph", "max_flow_5min_vph", "flow_vph"):
@@ -317,7 +322,8 @@ def run_scenarios(
     return reports
 
 
-SUMMARY_KEYS = ("collisions", "min_gap", "min_ttc", "mean_speed", "mean_accel_std", "teleports", "wall_s")
+SUMMARY_KEYS = ("collisions", "red_light_violations", "teleports", "arrived", "mean_travel_time", "mean_time_loss",
+                "min_gap", "min_ttc", "mean_speed", "mean_accel_std", "wall_s")
 
 
 def _summary(reports: list[ScenarioReport]) -> dict:
