@@ -9,8 +9,12 @@ run three times, each in a fresh process:
   ``--compare-idm`` run (speed, acceleration, leader each step, metrics);
 * ``rl``: the plugin drives everyone with the policy (``--trajectory-period 0``).
 
-The target is ``rl`` at most 2x ``idm``. Prints a JSON line with the wall
-times, vehicle-steps per second and the ratios.
+The target is ``rl`` at most 1.3x ``idm``. Prints a JSON line with the wall
+times, vehicle-steps per second and the ratios. ``--scenario X.sumocfg`` runs
+the same three variants on a scenario of one's own instead (e.g. the
+signalised grid ``scenarios/8_signal_grid/grid.sumocfg``: more than 1000
+vehicles through traffic lights and junctions), its vehicles selected as the
+scenario says.
 """
 
 from __future__ import annotations
@@ -27,6 +31,10 @@ from sumo_rlcf.scenarios import ring, sumocfg
 from sumo_rlcf.sumo.batch import single_threaded_blas
 
 N_VEHICLES = 1000
+TARGET_RING = 1.3
+"""RL over SUMO-alone wall time on the 1000-vehicle ring."""
+TARGET_SCENARIO = 1.5
+"""The same on a city scenario (``--scenario``), whose junctions the plugin must look at every step."""
 CIRCUMFERENCE_M = 24000.0
 
 
@@ -53,10 +61,13 @@ def _plain_sumo(cfg: str, end_s: float) -> dict:
     t0 = time.perf_counter()
     with Simulation(sumo_args(sc, RunOptions(end_s=end_s))) as sim:
         steps = round(end_s / 0.1)
+        seen: set[str] = set()
         for _ in range(steps):
             sim.step()
-        n = len(sim.running())
-    return {"wall_s": time.perf_counter() - t0, "vehicles": n, "steps": steps}
+            seen.update(sim.departed())
+            if sim.expected_vehicles() == 0:
+                break
+    return {"wall_s": time.perf_counter() - t0, "vehicles": len(seen), "steps": steps}
 
 
 def _plugin(cfg: str, end_s: float, mode: str, policy: str | None) -> dict:
@@ -70,12 +81,14 @@ def _plugin(cfg: str, end_s: float, mode: str, policy: str | None) -> dict:
     return {"wall_s": m["wall_s"], "vehicles": len(m["vehicles"]), "steps": m["steps"], "collisions": m["collisions"]}
 
 
-def benchmark(n: int = N_VEHICLES, end_s: float = 60.0, policy: str | None = None) -> dict:
+def benchmark(n: int = N_VEHICLES, end_s: float = 60.0, policy: str | None = None, scenario: Path | None = None) -> dict:
     """Run the three variants, one fresh process each, one after the other."""
     ctx = multiprocessing.get_context("spawn")
     out: dict = {"vehicles": n, "sim_s": end_s, "policy": policy or "default"}
+    if scenario is not None:
+        out.update(scenario=str(scenario), vehicles=None)
     with tempfile.TemporaryDirectory() as tmp:
-        cfg = str(write_scenario(Path(tmp), n, policy or "default", end_s))
+        cfg = str(scenario) if scenario is not None else str(write_scenario(Path(tmp), n, policy or "default", end_s))
         runs = {
             "idm": (_plain_sumo, (cfg, end_s)),
             "idm_observed": (_plugin, (cfg, end_s, "idm", policy)),
@@ -88,7 +101,7 @@ def benchmark(n: int = N_VEHICLES, end_s: float = 60.0, policy: str | None = Non
             out[name] = r
     out["ratio_rl_to_idm"] = out["rl"]["wall_s"] / out["idm"]["wall_s"]
     out["ratio_rl_to_idm_observed"] = out["rl"]["wall_s"] / out["idm_observed"]["wall_s"]
-    out["target_met"] = out["ratio_rl_to_idm"] <= 2.0
+    out["target_met"] = out["ratio_rl_to_idm"] <= (TARGET_SCENARIO if scenario is not None else TARGET_RING)
     return out
 
 
@@ -97,11 +110,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--vehicles", type=int, default=N_VEHICLES)
     ap.add_argument("--end", type=float, default=60.0, help="simulated seconds (default 60)")
     ap.add_argument("--policy", help="model (default: the shipped default)")
+    ap.add_argument("--scenario", type=Path, metavar="X.sumocfg",
+                    help="benchmark this scenario (its own selection and end time, --end caps it) instead of the ring")  # fmt: skip
     args = ap.parse_args(argv)
-    res = benchmark(args.vehicles, args.end, args.policy)
+    res = benchmark(args.vehicles, args.end, args.policy, args.scenario)
     print(json.dumps(res, indent=1))
+    target = TARGET_SCENARIO if args.scenario is not None else TARGET_RING
     print(
-        f"RL / IDM wall time: {res['ratio_rl_to_idm']:.2f} (target <= 2), RL / IDM observed: {res['ratio_rl_to_idm_observed']:.2f}"
+        f"RL / IDM wall time: {res['ratio_rl_to_idm']:.2f} (target <= {target}), "
+        f"RL / IDM observed: {res['ratio_rl_to_idm_observed']:.2f}"
     )
 
 
