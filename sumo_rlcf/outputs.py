@@ -85,8 +85,6 @@ def refuse_unsafe(path: str | Path, flag: str = "--out") -> Path:
     """Refuse the places no command may write as a whole (see the module's docstring); returns ``path``."""
     path = Path(path)
     shown = f"{flag} {path}"
-    if str(path) == "":
-        raise OutputError(f"{flag} is empty: name a folder")
     places: list[tuple[Path, str]] = [(Path(os.path.abspath(os.sep)), "the root folder")]
     with contextlib.suppress(OSError):
         cwd = Path.cwd()
@@ -162,22 +160,25 @@ def foreign_entry(folder: Path, command: str, legacy: Legacy | None = None) -> s
     """Why ``folder`` (an existing folder) is not ``command``'s own output to replace, or ``None`` where it is
     (or is empty)."""
     marker = read_marker(folder)
-    if marker is not None:
-        if marker["command"] != command:
-            return f"is the output of sumo_rlcf.{marker['command']}, not of sumo_rlcf.{command}"
-        listed = {str(f) for f in marker["files"]}
-        parents = {p for f in listed for p in _parents(f)}
-        allowed = lambda rel, is_dir: rel == MARKER or (rel in parents if is_dir else rel in listed)  # noqa: E731
-    else:
-        entries = list(_walk(folder))
-        if not entries:
-            return None
-        if legacy is None or not any(not d and fnmatch.fnmatchcase(r, legacy.required) for r, d in entries):
-            return f"holds files that are not an output of sumo_rlcf.{command} (such as {entries[0][0]})"
-        allowed = lambda rel, is_dir: legacy.allows(rel)  # noqa: E731
-    for rel, is_dir in _walk(folder):
-        if not allowed(rel, is_dir):
-            return f"holds {rel}, which sumo_rlcf.{command} did not write"
+    try:
+        if marker is not None:
+            if marker["command"] != command:
+                return f"is the output of sumo_rlcf.{marker['command']}, not of sumo_rlcf.{command}"
+            listed = {str(f) for f in marker["files"]}
+            parents = {p for f in listed for p in _parents(f)}
+            allowed = lambda rel, is_dir: rel == MARKER or (rel in parents if is_dir else rel in listed)  # noqa: E731
+        else:
+            top = sorted(e.name for e in os.scandir(folder))
+            if not top:
+                return None
+            if legacy is None or not any(fnmatch.fnmatchcase(n, legacy.required) and (folder / n).is_file() for n in top):
+                return f"holds files that are not an output of sumo_rlcf.{command} (such as {top[0]})"
+            allowed = lambda rel, is_dir: legacy.allows(rel)  # noqa: E731
+        for rel, is_dir in _walk(folder):  # stops at the first foreign entry
+            if not allowed(rel, is_dir):
+                return f"holds {rel}, which sumo_rlcf.{command} did not write"
+    except OSError as exc:
+        return f"cannot be read through ({exc.strerror or exc}), so it may hold files that are not its output"
     return None
 
 
