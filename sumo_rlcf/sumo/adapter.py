@@ -126,6 +126,8 @@ class Simulation:
         self._succ_cache: dict[str, frozenset[str]] = {}
         self._via_cache: dict[str, tuple[str, ...]] = {}
         self._next_cache: dict[str, str] = {}
+        self._foes_cache: dict[str, tuple[str, ...]] = {}
+        self._origin_of: dict[str, tuple[str, int]] | None = None
         self._step = self._t.simulationStep
 
     # -- time ------------------------------------------------------------------------------------------------
@@ -297,6 +299,30 @@ class Simulation:
             links = self._t.lane.getLinks(lane)
             nxt = self._next_cache[lane] = (links[0][4] or links[0][0]) if links else ""  # via an internal junction
         return nxt
+
+    def internal_foes(self, lane: str) -> tuple[str, ...]:
+        """Junction-internal lanes whose paths cross or merge with this internal lane's (``lane.getInternalFoes``,
+        SUMO's conflict table), read once."""
+        foes = self._foes_cache.get(lane)
+        if foes is None:
+            foes = self._foes_cache[lane] = tuple(self._t.lane.getInternalFoes(lane))
+        return foes
+
+    def via_origin(self, via: str) -> tuple[str, int] | None:
+        """The lane and link index whose link drives through this internal lane (``None`` for an internal lane
+        entered from another one); the table is built from every lane's links on first use."""
+        if self._origin_of is None:
+            self._origin_of = {}
+            for lane in self._t.lane.getIDList():
+                if not lane.startswith(":"):
+                    for k, c in enumerate(self._t.lane.getLinks(lane)):
+                        if c[4]:
+                            self._origin_of[c[4]] = (lane, k)
+        return self._origin_of.get(via)
+
+    def link_state(self, lane: str, index: int) -> str:
+        """The current state of one of a lane's links (``lane.getLinks``: ``G``, ``r``, ``m`` ...)."""
+        return self._t.lane.getLinks(lane)[index][5]
 
     def lane_vehicles(self, lane: str) -> tuple[str, ...]:
         """Vehicles on a lane in the last step (``lane.getLastStepVehicleIDs``)."""

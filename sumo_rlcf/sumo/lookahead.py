@@ -44,6 +44,9 @@ class Driver:
     """The route's edges: a lane that does not lead to the next one must be left before its end."""
     has_stops: bool
     route_index: int = 0
+    move_via: str = ""
+    move_state: str = ""
+    """The first internal lane and the link state of the junction movement the vehicle is in or about to make."""
     origin: str = ""
     """The last lane outside a junction."""
     next_check_s: float = -np.inf
@@ -95,6 +98,11 @@ class Lookahead:
     violation_events: list[dict] = field(default_factory=list)
     _lengths: dict[str, float] = field(default_factory=dict)
     _bound: dict[int, _Binding] = field(default_factory=dict)
+    _cache_t: float = -1.0
+    _now: float = 0.0
+    _lane_cache: dict = field(default_factory=dict)
+    _state_cache: dict = field(default_factory=dict)
+    _veh_cache: dict = field(default_factory=dict)
     _mirror_t: float = -1.0
     _mirror_cur: dict[str, list[tuple]] = field(default_factory=dict)
     _mirror_prev: dict[str, list[tuple]] = field(default_factory=dict)
@@ -138,6 +146,7 @@ class Lookahead:
              leader_speed: np.ndarray, obey: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
         """Obstacles of the vehicles ``ids`` (rows ``idx`` of the step's arrays): ``(rows, gap m, speed m/s)``,
         one entry per obstacle, ``rows`` indexing ``ids``. ``obey=False`` (an IDM run) only counts."""
+        self._now = t
         b = self._binding(ids)
         due_mask = b.known & ((b.next_check <= t) | b.inside)
         rows: list[int] = []
@@ -227,6 +236,11 @@ class Lookahead:
                     # not yet in the junction: wait at the stop line, where a waiting vehicle blocks no other movement
                     found.append(ob.stop_leader(stop_at if inside else min(stop_at, to_end)))
             if not inside and links and links[0][4]:
+                d.move_via, d.move_state = links[0][4], links[0][5]
+                found += self._crossing_foes(d, links[0][4], links[0][5], to_end, v)
+            elif inside and d.move_via:
+                found += self._crossing_foes(d, lane, d.move_state, -pos, v, pos)
+            if not inside and links and links[0][4]:
                 found += self._sibling_leaders(lane, links[0][4], to_end)
             elif inside and d.origin and lane in sim.lane_vias(d.origin):
                 found += self._sibling_leaders(d.origin, lane, -pos)
@@ -284,6 +298,71 @@ class Lookahead:
                 seen.add(f[0])
                 out.append((f[0], f[1] - step, f[2], f[3] - step, *f[4:]))
         return out
+
+    def _step_cache(self, t: float) -> None:
+        if t != self._cache_t:
+            self._cache_t, self._lane_cache, self._state_cache, self._veh_cache = t, {}, {}, {}
+
+    def _on_lane(self, lane: str) -> list[tuple[str, float, float]]:
+        """``(vehicle, position m, speed m/s)`` of the vehicles on a lane this step (cached for the step)."""
+        got = self._lane_cache.get(lane)
+        if got is None:
+            sim = self.sim
+            ids = sim.lane_vehicles(lane)
+            got = self._lane_cache[lane] = list(zip(ids, sim.lane_positions_m(ids).tolist(), sim.speeds_mps(ids).tolist())) if ids else []
+        return got
+
+    def _crossing_foes(self, d: Driver, lane: str, state: str, to_end: float, v: float, pos: float = 0.0) -> list:
+        """Standing obstacles for the junction movement through internal lane ``lane`` (``to_end``: distance to
+        its start, negative inside), from SUMO's conflict table (``lane.getInternalFoes``) and link states:
+
+        * a vehicle on a crossing internal lane is in the junction: the vehicle waits at the stop line until it
+          has left (a priority movement ignores a vehicle standing at an internal junction, which waits for it);
+        * on a link that must yield (``g``, ``m``, ``s``, ...), a vehicle approaching a crossing link with
+          priority that arrives before this one has cleared the junction with 1 s to spare.
+
+        Inside the junction only its first internal lane (before an internal junction's waiting point) still
+        waits, at that lane's end; a vehicle that cannot stop at 4.5 m/s^2 goes on."""
+        sim = self.sim
+        self._step_cache(self._now)
+        chain, total, nxt = [], 0.0, lane
+        while nxt.startswith(":") and len(chain) < 4:
+            chain.append(nxt)
+            total += sim.lane_info(nxt)[0]
+            nxt = sim.lane_next(nxt)
+        if to_end < 0.0:
+            waits_inside = sim.lane_next(lane).startswith(":")
+            stop_at = sim.lane_info(lane)[0] - pos if waits_inside else None
+        else:
+            stop_at = to_end
+        if stop_at is None or v * v > 2.0 * ob.COMMIT_DECEL_MPS2 * max(stop_at, 0.0) + 1e-9:
+            return []
+        mine = set(chain)
+        yielding = state in ob.YIELD_STATES
+        t_clear = ob.time_to_cover(max(to_end, 0.0) + total + d.length_m, v, d.a_max, d.v_cap_mps)
+        for f in {f for c in chain[:1] for f in sim.internal_foes(c)} - mine:
+            for w, w_pos, w_v in self._on_lane(f):
+                if w_v < 0.5 and not yielding and sim.lane_next(f).startswith(":"):
+                    continue  # waiting at its internal junction for this vehicle's movement
+                return [ob.stop_leader(stop_at)]
+            if not yielding:
+                continue
+            origin = sim.via_origin(f)
+            if origin is None:
+                continue
+            key = origin
+            f_state = self._state_cache.get(key)
+            if f_state is None:
+                f_state = self._state_cache[key] = sim.link_state(*origin)
+            if f_state not in ob.PASS_STATES:
+                continue
+            in_len = sim.lane_info(origin[0])[0]
+            for w, w_pos, w_v in self._on_lane(origin[0]):
+                if w_v < 0.5:
+                    continue
+                if (in_len - w_pos) / w_v < t_clear + ob.CONFLICT_GAP_S:
+                    return [ob.stop_leader(stop_at)]
+        return []
 
     def _sibling_leaders(self, lane: str, via: str, to_end: float) -> list[tuple[float, float]]:
         """Vehicles that left this lane for another movement and whose back is still where the movements share
