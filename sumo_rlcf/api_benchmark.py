@@ -109,20 +109,27 @@ def random_inputs(model, n: int, seed: int = 0, states: str = "traffic") -> tupl
 
 
 def _rates(fns: dict, n: int, repeats: int) -> dict[str, float]:
-    """Decisions per second of each ``fn()`` on ``n`` vehicles, keyed as ``fns``: the fastest of ``repeats`` timings,
-    each of enough calls to take about 20 ms, taken in turns (so a busy spell of the machine meets all alike).
-    ``fns``: ``{key: (fn, one_thread)}``, ``one_thread`` timing under ``threadpool_limits(1)``."""
+    """Decisions per second of each ``fn()`` on ``n`` vehicles: the fastest of ``repeats`` timings, each of enough
+    calls to take about 20 ms, taken in turns (so a busy spell of the machine meets all alike). ``fns``: ``{label:
+    fn}``; each is timed under ``threadpool_limits(1)`` (``LABEL_1_thread_per_s``; ``LABEL_1_thread_cpu_per_s`` by
+    the process's CPU time, which time spent waiting for a core shared with other work does not count) and with
+    the default threads (``LABEL_default_threads_per_s``)."""
     from threadpoolctl import threadpool_limits
 
     calls = max(1, int(2e4 // n))
-    best = {k: np.inf for k in fns}
+    best: dict[str, float] = {}
     for _ in range(repeats):
-        for k, (fn, one_thread) in fns.items():
-            with threadpool_limits(1 if one_thread else None, user_api="blas"):
-                t0 = time.perf_counter()
-                for _ in range(calls):
-                    fn()
-                best[k] = min(best[k], (time.perf_counter() - t0) / calls)
+        for label, fn in fns.items():
+            for one in (True, False):
+                with threadpool_limits(1 if one else None, user_api="blas"):
+                    c0, t0 = time.process_time(), time.perf_counter()
+                    for _ in range(calls):
+                        fn()
+                    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+                times = {f"{label}_1_thread_per_s": wall, f"{label}_1_thread_cpu_per_s": cpu} if one else \
+                    {f"{label}_default_threads_per_s": wall}  # fmt: skip
+                for k, t in times.items():
+                    best[k] = min(best.get(k, np.inf), max(t, 1e-9) / calls)
     return {k: n / t for k, t in best.items()}
 
 
@@ -153,10 +160,7 @@ def benchmark_model(name: str, sizes=DEFAULT_SIZES, repeats: int = 5, reference:
         ref = lambda: reference_acceleration(model, v, a, vl, g, **style)  # noqa: E731
         got, want = api(), reference_acceleration(model, v, a, vl, g, **style)
         row = {"n": n, "max_abs_diff": float(np.max(np.abs(got - want))), "differing": int(np.sum(got != want))}
-        fns = {"api_1_thread_per_s": (api, True), "api_default_threads_per_s": (api, False)}
-        if reference:
-            fns.update(reference_1_thread_per_s=(ref, True), reference_default_threads_per_s=(ref, False))
-        row.update(_rates(fns, n, repeats))
+        row.update(_rates({"api": api, "reference": ref} if reference else {"api": api}, n, repeats))
         out["sizes"].append(row)
     n = max(sizes)
     (v, a, vl, g), style = random_inputs(model, n, seed=n, states=states)
@@ -170,20 +174,22 @@ def benchmark_model(name: str, sizes=DEFAULT_SIZES, repeats: int = 5, reference:
 
 def report(res: dict) -> str:
     """The figures of ``benchmark_model`` as a table, M decisions/s."""
-    ref = "reference_1_thread_per_s" in res["sizes"][0]
-    lines = [f"{res['model']}, {res['states']} states: M decisions/s, fastest of {res['repeats']} "
-             f"({'; '.join(res['blas']) or 'no BLAS found'})",
-             "       n   1 thread   default" + ("   reference: 1 thread   default" if ref else "")
-             + "   max |diff| m/s^2   differing"]  # fmt: skip
+    labels = ["api"] + (["reference"] if "reference_1_thread_per_s" in res["sizes"][0] else [])
+    head = {"api": "API", "reference": "before (reference)"}
+    lines = [f"{res['model']}, {res['states']} states: M decisions/s, the fastest of {res['repeats']} timings "
+             f"({'; '.join(res['blas']) or 'no BLAS found'}); 1 thread, default threads, 1 thread by CPU time",
+             f"{'':>8}" + "".join(f"   {head[k]:<26}" for k in labels) + "   max |diff|   differing",
+             f"{'n':>8}" + "   1 thread  default  1 thr CPU" * len(labels) + "        m/s^2"]  # fmt: skip
     for r in res["sizes"]:
-        line = f"{r['n']:>8} {r['api_1_thread_per_s'] / 1e6:10.2f} {r['api_default_threads_per_s'] / 1e6:9.2f}"
-        if ref:
-            line += f" {r['reference_1_thread_per_s'] / 1e6:21.2f} {r['reference_default_threads_per_s'] / 1e6:9.2f}"
-        lines.append(line + f" {r['max_abs_diff']:18.1e} {r['differing']:11d}")
+        line = f"{r['n']:>8}"
+        for k in labels:
+            line += "".join(f"{r[f'{k}_{c}_per_s'] / 1e6:{w}.2f}" for c, w in (("1_thread", 11), ("default_threads", 9),
+                                                                                ("1_thread_cpu", 11)))  # fmt: skip
+        lines.append(line + f" {r['max_abs_diff']:12.1e} {r['differing']:11d}")
     m = res["memory"]
     mem = f"peak memory of one call at n = {m['n']} ({m['inputs_mb']:.0f} MB of inputs): {m['api_peak_ratio']:.2f}x the inputs"
-    if ref:
-        mem += f" (reference {m['reference_peak_ratio']:.1f}x)"
+    if "reference_peak_ratio" in m:
+        mem += f" (before: {m['reference_peak_ratio']:.1f}x)"
     lines.append(mem)
     return "\n".join(lines)
 
