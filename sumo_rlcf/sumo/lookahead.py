@@ -348,8 +348,8 @@ class Lookahead:
             if not yielding:
                 continue
             origin = sim.via_origin(f)
-            if origin is None:
-                continue
+            if origin is None or origin[0] == d.origin:
+                continue  # a movement from the vehicle's own lane: the vehicle itself, or its leaders (followed)
             key = origin
             f_state = self._state_cache.get(key)
             if f_state is None:
