@@ -1,0 +1,447 @@
+"""SUMO's rules bind the RL drivers: signals, right of way, speed limits, stops, lane changes, queues beyond junctions.
+
+Each test builds a tiny network in ``tmp_path`` with SUMO's netconvert (internal
+links on, so junctions behave as in real networks), drives the shipped
+``default`` model through it and reads ``trajectories.csv``, ``metrics.json``'s
+figures and SUMO's own outputs.
+
+Each behaviour is also run with the plugin's look-ahead switched off
+(``no_rules``: ``Lookahead.scan`` finds no obstacle, ``Lookahead.speed_caps``
+caps nothing): the same measurements must then show the behaviour missing, so
+every test is proven able to fail. The lane-change test also injects leaders one
+step old (``stale_leader``), the fault it is about."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sumo_rlcf.sumo.adapter import Simulation, sumo_binary
+from sumo_rlcf.sumo.lookahead import Lookahead
+from sumo_rlcf.sumo.runner import RunOptions, prepare, simulate
+
+DT = 0.1
+B_COMF = 2.0
+"""The default model's comfortable deceleration, m/s^2."""
+RL_VTYPE = (
+    '<vType id="rl" length="5" minGap="2" maxSpeed="30" accel="2" decel="{decel}" tau="{tau}" speedFactor="{sf}" '
+    'speedDev="0"><param key="rlcf.policy" value="default"/></vType>'
+)
+CAR_VTYPE = '<vType id="car" length="5" minGap="2.5" speedDev="0"{extra}/>'
+RULES = pytest.mark.parametrize("rules", [True, False], ids=["rules", "no_rules"])
+
+
+def _rl(sf: float = 1.0, tau: float = 1.0, decel: float = 2.0) -> str:
+    """The RL vType (``tau`` and ``decel`` only matter to SUMO's insertion check)."""
+    return RL_VTYPE.format(sf=sf, tau=tau, decel=decel)
+
+
+def _car(extra: str = "") -> str:
+    return CAR_VTYPE.format(extra=extra)
+
+
+def _net(folder: Path, nodes: str, edges: str, connections: str = "", tll: str = "") -> Path:
+    """``net.net.xml`` built by netconvert from plain nod/edg (con, tll) XML bodies."""
+    folder.mkdir(parents=True, exist_ok=True)
+    files = {
+        "nod": ("nodes", nodes), "edg": ("edges", edges), "con": ("connections", connections), "tll": ("tlLogics", tll)
+    }  # fmt: skip
+    opt = {"nod": "--node-files", "edg": "--edge-files", "con": "--connection-files", "tll": "--tllogic-files"}
+    cmd = [sumo_binary("netconvert"), "--no-turnarounds", "true", "--output-file", "net.net.xml"]
+    for ext, (root, body) in files.items():
+        if body:
+            (folder / f"net.{ext}.xml").write_text(f"<{root}>{body}</{root}>\n")
+            cmd += [opt[ext], f"net.{ext}.xml"]
+    res = subprocess.run(cmd, cwd=folder, capture_output=True, text=True, check=False)
+    assert res.returncode == 0, res.stderr
+    return folder / "net.net.xml"
+
+
+def _lane_length(net: Path, lane: str) -> float:
+    for el in ET.parse(net).getroot().iter("lane"):
+        if el.get("id") == lane:
+            return float(el.get("length"))
+    raise KeyError(lane)
+
+
+def _scenario(folder: Path, routes: str, end_s: float, additional: str = "", output: str = "") -> Path:
+    """``test.sumocfg`` on ``net.net.xml`` with these routes (and additionals), junction collisions checked."""
+    (folder / "routes.rou.xml").write_text(f"<routes>{routes}</routes>\n")
+    add = ""
+    if additional:
+        (folder / "extra.add.xml").write_text(f"<additional>{additional}</additional>\n")
+        add = '<additional-files value="extra.add.xml"/>'
+    cfg = folder / "test.sumocfg"
+    cfg.write_text(
+        "<configuration>"
+        f'<input><net-file value="net.net.xml"/><route-files value="routes.rou.xml"/>{add}</input>'
+        f'<time><begin value="0"/><end value="{end_s}"/></time>'
+        '<processing><collision.check-junctions value="true"/><time-to-teleport value="-1"/></processing>'
+        f"{output}</configuration>\n"
+    )
+    return cfg
+
+
+@dataclass
+class Run:
+    metrics: dict
+    rows: dict[str, list[dict]]
+    """trajectories.csv rows per vehicle."""
+
+    def col(self, vid: str, key: str) -> np.ndarray:
+        return np.array([float(r[key]) if r[key] != "" else np.nan for r in self.rows[vid]])
+
+    def lanes(self, vid: str) -> list[str]:
+        return [r["lane"] for r in self.rows[vid]]
+
+    def first_time(self, vid: str, pred) -> float:
+        """Time of the vehicle's first row whose lane satisfies ``pred`` (inf: never)."""
+        return next((float(r["time"]) for r in self.rows[vid] if pred(r["lane"])), np.inf)
+
+    def peak_decel(self, vid: str, rows: slice = slice(None)) -> float:
+        """Largest deceleration over ``rows``, m/s^2: SUMO's realized acceleration (``accel``) and, as a
+        cross-check that also sees SUMO's own emergency stops, the speed difference to the previous row."""
+        v = self.col(vid, "speed")
+        dv = np.r_[0.0, np.diff(v) / DT]
+        return float(max(0.0, -self.col(vid, "accel")[rows].min(initial=0.0), -dv[rows].min(initial=0.0)))
+
+
+def _run(cfg: Path, end_s: float, rules: bool, monkeypatch) -> Run:
+    if not rules:
+        monkeypatch.setattr(Lookahead, "scan", lambda self, *a, **k: (np.zeros(0, int), np.zeros(0), np.zeros(0)))
+        monkeypatch.setattr(Lookahead, "speed_caps", lambda self, ids, speed: np.full(len(ids), np.inf))
+    opts = RunOptions(end_s=end_s, progress=False)
+    out = cfg.parent / "out"
+    res = simulate(prepare(cfg, opts), "rl", out, opts)
+    monkeypatch.undo()
+    rows: dict[str, list[dict]] = {}
+    with (out / "trajectories.csv").open() as f:
+        for r in csv.DictReader(f):
+            rows.setdefault(r["vehicle"], []).append(r)
+    return Run(res["metrics"], rows)
+
+
+def _expect(facts: dict[str, bool], rules: bool, fail_without: tuple[str, ...]) -> None:
+    """With the rules every fact holds; without them at least one of ``fail_without`` does not."""
+    if rules:
+        assert all(facts.values()), facts
+    else:
+        assert not all(facts[k] for k in fail_without), f"the test cannot fail without the rules: {facts}"
+
+
+def _signal_net(folder: Path, phases: list[tuple[float, str]], approach_m: float) -> tuple[Path, float]:
+    """A straight road through one fixed-time signal (program from a .tll.xml): ``in`` (``approach_m``) -> ``out``."""
+    tll = '<tlLogic id="J" type="static" programID="0" offset="0">'
+    tll += "".join(f'<phase duration="{d:g}" state="{s}"/>' for d, s in phases) + "</tlLogic>"
+    net = _net(
+        folder,
+        f'<node id="A" x="0" y="0"/><node id="J" x="{approach_m:g}" y="0" type="traffic_light"/>'
+        f'<node id="B" x="{approach_m + 300:g}" y="0"/>',
+        '<edge id="in" from="A" to="J" speed="20"/><edge id="out" from="J" to="B" speed="20"/>',
+        tll=tll,
+    )
+    return net, _lane_length(net, "in_0")
+
+
+def _cross(folder: Path, node_type: str, major_priority: int = 1) -> Path:
+    """A four-arm junction ``J``: edges ``SJ JN`` (south to north), ``WJ JE`` (west to east), ``EJ JW``, ``NJ JS``;
+    the west-east road gets ``major_priority`` (above 1: a priority road)."""
+    pts = {"W": (-300, 0), "E": (300, 0), "S": (0, -300), "N": (0, 300)}
+    nodes = f'<node id="J" x="0" y="0" type="{node_type}"/>'
+    nodes += "".join(f'<node id="{k}" x="{x}" y="{y}"/>' for k, (x, y) in pts.items())
+    edges = ""
+    for a, b in ("SJ", "JN", "NJ", "JS", "WJ", "JE", "EJ", "JW"):
+        prio = major_priority if "W" in a + b or "E" in a + b else 1
+        edges += f'<edge id="{a}{b}" from="{a}" to="{b}" speed="13.89" priority="{prio}"/>'
+    return _net(folder, nodes, edges)
+
+
+# -- traffic lights --------------------------------------------------------------------------------------------------
+@RULES
+def test_light_turning_red_stops_the_car_before_the_line_at_comfortable_deceleration(rules, tmp_path, monkeypatch):
+    """Green 8 s, yellow 3 s, red from 11 s: the car, at 15 m/s, is about 100 m from the line when red starts."""
+    net, length = _signal_net(tmp_path, [(8, "G"), (3, "y"), (40, "r"), (20, "G")], 500.0)
+    routes = _rl() + '<route id="r" edges="in out"/>'
+    routes += f'<vehicle id="E" type="rl" route="r" depart="0" departPos="{length - 265:g}" departSpeed="15"/>'
+    run = _run(_scenario(tmp_path, routes, 40.0), 40.0, rules, monkeypatch)
+    t, pos, v, lanes = run.col("E", "time"), run.col("E", "pos"), run.col("E", "speed"), run.lanes("E")
+    red = (t >= 11.0) & (t < 51.0)
+    at_red = int(np.argmax(t >= 11.0))
+    assert lanes[at_red] == "in_0" and 85.0 < length - pos[at_red] < 115.0  # the scenario is the one described
+    facts = {
+        "front_behind_line_while_red": all(lane == "in_0" and p <= length for lane, p, r in zip(lanes, pos, red) if r),
+        "stands_at_the_line": lanes[-1] == "in_0" and length - 5.0 < pos[-1] <= length and v[-1] < 0.1,
+        "peak_decel_within_b_comf": run.peak_decel("E") <= B_COMF,
+        "no_red_light_violation": run.metrics["red_light_violations"] == 0,
+    }
+    _expect(facts, rules, ("front_behind_line_while_red", "stands_at_the_line"))
+
+
+@RULES
+def test_green_light_is_passed_without_slowing_down(rules, tmp_path, monkeypatch):
+    """G reaches the line at green and keeps its speed; R, behind it, arrives after the light turned red and stops
+    there: the light is seen, green is no obstacle (without the rules R runs the red)."""
+    net, length = _signal_net(tmp_path, [(20, "G"), (3, "y"), (40, "r")], 800.0)
+    routes = _rl() + '<route id="r" edges="in out"/>'
+    routes += f'<vehicle id="G" type="rl" route="r" depart="0" departPos="{length - 265:g}" departSpeed="15"/>'
+    routes += f'<vehicle id="R" type="rl" route="r" depart="0" departPos="{length - 450:g}" departSpeed="15"/>'
+    run = _run(_scenario(tmp_path, routes, 50.0), 50.0, rules, monkeypatch)
+    g_pos, g_v, g_lanes = run.col("G", "pos"), run.col("G", "speed"), run.lanes("G")
+    approach = [i for i, (lane, p) in enumerate(zip(g_lanes, g_pos)) if lane == "in_0" and p >= length - 150.0]
+    v_app = g_v[approach[0]]
+    passed = run.first_time("G", lambda lane: lane == "out_0")
+    r_t, r_lanes = run.col("R", "time"), run.lanes("R")
+    facts = {
+        "green_passed_at_green": passed < 20.0,
+        "green_not_slowed": v_app > 14.0 and g_v[approach[0] :].min() >= v_app - 0.1,
+        "red_stops_the_next_car": all(lane == "in_0" for lane, t in zip(r_lanes, r_t) if 23.0 <= t < 50.0),
+    }
+    _expect(facts, rules, ("red_stops_the_next_car",))
+
+
+# -- unsignalised junctions --------------------------------------------------------------------------------------------
+@RULES
+def test_minor_road_waits_for_the_major_road_foe_then_goes(rules, tmp_path, monkeypatch):
+    """Priority junction: R on the minor road (south to north), F (SUMO's driver) on the major road reaching the
+    junction just after R would: R stops before the line, F passes first, then R goes and arrives; no collision."""
+    _cross(tmp_path, "priority", major_priority=3)
+    routes = _rl() + _car() + '<route id="minor" edges="SJ JN"/><route id="major" edges="WJ JE"/>'
+    routes += '<vehicle id="R" type="rl" route="minor" depart="0" departPos="100" departSpeed="13.89"/>'
+    routes += '<vehicle id="F" type="car" route="major" depart="0" departPos="20" departSpeed="13.89"/>'
+    run = _run(_scenario(tmp_path, routes, 60.0), 60.0, rules, monkeypatch)
+    lanes, v = run.lanes("R"), run.col("R", "speed")
+    r_enters = run.first_time("R", lambda lane: lane.startswith(":"))
+    f_leaves = run.first_time("F", lambda lane: lane == "JE_0")
+    facts = {
+        "foe_passes_first": f_leaves < r_enters,
+        "stops_before_the_line": min(s for lane, s in zip(lanes, v) if lane == "SJ_0") < 0.3,
+        "then_goes_and_arrives": run.metrics["vehicles"]["R"]["arrival"] is not None,
+        "no_collision": run.metrics["collisions"] == 0,
+    }
+    _expect(facts, rules, ("foe_passes_first", "stops_before_the_line"))
+
+
+@pytest.mark.parametrize(
+    "rules, foe_depart_s",
+    [(True, 4.0), (False, 4.0), (True, 12.0)],
+    ids=["rules-same_time", "no_rules-same_time", "rules-later"],
+)
+def test_right_before_left_yields_to_the_vehicle_from_the_right(rules, foe_depart_s, tmp_path, monkeypatch):
+    """Right-before-left junction: R heads north, F (SUMO's driver) comes from R's right (east, heading west).
+
+    ``same_time``: F reaches the junction when R would (alone R enters at about 15.5 s, as F does): R lets F go
+    first, without braking beyond b_comf, and goes within 3 s of F's leaving. ``later``: F arrives 8 s after R:
+    R goes first, as it would alone (it does not wait for a foe still far away, nor for itself)."""
+    _cross(tmp_path, "right_before_left")
+    routes = _rl() + _car() + '<route id="north" edges="SJ JN"/><route id="west" edges="EJ JW"/>'
+    routes += '<vehicle id="R" type="rl" route="north" depart="0" departPos="150" departSpeed="10"/>'
+    routes += f'<vehicle id="F" type="car" route="west" depart="{foe_depart_s:g}" departPos="150" departSpeed="10"/>'
+    run = _run(_scenario(tmp_path, routes, 60.0), 60.0, rules, monkeypatch)
+    r_enters = run.first_time("R", lambda lane: lane.startswith(":"))
+    f_enters = run.first_time("F", lambda lane: lane.startswith(":"))
+    f_leaves = run.first_time("F", lambda lane: lane == "JW_0")
+    common = {
+        "decel_within_b_comf": run.peak_decel("R") <= B_COMF,
+        "arrives": run.metrics["vehicles"]["R"]["arrival"] is not None,
+        "no_collision": run.metrics["collisions"] == 0,
+    }
+    if foe_depart_s < 10.0:
+        assert 14.0 < f_enters < 17.0  # F arrives when R alone would
+        facts = {"right_goes_first": f_enters < r_enters, "then_goes": r_enters < f_leaves + 3.0, **common}
+        _expect(facts, rules, ("right_goes_first",))
+    else:
+        assert f_enters > 22.0
+        _expect({"goes_first_as_alone": r_enters < 16.5, **common}, rules, ())
+
+
+@pytest.mark.parametrize(
+    "rules, foe_pos_m, foe_depart_s",
+    [(True, 120, 0.0), (False, 120, 0.0), *((True, 20, d) for d in (0.0, 1.25, 1.6, 2.2, 3.0))],
+    ids=["rules-early", "no_rules-early", "rules-0.0s", "rules-1.25s", "rules-1.6s", "rules-2.2s", "rules-3.0s"],
+)
+def test_minor_road_gap_acceptance_is_safe_for_any_foe_timing(rules, foe_pos_m, foe_depart_s, tmp_path, monkeypatch):
+    """The priority junction of the minor-road test with the major-road foe F arriving earlier or later: whether R
+    waits or goes first, R never brakes beyond b_comf (SUMO's IDM in its place: 1.75 m/s^2 at most), F is never
+    made to brake (alone it peaks at 1.3 m/s^2), neither stands inside the junction, and nobody collides.
+    ``early``: F reaches the junction when R would at full speed, so without the rules they meet."""
+    _cross(tmp_path, "priority", major_priority=3)
+    routes = _rl() + _car() + '<route id="minor" edges="SJ JN"/><route id="major" edges="WJ JE"/>'
+    routes += '<vehicle id="R" type="rl" route="minor" depart="0" departPos="100" departSpeed="13.89"/>'
+    routes += f'<vehicle id="F" type="car" route="major" depart="{foe_depart_s:g}" departPos="{foe_pos_m}" '
+    routes += 'departSpeed="13.89"/>'
+    run = _run(_scenario(tmp_path, routes, 60.0), 60.0, rules, monkeypatch)
+
+    def stands_inside(vid: str) -> bool:
+        return any(lane.startswith(":") and s < 0.1 for lane, s in zip(run.lanes(vid), run.col(vid, "speed")))
+
+    facts = {
+        "minor_decel_within_b_comf": run.peak_decel("R") <= B_COMF,
+        "major_not_made_to_brake": run.peak_decel("F") <= 2.0,
+        "nobody_stands_inside": not stands_inside("R") and not stands_inside("F"),
+        "no_collision": run.metrics["collisions"] == 0,
+        "arrives": run.metrics["vehicles"]["R"]["arrival"] is not None,
+    }
+    _expect(facts, rules, ("major_not_made_to_brake", "no_collision"))
+
+
+# -- speed limits ------------------------------------------------------------------------------------------------------
+@RULES
+def test_speed_limit_drop_is_met_by_the_zone_start_at_comfortable_deceleration(rules, tmp_path, monkeypatch):
+    """Edges at 13.89 -> 8.33 -> 13.89 m/s, speedFactor 0.9 (speedDev 0): the car is at or below 0.9 x 8.33 m/s
+    when it enters the zone, never decelerates harder than b_comf, and speeds up again after the zone."""
+    net = _net(
+        tmp_path,
+        '<node id="A" x="0" y="0"/><node id="B" x="400" y="0"/><node id="C" x="600" y="0"/>'
+        '<node id="D" x="1000" y="0"/>',
+        '<edge id="a" from="A" to="B" speed="13.89"/><edge id="b" from="B" to="C" speed="8.33"/>'
+        '<edge id="c" from="C" to="D" speed="13.89"/>',
+    )
+    assert _lane_length(net, "b_0") == pytest.approx(200.0)
+    sf = 0.9
+    routes = _rl(sf=sf) + '<route id="r" edges="a b c"/>'
+    routes += '<vehicle id="E" type="rl" route="r" depart="0" departSpeed="max"/>'
+    run = _run(_scenario(tmp_path, routes, 90.0), 90.0, rules, monkeypatch)
+    lanes, v = run.lanes("E"), run.col("E", "speed")
+    k_zone = lanes.index("b_0")
+    on_c = [s for lane, s in zip(lanes, v) if lane == "c_0"]
+    facts = {
+        "at_the_limit_by_the_zone": v[k_zone] <= sf * 8.33 + 0.3,
+        "within_the_limit_in_the_zone": max(s for lane, s in zip(lanes, v) if lane == "b_0") <= sf * 8.33 + 0.3,
+        "decel_within_b_comf": run.peak_decel("E") <= B_COMF,
+        "speeds_up_after": bool(on_c) and max(on_c) >= sf * 13.89 - 0.3,
+    }
+    _expect(facts, rules, ("at_the_limit_by_the_zone", "within_the_limit_in_the_zone"))
+
+
+# -- stops -------------------------------------------------------------------------------------------------------------
+@RULES
+def test_bus_stop_is_served(rules, tmp_path, monkeypatch):
+    """<stop busStop duration="10"/> at 300-320 m: the car comes to rest inside the stop, SUMO keeps it there 10 s
+    (its stopinfo), then it drives on and arrives."""
+    _net(
+        tmp_path,
+        '<node id="A" x="0" y="0"/><node id="B" x="500" y="0"/><node id="C" x="800" y="0"/>',
+        '<edge id="a" from="A" to="B" speed="20"/><edge id="b" from="B" to="C" speed="20"/>',
+    )
+    routes = _rl() + '<route id="r" edges="a b"/>'
+    routes += '<vehicle id="E" type="rl" route="r" depart="0" departSpeed="15">'
+    routes += '<stop busStop="bs" duration="10"/></vehicle>'
+    cfg = _scenario(
+        tmp_path, routes, 90.0, '<busStop id="bs" lane="a_0" startPos="300" endPos="320"/>',
+        '<output><stop-output value="stops.xml"/></output>',
+    )  # fmt: skip
+    run = _run(cfg, 90.0, rules, monkeypatch)
+    stops = [s.attrib for s in ET.parse(tmp_path / "stops.xml").getroot().iter("stopinfo") if s.get("id") == "E"]
+    v, pos = run.col("E", "speed"), run.col("E", "pos")
+    resting = (v < 0.1) & (np.array(run.lanes("E")) == "a_0")
+    facts = {
+        "served_once": len(stops) == 1 and stops[0].get("busStop") == "bs",
+        "at_rest_inside_the_stop": bool(stops) and 300.0 <= float(stops[0]["pos"]) <= 320.0,
+        "dwells_the_duration": bool(stops) and abs(float(stops[0]["ended"]) - float(stops[0]["started"]) - 10.0) < 0.2,
+        "stands_about_10_s_inside": abs(resting.sum() * DT - 10.0) <= 1.0
+        and bool(np.all((pos[resting] >= 300.0) & (pos[resting] <= 320.0))),
+        "decel_within_b_comf": run.peak_decel("E") <= B_COMF,
+        "drives_on_and_arrives": run.metrics["vehicles"]["E"]["arrival"] is not None,
+    }
+    _expect(facts, rules, ("at_rest_inside_the_stop", "stands_about_10_s_inside"))
+
+
+# -- lane changes ------------------------------------------------------------------------------------------------------
+def _stale_leaders(monkeypatch) -> None:
+    """A fault for the test to catch: every vehicle's leader and gap one step old."""
+    original = Simulation.leaders
+    last: dict[str, tuple[str, float]] = {}
+
+    def stale(self, vehs, min_gaps_m, lookahead_m):
+        ids, gaps = original(self, vehs, min_gaps_m, lookahead_m)
+        old = [last.get(v, (i, g)) for v, i, g in zip(vehs, ids, gaps)]
+        last.update({v: (i, g) for v, i, g in zip(vehs, ids, gaps)})
+        return [o[0] for o in old], np.array([o[1] for o in old])
+
+    monkeypatch.setattr(Simulation, "leaders", stale)
+
+
+@pytest.mark.parametrize("variant", ["rules", "no_rules", "stale_leader"])
+def test_lane_change_into_a_new_leader(variant, tmp_path, monkeypatch):
+    """A lane drop: ``a`` has 2 lanes, only ``a_0`` goes on to ``b``. E on ``a_1`` must merge into a platoon at
+    8 m/s on ``a_0``; SUMO's lane-change model moves it. At the very row its lane becomes ``a_0`` its leader and
+    gap are the new lane's (read from the other vehicles' rows), and it does not brake beyond b_comf afterwards
+    (nor before: the lane's end is seen in time). Without the rules E runs to the lane's end (SUMO's emergency
+    stop); with leaders one step old the row of the change still shows the old lane's leader."""
+    net = _net(
+        tmp_path,
+        '<node id="A" x="0" y="0"/><node id="M" x="500" y="0"/><node id="B" x="1000" y="0"/>',
+        '<edge id="a" from="A" to="M" speed="20" numLanes="2"/><edge id="b" from="M" to="B" speed="20"/>',
+        connections='<connection from="a" to="b" fromLane="0" toLane="0"/>',
+    )
+    routes = _rl(tau=0.5) + _car(' maxSpeed="8"') + '<route id="r" edges="a b"/>'
+    routes += "".join(
+        f'<vehicle id="P{i}" type="car" route="r" depart="0" departLane="0" departPos="{400 - 35 * i}" '
+        'departSpeed="8"/>'
+        for i in range(4)
+    )
+    routes += '<vehicle id="E" type="rl" route="r" depart="0" departLane="1" departPos="200" departSpeed="13"/>'
+    if variant == "stale_leader":
+        _stale_leaders(monkeypatch)
+    run = _run(_scenario(tmp_path, routes, 60.0), 60.0, variant != "no_rules", monkeypatch)
+    rows, lanes = run.rows["E"], run.lanes("E")
+    k = next((i for i in range(1, len(rows)) if lanes[i - 1] == "a_1" and lanes[i] == "a_0"), None)
+    assert k is not None, "SUMO's lane-change model did not move E"
+    # distance along a_0 -> the junction -> b of every vehicle there at the row of the change
+    path = ["a_0", ":M_0_0", "b_0"]
+    start = dict(zip(path, np.cumsum([0.0] + [_lane_length(net, lane) for lane in path[:-1]])))
+    t, pos = rows[k]["time"], float(rows[k]["pos"])
+    ahead = [
+        (start[r["lane"]] + float(r["pos"]), vid)
+        for vid, rs in run.rows.items()
+        if vid != "E"
+        for r in rs
+        if r["time"] == t and r["lane"] in start and start[r["lane"]] + float(r["pos"]) > pos
+    ]
+    lead_pos, lead = min(ahead)
+    gap = float(rows[k]["gap"]) if rows[k]["gap"] else np.inf
+    v = float(rows[k]["speed"])
+    facts = {
+        "changed_once": lanes[:k] == ["a_1"] * k and "a_1" not in lanes[k:],
+        "new_leader_at_once": rows[k]["leader"] == lead and rows[k - 1]["leader"] != lead,
+        "new_gap_at_once": abs(gap - (lead_pos - 5.0 - pos)) < 0.01,
+        "new_gap_comfortable": gap >= 2.0 + 1.5 * v - 1.0,
+        "no_braking_after": run.peak_decel("E", slice(k + 1, k + 21)) <= B_COMF,
+        "decel_within_b_comf": run.peak_decel("E") <= B_COMF,
+        "no_collision": run.metrics["collisions"] == 0,
+    }
+    if variant == "no_rules":
+        _expect(facts, False, ("decel_within_b_comf",))
+    elif variant == "stale_leader":
+        _expect(facts, False, ("new_leader_at_once", "new_gap_at_once"))
+    else:
+        _expect(facts, True, ())
+
+
+# -- queues beyond junctions -------------------------------------------------------------------------------------------
+@RULES
+def test_standing_queue_beyond_the_junction_keeps_the_car_before_it(rules, tmp_path, monkeypatch):
+    """Q (SUMO's driver) stops for 1000 s right after the junction, its back 1 m into ``JE``: no room for R beyond
+    the junction. R, on the priority road, waits before the stop line and never stands inside the junction."""
+    net = _cross(tmp_path, "priority", major_priority=3)
+    length = _lane_length(net, "WJ_0")
+    routes = _rl() + _car() + '<route id="r" edges="WJ JE"/>'
+    routes += '<vehicle id="Q" type="car" route="r" depart="0" departPos="200" departSpeed="10">'
+    routes += '<stop lane="JE_0" endPos="6" duration="1000"/></vehicle>'
+    routes += '<vehicle id="R" type="rl" route="r" depart="0" departPos="10" departSpeed="13.89"/>'
+    run = _run(_scenario(tmp_path, routes, 60.0), 60.0, rules, monkeypatch)
+    lanes, v, pos = run.lanes("R"), run.col("R", "speed"), run.col("R", "pos")
+    assert run.lanes("Q")[-1] == "JE_0" and float(run.rows["Q"][-1]["speed"]) == 0.0
+    facts = {
+        "never_stands_inside": not any(lane.startswith(":") and s < 0.1 for lane, s in zip(lanes, v)),
+        "waits_at_the_line": lanes[-1] == "WJ_0" and length - 5.0 < pos[-1] <= length and v[-1] < 0.1,
+        "no_junction_standing": run.metrics["max_junction_standing_s"] == 0.0,
+        "no_collision": run.metrics["collisions"] == 0,
+    }
+    _expect(facts, rules, ("never_stands_inside", "waits_at_the_line"))
