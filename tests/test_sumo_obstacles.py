@@ -83,13 +83,22 @@ def test_queue_does_not_block_with_room_a_moving_leader_or_no_leader_beyond_the_
 
 
 # -- speed limits ------------------------------------------------------------------------------------------------------
-def test_limit_leader_drives_at_the_limit_its_optimal_gap_beyond_the_zone_start():
-    g, v = ob.limit_leader(np.array([50.0, 0.0, -20.0]), np.array([8.33, 8.33, 5.0]), 2.0, 1.5)
-    np.testing.assert_allclose(v, [8.33, 8.33, 5.0])
-    expected = np.array([50.0, 0.0, 0.0]) + 2.0 + ob.LIMIT_GAP_FRACTION * 1.5 * v  # inside the zone: as at its start
-    np.testing.assert_allclose(g, expected)
-    g1, v1 = ob.limit_leader(10.0, 13.89, np.array([2.0]), np.array([1.0]))  # per-vehicle g_min and T
-    assert float(g1[0]) == pytest.approx(10.0 + 2.0 + ob.LIMIT_GAP_FRACTION * 13.89) and float(v1) == 13.89
+def test_limit_cap_is_the_comfortable_braking_curve_to_the_zone_limit():
+    b = ob.LIMIT_DECEL_FRACTION * 2.0
+    assert ob.limit_cap(50.0, 10.0, 8.33, 2.0, 0.1) == pytest.approx(np.sqrt(8.33**2 + 2 * b * (50.0 - 1.0)))
+    assert ob.limit_cap(0.0, 10.0, 8.33, 2.0, 0.1) == pytest.approx(8.33)  # at or in the zone: the limit itself
+    assert ob.limit_cap(0.5, 10.0, 8.33, 2.0, 0.1) == pytest.approx(8.33)  # less than one step away
+    # following the curve, the speed falls by at most b per second of distance covered at that speed
+    d, v = 100.0, 13.89
+    for _ in range(200):
+        cap = ob.limit_cap(d, v, 8.33, 2.0, 0.1)
+        v_new = min(v, cap)
+        assert (v - v_new) / 0.1 <= 2.0 + 1e-9
+        d -= 0.5 * (v + v_new) * 0.1
+        v = v_new
+        if d <= 0:
+            break
+    assert v <= 8.33 + 0.05
 
 
 def test_speed_cap_is_the_limit_but_slows_a_too_fast_vehicle_at_b_comf():

@@ -127,6 +127,7 @@ class Simulation:
         self._via_cache: dict[str, tuple[str, ...]] = {}
         self._next_cache: dict[str, str] = {}
         self._foes_cache: dict[str, tuple[str, ...]] = {}
+        self._shape_cache: dict[str, tuple[tuple[float, float], ...]] = {}
         self._origin_of: dict[str, tuple[str, int]] | None = None
         self._step = self._t.simulationStep
 
@@ -299,6 +300,13 @@ class Simulation:
             links = self._t.lane.getLinks(lane)
             nxt = self._next_cache[lane] = (links[0][4] or links[0][0]) if links else ""  # via an internal junction
         return nxt
+
+    def lane_shape(self, lane: str) -> tuple[tuple[float, float], ...]:
+        """A lane's centre line (``lane.getShape``), m, read once."""
+        shape = self._shape_cache.get(lane)
+        if shape is None:
+            shape = self._shape_cache[lane] = tuple(self._t.lane.getShape(lane))
+        return shape
 
     def internal_foes(self, lane: str) -> tuple[str, ...]:
         """Junction-internal lanes whose paths cross or merge with this internal lane's (``lane.getInternalFoes``,

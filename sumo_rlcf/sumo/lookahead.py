@@ -57,7 +57,8 @@ class Driver:
     passing_yellow: str = ""
     """The lane beyond the yellow link the vehicle decided to pass (it keeps the decision)."""
     limit_now_mps: float = np.inf
-    """The speed limit of its lane (times its speed factor) at the last scan."""
+    """The highest speed it may be set to: its lane's limit (times its speed factor) and the braking curves of
+    lower limits ahead, at the last scan."""
     junction_standing_s: float = 0.0
     max_junction_standing_s: float = 0.0
 
@@ -99,6 +100,7 @@ class Lookahead:
     _lengths: dict[str, float] = field(default_factory=dict)
     _bound: dict[int, _Binding] = field(default_factory=dict)
     _cache_t: float = -1.0
+    _conflicts: dict = field(default_factory=dict)
     _now: float = 0.0
     _lane_cache: dict = field(default_factory=dict)
     _state_cache: dict = field(default_factory=dict)
@@ -159,10 +161,7 @@ class Lookahead:
             b.next_check[j], b.limit[j], b.inside[j] = d.next_check_s, d.limit_now_mps, d.lane.startswith(":")
         if not obey:
             return np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
-        held = np.flatnonzero(~due_mask & (b.limit < b.v_cap))  # a lower limit on the lane, between scans
-        g, v = ob.limit_leader(np.zeros(held.size), b.limit[held], b.g_min[held], b.T[held])
-        return (np.concatenate([np.array(rows, dtype=int), held]), np.concatenate([np.array(gaps), g]),
-                np.concatenate([np.array(speeds), v]))  # fmt: skip
+        return np.array(rows, dtype=int), np.array(gaps), np.array(speeds)
 
     def speed_caps(self, ids: list[str], speed: np.ndarray) -> np.ndarray:
         """The highest speed each vehicle may be set to next (:func:`obstacles.speed_cap`; ``inf``: no limit)."""
@@ -196,8 +195,6 @@ class Lookahead:
         to_end = length - pos
         attention = d.attention_m
         found = []  # (gap, speed) of this vehicle's obstacles
-        if d.limit_now_mps < d.v_cap_mps:
-            found.append(ob.limit_leader(0.0, d.limit_now_mps, d.g_min_m, d.T_s))
         d.first_state = ""
         if to_end <= attention or inside:
             links = sim.next_links(vid)
@@ -220,9 +217,9 @@ class Lookahead:
                     found.append(ob.stop_leader(dist))
                     break
                 next_len, next_limit = sim.lane_info(approached)
-                lim = next_limit * d.speed_factor
-                if lim < min(d.limit_now_mps, d.v_cap_mps):
-                    found.append(ob.limit_leader(dist + via_len, lim, d.g_min_m, d.T_s))
+                for zone_dist, zone_limit in ((dist, sim.lane_info(via)[1] if via else np.inf), (dist + via_len, next_limit)):
+                    cap = ob.limit_cap(zone_dist, v, zone_limit * d.speed_factor, d.b_comf, self.dt_s)
+                    d.limit_now_mps = min(d.limit_now_mps, cap)  # a lower limit ahead (a turn, a zone)
                 dist += via_len + next_len
             if not inside and self._lane_leaves_route(d, lane, edge):
                 found.append(ob.stop_leader(to_end))  # the lane does not go on along the route: change lanes first
@@ -312,57 +309,94 @@ class Lookahead:
             got = self._lane_cache[lane] = list(zip(ids, sim.lane_positions_m(ids).tolist(), sim.speeds_mps(ids).tolist())) if ids else []
         return got
 
+    def _conflict(self, mine: str, foe: str) -> tuple[float, float] | None:
+        """Where two internal lanes cross (distance along each, m), from their shapes; cached per pair."""
+        key = (mine, foe)
+        if key not in self._conflicts:
+            self._conflicts[key] = ob.crossing_point(self.sim.lane_shape(mine), self.sim.lane_shape(foe))
+        return self._conflicts[key]
+
     def _crossing_foes(self, d: Driver, lane: str, state: str, to_end: float, v: float, pos: float = 0.0) -> list:
-        """Standing obstacles for the junction movement through internal lane ``lane`` (``to_end``: distance to
-        its start, negative inside), from SUMO's conflict table (``lane.getInternalFoes``) and link states:
+        """A standing obstacle for the junction movement starting (or going on) with internal lane ``lane``
+        (``to_end``: distance to its start, negative inside), if a crossing vehicle is in the way, from SUMO's
+        conflict table (``lane.getInternalFoes``), the lanes' shapes and the link states:
 
-        * a vehicle on a crossing internal lane is in the junction: the vehicle waits at the stop line until it
-          has left (a priority movement ignores a vehicle standing at an internal junction, which waits for it);
-        * on a link that must yield (``g``, ``m``, ``s``, ...), a vehicle approaching a crossing link with
-          priority that arrives before this one has cleared the junction with 1 s to spare.
+        * a vehicle in a crossing path, at or moving toward the crossing point, that the vehicle would meet
+          there (their times at the crossing overlap, with 1 s to spare); one standing short of the crossing
+          point waits and is ignored; a vehicle that has priority ignores foes not yet at the crossing point;
+        * on a link that must yield (``g``, ``m``, ``s``, ...), a vehicle approaching a crossing link that does
+          not yield (green, or yellow or red too close to stop at 4.5 m/s^2) that reaches the crossing before
+          this one has cleared it.
 
-        Inside the junction only its first internal lane (before an internal junction's waiting point) still
-        waits, at that lane's end; a vehicle that cannot stop at 4.5 m/s^2 goes on."""
+        The vehicle waits at the stop line; inside the junction only on its first internal lane when an internal
+        junction (a waiting point) follows it, at that lane's end. One that cannot stop at 4.5 m/s^2 goes on."""
         sim = self.sim
         self._step_cache(self._now)
-        chain, total, nxt = [], 0.0, lane
+        chain, offsets, total, nxt = [], [], 0.0, lane
         while nxt.startswith(":") and len(chain) < 4:
             chain.append(nxt)
+            offsets.append(total)
             total += sim.lane_info(nxt)[0]
             nxt = sim.lane_next(nxt)
         if to_end < 0.0:
-            waits_inside = sim.lane_next(lane).startswith(":")
-            stop_at = sim.lane_info(lane)[0] - pos if waits_inside else None
+            stop_at = sim.lane_info(lane)[0] - pos if sim.lane_next(lane).startswith(":") else None
+            ahead = -pos  # the movement's start lies behind the vehicle
         else:
-            stop_at = to_end
+            stop_at, ahead = to_end, to_end
         if stop_at is None or v * v > 2.0 * ob.COMMIT_DECEL_MPS2 * max(stop_at, 0.0) + 1e-9:
             return []
-        mine = set(chain)
         yielding = state in ob.YIELD_STATES
-        t_clear = ob.time_to_cover(max(to_end, 0.0) + total + d.length_m, v, d.a_max, d.v_cap_mps)
-        for f in {f for c in chain[:1] for f in sim.internal_foes(c)} - mine:
-            for w, w_pos, w_v in self._on_lane(f):
-                if w_v < 0.5 and not yielding and sim.lane_next(f).startswith(":"):
-                    continue  # waiting at its internal junction for this vehicle's movement
-                return [ob.stop_leader(stop_at)]
-            if not yielding:
-                continue
-            origin = sim.via_origin(f)
-            if origin is None or origin[0] == d.origin:
-                continue  # a movement from the vehicle's own lane: the vehicle itself, or its leaders (followed)
-            key = origin
-            f_state = self._state_cache.get(key)
-            if f_state is None:
-                f_state = self._state_cache[key] = sim.link_state(*origin)
-            if f_state not in ob.PASS_STATES:
-                continue
-            in_len = sim.lane_info(origin[0])[0]
-            for w, w_pos, w_v in self._on_lane(origin[0]):
-                if w_v < 0.5:
+        half = ob.CONFLICT_HALF_WIDTH_M
+        # a yielding vehicle goes only if it clears the whole junction before a foe with priority arrives,
+        # accelerating at half its a_max (the policy starts gently), so the decision does not flip once taken
+        t_clear = ob.time_to_cover(ahead + total + d.length_m, v, 0.5 * d.a_max, d.v_cap_mps)
+        seen_foes = set(chain)
+        for c_lane, off in zip(chain, offsets):
+            for f in sim.internal_foes(c_lane):
+                if f in seen_foes:
                     continue
-                if (in_len - w_pos) / w_v < t_clear + ob.CONFLICT_GAP_S:
-                    return [ob.stop_leader(stop_at)]
+                cp = self._conflict(c_lane, f)
+                if cp is None:
+                    continue  # not on this part of the movement (it may cross a later one)
+                seen_foes.add(f)
+                c_mine, c_foe = off + cp[0], cp[1]
+                if ahead + c_mine + half < 0.0:
+                    continue  # already past this crossing
+                t_in = ob.time_to_cover(ahead + c_mine - half, v, d.a_max, d.v_cap_mps)
+                t_out = ob.time_to_cover(ahead + c_mine + half + d.length_m, v, d.a_max, d.v_cap_mps)
+                for w, w_pos, w_v in self._on_lane(f):
+                    w_len = self._length(w)
+                    if w_pos - w_len > c_foe + half:
+                        continue  # passed the crossing
+                    if w_pos < c_foe - half and (w_v < 0.5 or not yielding):
+                        continue  # short of the crossing: waiting, or it yields to this vehicle
+                    w_in = max(c_foe - half - w_pos, 0.0) / max(w_v, 0.1)
+                    w_out = (c_foe + half + w_len - w_pos) / max(w_v, 0.1)
+                    if w_in < t_out + ob.CONFLICT_GAP_S and t_in < w_out + ob.CONFLICT_GAP_S:
+                        return [ob.stop_leader(stop_at)]
+                if not yielding:
+                    continue
+                origin = sim.via_origin(f)
+                if origin is None or origin[0] == d.origin:
+                    continue  # a movement from the vehicle's own lane: the vehicle itself, or its leaders (followed)
+                f_state = self._state_cache.get(origin)
+                if f_state is None:
+                    f_state = self._state_cache[origin] = sim.link_state(*origin)
+                if f_state in ob.YIELD_STATES:
+                    continue  # it yields too
+                in_len = sim.lane_info(origin[0])[0]
+                for w, w_pos, w_v in self._on_lane(origin[0]):
+                    to_line = in_len - w_pos
+                    if w_v < 0.5 or (f_state not in ob.PASS_STATES and w_v * w_v < 2.0 * ob.COMMIT_DECEL_MPS2 * to_line):
+                        continue  # standing, or able to stop for its yellow or red
+                    if (to_line + c_foe - half) / w_v < t_clear + ob.CONFLICT_GAP_S:
+                        return [ob.stop_leader(stop_at)]
         return []
+
+    def _length(self, w: str) -> float:
+        if w not in self._lengths:
+            self._lengths[w] = self.sim.length_m(w)
+        return self._lengths[w]
 
     def _sibling_leaders(self, lane: str, via: str, to_end: float) -> list[tuple[float, float]]:
         """Vehicles that left this lane for another movement and whose back is still where the movements share

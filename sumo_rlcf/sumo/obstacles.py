@@ -30,10 +30,8 @@ DEAD_END = "-"
 FOE_VISIBILITY_M = 4.5
 """SUMO's default foe visibility: a driver on a minor road approaches as if it had to stop until it is this close
 to the stop line, then goes if the junction is free (``netconvert``'s ``visibility`` default)."""
-LIMIT_GAP_FRACTION = 1.0
-"""A speed limit is a virtual leader driving at the limit, ``g_min + T v_lim`` (the reward's optimal gap) ahead of
-the zone's start (inside the zone: ahead of the vehicle), so a follower in equilibrium behind it reaches the zone at
-the limit; inside the zone :func:`speed_cap` holds it there."""
+LIMIT_DECEL_FRACTION = 0.95
+"""A lower speed limit ahead is met braking at most this fraction of b_comf (the cap's curve is sampled each step)."""
 STOP_OVERSHOOT_M = -1.0
 """A ``<stop>``'s obstacle stands ``g_min - 1 m`` beyond its end position: the policy halts about its standstill
 gap short of a standing obstacle, so the vehicle comes to rest just before the end position, inside the stop."""
@@ -71,13 +69,12 @@ def queue_blocks(leader_gap_m: float, leader_speed_mps: float, link_dist_m: floa
     return leader_speed_mps < QUEUE_SPEED_MPS and room < length_m + g_min_m
 
 
-def limit_leader(dist_m: np.ndarray, limit_mps: np.ndarray, g_min_m, T_s) -> tuple[np.ndarray, np.ndarray]:
-    """The virtual leader of a speed limit: gap (m) and speed (m/s) for a zone starting ``dist_m`` ahead (0 or
-    less: the vehicle is in it). Its back is :data:`LIMIT_GAP_FRACTION` of the model's optimal gap at the limit
-    beyond the zone's start, so a follower in equilibrium behind it reaches the zone at the limit."""
-    d = np.maximum(np.asarray(dist_m, dtype=float), 0.0)
-    v = np.asarray(limit_mps, dtype=float)
-    return d + np.asarray(g_min_m) + LIMIT_GAP_FRACTION * np.asarray(T_s) * v, v
+def limit_cap(dist_m: float, speed_mps: float, limit_mps: float, b_comf: float, dt_s: float) -> float:
+    """The highest speed (m/s) from which a vehicle reaches a zone of limit ``limit_mps`` starting ``dist_m``
+    ahead at or below the limit, braking at :data:`LIMIT_DECEL_FRACTION` of ``b_comf``: ``sqrt(v_lim^2 + 2 b
+    (d - v dt))``, the distance less the one step it drives before the cap acts."""
+    b = LIMIT_DECEL_FRACTION * b_comf
+    return float(np.sqrt(limit_mps * limit_mps + 2.0 * b * max(dist_m - speed_mps * dt_s, 0.0)))
 
 
 def speed_cap(speed_mps: np.ndarray, limit_mps: np.ndarray, b_comf, dt_s: float) -> np.ndarray:
@@ -141,3 +138,32 @@ def conflict_stop(ego_dist_m: float, ego_exit_m: float, foe_dist_m: float, foe_e
     t_foe = foe_dist_m / max(foe_speed_mps, 0.1)
     t_clear = time_to_cover(ego_exit_m + length_m, speed_mps, a_max, v_cap_mps)
     return stop_at if t_foe < t_clear + CONFLICT_GAP_S else None
+
+
+CONFLICT_HALF_WIDTH_M = 2.0
+"""Half the length of path two crossing vehicles share around their lanes' crossing point."""
+
+
+def crossing_point(shape_a, shape_b) -> tuple[float, float] | None:
+    """Where two lane centre lines first meet: the distances along each (m), or ``None``. Lanes that only
+    merge meet where both end."""
+    a, b = np.asarray(shape_a, dtype=float), np.asarray(shape_b, dtype=float)
+    if len(a) < 2 or len(b) < 2:
+        return None
+    la = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(a, axis=0).T))])
+    lb = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(b, axis=0).T))])
+    for i in range(len(a) - 1):
+        p, r = a[i], a[i + 1] - a[i]
+        for j in range(len(b) - 1):
+            q, s = b[j], b[j + 1] - b[j]
+            den = r[0] * s[1] - r[1] * s[0]
+            if abs(den) < 1e-12:
+                continue
+            qp = q - p
+            t = (qp[0] * s[1] - qp[1] * s[0]) / den
+            u = (qp[0] * r[1] - qp[1] * r[0]) / den
+            if -1e-9 <= t <= 1 + 1e-9 and -1e-9 <= u <= 1 + 1e-9:
+                return float(la[i] + t * (la[i + 1] - la[i])), float(lb[j] + u * (lb[j + 1] - lb[j]))
+    if np.hypot(*(a[-1] - b[-1])) < 1.0:
+        return float(la[-1]), float(lb[-1])
+    return None
