@@ -360,6 +360,15 @@ class Simulation:
         """Distance along the route to ``pos_m`` on ``edge`` (``vehicle.getDrivingDistance``), m; huge if unreachable."""
         return self._t.vehicle.getDrivingDistance(veh, edge, pos_m)
 
+    def next_signal(self, veh: str) -> tuple[str, float] | None:
+        """The next traffic light on the vehicle's way (``vehicle.getNextTLS``): its id and distance, m."""
+        tls = self._t.vehicle.getNextTLS(veh)
+        return (tls[0][0], float(tls[0][2])) if tls else None
+
+    def signal_switch_in_s(self, tls: str) -> float:
+        """Seconds until the traffic light switches to its next phase (``trafficlight.getNextSwitch``)."""
+        return self._t.trafficlight.getNextSwitch(tls) - self._t.simulation.getTime()
+
     def traffic_light_count(self) -> int:
         """Signalised junctions in the network (``trafficlight.getIDCount``)."""
         return self._t.trafficlight.getIDCount()

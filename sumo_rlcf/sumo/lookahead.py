@@ -54,8 +54,6 @@ class Driver:
     lane: str = ""
     first_state: str = ""
     """State of the first link ahead at the last scan (for the red-light count)."""
-    passing_yellow: str = ""
-    """The lane beyond the yellow link the vehicle decided to pass (it keeps the decision)."""
     limit_now_mps: float = np.inf
     """The highest speed it may be set to: its lane's limit (times its speed factor) and the braking curves of
     lower limits ahead, at the last scan."""
@@ -105,6 +103,7 @@ class Lookahead:
     _lane_cache: dict = field(default_factory=dict)
     _state_cache: dict = field(default_factory=dict)
     _veh_cache: dict = field(default_factory=dict)
+    _switch_cache: dict = field(default_factory=dict)
     _mirror_t: float = -1.0
     _mirror_cur: dict[str, list[tuple]] = field(default_factory=dict)
     _mirror_prev: dict[str, list[tuple]] = field(default_factory=dict)
@@ -149,6 +148,7 @@ class Lookahead:
         """Obstacles of the vehicles ``ids`` (rows ``idx`` of the step's arrays): ``(rows, gap m, speed m/s)``,
         one entry per obstacle, ``rows`` indexing ``ids``. ``obey=False`` (an IDM run) only counts."""
         self._now = t
+        self._step_cache(t)
         b = self._binding(ids)
         due_mask = b.known & ((b.next_check <= t) | b.inside)
         rows: list[int] = []
@@ -178,8 +178,6 @@ class Lookahead:
                 self.red_light_violations += 1
                 if len(self.violation_events) < 1000:
                     self.violation_events.append({"time": round(t, 3), "vehicle": vid, "from_lane": d.lane, "to_lane": lane})
-            if not lane.startswith(":"):
-                d.passing_yellow = ""
         inside = lane.startswith(":")
         if inside and v < STANDING_MPS:
             d.junction_standing_s += self.dt_s
@@ -204,12 +202,11 @@ class Lookahead:
                     d.first_state = state
                 if dist > attention:
                     break
+                # yellow is decided anew each step: a vehicle slowed by a turn's or zone's limit may become able to stop
                 b_stop = max(d.b_comf, self.yellow_decel)
-                if state in ob.YELLOW_STATES and d.passing_yellow != approached:
-                    if not ob.link_stops(state, is_open, dist, v, b_stop):
-                        d.passing_yellow = approached
-                stops = ob.link_stops(state, is_open, dist, v, b_stop, d.passing_yellow == approached,
-                                      ob.FOE_VISIBILITY_M + d.g_min_m)  # fmt: skip
+                stops = ob.link_stops(state, is_open, dist, v, b_stop, visibility_m=ob.FOE_VISIBILITY_M + d.g_min_m)
+                if state in ob.YELLOW_STATES and not stops and k == 0:
+                    stops = self._late_for_yellow(vid, dist, v, sim.lane_info(via)[1] * d.speed_factor if via else v)
                 via_len = sim.lane_info(via)[0] if via else 0.0
                 if not stops and k == 0:
                     stops = ob.queue_blocks(gap, vl, dist, via_len, d.length_m, d.g_min_m)
@@ -261,6 +258,19 @@ class Lookahead:
         else:
             d.next_check_s = t
 
+    def _late_for_yellow(self, vid: str, dist: float, v: float, v_turn: float) -> bool:
+        """A vehicle that cannot stop comfortably for a yellow still stops (up to 4.5 m/s^2) if it would not reach
+        the line before red: slowed by a turn's limit, it may arrive later than its speed now says."""
+        if v * v > 2.0 * ob.COMMIT_DECEL_MPS2 * dist:
+            return False
+        sig = self.sim.next_signal(vid)
+        if sig is None:
+            return False
+        left = self._switch_cache.get(sig[0])
+        if left is None:
+            left = self._switch_cache[sig[0]] = self.sim.signal_switch_in_s(sig[0])
+        return dist / max(0.5 * (v + min(v, v_turn)), 0.1) > left
+
     def _rest_of_junction(self, lane: str) -> float:
         """From the end of a junction-internal lane to the next link ``getNextLinks`` reports (which skips the
         links inside a junction): the rest of the junction and the lane after it, m."""
@@ -299,6 +309,7 @@ class Lookahead:
     def _step_cache(self, t: float) -> None:
         if t != self._cache_t:
             self._cache_t, self._lane_cache, self._state_cache, self._veh_cache = t, {}, {}, {}
+            self._switch_cache = {}
 
     def _on_lane(self, lane: str) -> list[tuple[str, float, float]]:
         """``(vehicle, position m, speed m/s)`` of the vehicles on a lane this step (cached for the step)."""
