@@ -221,7 +221,9 @@ class Lookahead:
             if not inside and self._lane_leaves_route(d, lane, edge):
                 found.append(ob.stop_leader(to_end))  # the lane does not go on along the route: change lanes first
         if inside or to_end <= v * v / (2.0 * d.b_comf) + JUNCTION_WATCH_M:
-            for foe, e_dist, f_dist, e_exit, f_exit, _el, _fl, e_yield, _f_yield in self._foes(t, vid, v, to_end):
+            # SUMO's foe pairs decide before the junction; inside it, the crossings of its own path do (below), which
+            # know the waiting points of internal junctions (pairs there had two vehicles wait for each other)
+            for foe, e_dist, f_dist, e_exit, f_exit, _el, _fl, e_yield, _f_yield in ([] if inside else self._foes(t, vid, v, to_end)):
                 if f_dist > 0 and not e_yield:
                     continue
                 f_speed = float(sim.speeds_mps([foe])[0]) if f_dist > 0 else 0.0
@@ -357,6 +359,10 @@ class Lookahead:
         if stop_at is None or v * v > 2.0 * ob.COMMIT_DECEL_MPS2 * max(stop_at, 0.0) + 1e-9:
             return []
         yielding = state in ob.YIELD_STATES
+        if yielding and to_end < 0.0 and d.move_via:
+            origin = sim.via_origin(d.move_via)
+            if origin is not None and sim.link_state(*origin) in ob.RED_STATES | ob.YELLOW_STATES:
+                yielding = False  # its phase is over: it clears the junction, which the others must let it do
         half = ob.CONFLICT_HALF_WIDTH_M
         # a yielding vehicle goes only if it clears the whole junction before a foe with priority arrives,
         # accelerating at half its a_max (the policy starts gently), so the decision does not flip once taken
