@@ -26,6 +26,9 @@ import numpy as np
 
 DEFAULT_SIZES = (100, 1000, 10_000, 100_000, 1_000_000)
 NO_LEADER_SHARE = 0.2
+IDLE_THREADS_S = 0.3
+"""Pause after a timing with the default BLAS threads: OpenBLAS's threads spin for about 0.1 s after a product
+before they sleep, and would take a core from the next timing."""
 
 
 def _reference_action(policy, obs: np.ndarray) -> np.ndarray:
@@ -113,7 +116,7 @@ def _rates(fns: dict, n: int, repeats: int) -> dict[str, float]:
     calls to take about 20 ms, taken in turns (so a busy spell of the machine meets all alike). ``fns``: ``{label:
     fn}``; each is timed under ``threadpool_limits(1)`` (``LABEL_1_thread_per_s``; ``LABEL_1_thread_cpu_per_s`` by
     the process's CPU time, which time spent waiting for a core shared with other work does not count) and with
-    the default threads (``LABEL_default_threads_per_s``)."""
+    the default threads (``LABEL_default_threads_per_s``), then a pause of ``IDLE_THREADS_S``."""
     from threadpoolctl import threadpool_limits
 
     calls = max(1, int(2e4 // n))
@@ -128,6 +131,8 @@ def _rates(fns: dict, n: int, repeats: int) -> dict[str, float]:
                     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
                 times = {f"{label}_1_thread_per_s": wall, f"{label}_1_thread_cpu_per_s": cpu} if one else \
                     {f"{label}_default_threads_per_s": wall}  # fmt: skip
+                if not one:
+                    time.sleep(IDLE_THREADS_S)
                 for k, t in times.items():
                     best[k] = min(best.get(k, np.inf), max(t, 1e-9) / calls)
     return {k: n / t for k, t in best.items()}

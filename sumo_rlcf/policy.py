@@ -57,8 +57,8 @@ BIAS_TILE_ROWS = 16
 class _Layers:
     """A policy's layers prepared for batched float64 inference: each hidden layer's weight as ``(in, out)`` and
     its bias, also repeated for ``BIAS_TILE_ROWS`` rows, and the output layer's weight as a contiguous vector.
-    Activations go into buffers allocated once per call and reused chunk after chunk; biases and ReLUs are applied
-    in place. The operations and their order are those of ``h = max(h @ W.T + b, 0)``, ``h @ w.T + b``, so the
+    Activations go into per-thread buffers (``scratch``) reused chunk after chunk and call after call; biases and
+    ReLUs are applied in place. The operations and their order are those of ``h = max(h @ W.T + b, 0)``, ``h @ w.T + b``, so the
     results are the same to the bit."""
 
     def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]]) -> None:
@@ -74,12 +74,10 @@ class _Layers:
         self.one_thread_rows = min(rows + [(ONE_THREAD_GEMV_MK - 1) // self.w_out.size])
         """Rows up to which OpenBLAS computes every product on the calling thread."""
 
-    def buffers(self, rows: int) -> list[np.ndarray]:
-        return [np.empty((rows, k)) for k in self.widths]
-
-    def forward(self, x: np.ndarray, out: np.ndarray, bufs: list[np.ndarray]) -> np.ndarray:
+    def forward(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
         """The actor's output before its tanh for the rows ``x`` ``(c, in)``, written into ``out`` ``(c,)``, in
-        chunks of ``CHUNK_ROWS`` rows (``bufs``: ``buffers(min(c, CHUNK_ROWS))`` or more rows)."""
+        chunks of ``CHUNK_ROWS`` rows."""
+        bufs = [scratch(f"hidden{i}", min(x.shape[0], CHUNK_ROWS), k) for i, k in enumerate(self.widths)]
         for s, e in chunks(x.shape[0]):
             self._forward(x[s:e], out[s:e], bufs)
         return out
@@ -113,6 +111,23 @@ def chunks(n: int, size: int | None = None) -> list[tuple[int, int]]:
     if len(bounds) > 1 and bounds[-1][1] - bounds[-1][0] == 1:
         bounds[-2:] = [(bounds[-2][0], n - 17), (n - 17, n)]
     return bounds
+
+
+_scratch = threading.local()
+
+
+def scratch(name: str, rows: int, cols: int = 0, dtype=np.float64) -> np.ndarray:
+    """A work array of this thread, ``(rows, cols)`` (``cols`` 0: ``(rows,)``), kept from call to call: fresh arrays of
+    a few hundred kB cost the kernel's page faults every time (measured: a third of a call at n = 10^4). Contents
+    are undefined; up to ``BLOCK_ROWS`` rows are kept (larger ones are allocated each time)."""
+    if rows > BLOCK_ROWS:
+        return np.empty((rows, cols) if cols else rows, dtype)
+    store = _scratch.__dict__.setdefault("arrays", {})
+    key = (name, cols, np.dtype(dtype).str)
+    buf = store.get(key)
+    if buf is None or buf.shape[0] < rows:
+        buf = store[key] = np.empty((max(rows, 64), cols) if cols else max(rows, 64), dtype)
+    return buf[:rows]
 
 
 @dataclass
@@ -161,7 +176,7 @@ class Policy:
         n = x.shape[0]
         out = np.empty(n)
         with one_blas_thread(min(n, CHUNK_ROWS) > layers.one_thread_rows):
-            layers.forward(x, out, layers.buffers(min(n, CHUNK_ROWS)))
+            layers.forward(x, out)
         return np.tanh(out, out=out)
 
     def accel(self, obs: np.ndarray) -> np.ndarray:
@@ -184,7 +199,6 @@ class Policy:
         xs = [None if x is None else np.broadcast_to(x, shape) for x in xs]
         layers = self.layers
         out = np.empty(n)
-        bufs = layers.buffers(min(n, CHUNK_ROWS))
         with one_blas_thread(min(n, CHUNK_ROWS) > layers.one_thread_rows):
             for s, e in chunks(n, BLOCK_ROWS):
                 v, a, vl, g = (None if x is None else x[s:e] for x in xs)
@@ -195,7 +209,7 @@ class Policy:
                     obs = follow_observation(v, a, vl, g, q, self.style.speed_scale or None)
                 if self.style:
                     obs = np.concatenate([obs, self.style.inputs(q, v, g)], axis=1)
-                u = np.tanh(layers.forward(obs, out[s:e], bufs), out=out[s:e])
+                u = np.tanh(layers.forward(obs, out[s:e]), out=out[s:e])
                 np.multiply(u, -np.asarray(q.a_min, dtype=float), out=u)  # action_to_accel, in place
                 np.minimum(u, q.a_max, out=u)
         return out
@@ -322,15 +336,13 @@ class Model:
         fp = self.follow.params  # v_des, a_min and a_max as the free policy's (checked in __init__)
         out = np.empty(n)
         rows = min(n, BLOCK_ROWS)
-        obs, z_free = np.empty((rows, FOLLOW_OBS_DIM)), np.empty(rows)
-        rows = min(n, CHUNK_ROWS)
-        bufs_free, bufs_follow = free.buffers(rows), follow.buffers(rows)
-        with one_blas_thread(rows > min(free.one_thread_rows, follow.one_thread_rows)):
+        obs, z_free = scratch("obs", rows, FOLLOW_OBS_DIM), scratch("z_free", rows)
+        with one_blas_thread(min(n, CHUNK_ROWS) > min(free.one_thread_rows, follow.one_thread_rows)):
             for s, e in chunks(n, BLOCK_ROWS):
                 c = e - s
                 x = follow_observation_into(obs[:c], v[s:e], a[s:e], vl[s:e], g[s:e], fp)
-                zf = free.forward(x[:, :FREE_OBS_DIM], z_free[:c], bufs_free)  # free_observation: the first columns
-                acc = follow.forward(x, out[s:e], bufs_follow)
+                zf = free.forward(x[:, :FREE_OBS_DIM], z_free[:c])  # free_observation: the first columns
+                acc = follow.forward(x, out[s:e])
                 # min(map(tanh(z_free)), map(tanh(z_follow))) as map(tanh(min(z_free, z_follow))): both policies
                 # map their action alike (a_min, a_max checked in __init__), and tanh and the map are monotone
                 np.minimum(zf, acc, out=acc)
@@ -375,13 +387,13 @@ def _brake_in_place(acc: np.ndarray, v: np.ndarray, vl: np.ndarray, g: np.ndarra
     if acc.size < BRAKE_SCREEN_ROWS:
         return np.minimum(acc, emergency_brake(g, v, vl, a_min, EMERGENCY_TRIGGER_MPS2, EMERGENCY_MARGIN_M), out=acc)
     d2 = 2.0 * EMERGENCY_TRIGGER_MPS2 * (1.0 - 1e-9)
-    room = np.subtract(g, EMERGENCY_MARGIN_M)
+    room = np.subtract(g, EMERGENCY_MARGIN_M, out=scratch("brake_room", acc.size))
     np.maximum(room, 1e-3, out=room)
     np.multiply(room, d2, out=room)
-    closing = np.subtract(v, vl)
+    closing = np.subtract(v, vl, out=scratch("brake_closing", acc.size))
     np.maximum(closing, 0.0, out=closing)
     np.multiply(closing, closing, out=closing)
-    can = closing >= room
+    can = np.greater_equal(closing, room, out=scratch("brake_can", acc.size, dtype=bool))
     stopping = np.multiply(vl, vl, out=closing)
     np.multiply(stopping, d2 / (2.0 * -a_min), out=stopping)
     np.add(stopping, room, out=stopping)
