@@ -334,9 +334,9 @@ class Lookahead:
         (``to_end``: distance to its start, negative inside), if a crossing vehicle is in the way, from SUMO's
         conflict table (``lane.getInternalFoes``), the lanes' shapes and the link states:
 
-        * a vehicle in a crossing path, at or moving toward the crossing point, that the vehicle would meet
-          there (their times at the crossing overlap, with 1 s to spare); one standing short of the crossing
-          point waits and is ignored; a vehicle that has priority ignores foes not yet at the crossing point;
+        * a vehicle in a crossing path inside the junction, at or moving toward the crossing point, that the
+          vehicle would meet there (their times at the crossing overlap, with 1 s to spare): a vehicle in the
+          junction goes first, as in SUMO; one standing short of the crossing point waits and is ignored;
         * on a link that must yield (``g``, ``m``, ``s``, ...), a vehicle approaching a crossing link that does
           not yield (green, or yellow or red too close to stop at 4.5 m/s^2) that reaches the crossing before
           this one has cleared it.
@@ -351,19 +351,24 @@ class Lookahead:
             offsets.append(total)
             total += sim.lane_info(nxt)[0]
             nxt = sim.lane_next(nxt)
-        if to_end < 0.0:
-            stop_at = sim.lane_info(lane)[0] - pos if sim.lane_next(lane).startswith(":") else None
+        inside = to_end < 0.0
+        if inside:
+            wait_at = sim.lane_info(lane)[0] - pos if sim.lane_next(lane).startswith(":") else None
             ahead = -pos  # the movement's start lies behind the vehicle
         else:
-            stop_at, ahead = to_end, to_end
-        if stop_at is None or v * v > 2.0 * ob.COMMIT_DECEL_MPS2 * max(stop_at, 0.0) + 1e-9:
-            return []
+            wait_at, ahead = to_end, to_end
+
+        def stop(at: float | None) -> list:
+            """The obstacle, unless the vehicle can no longer stop there at 4.5 m/s^2 (then it goes on)."""
+            if at is None or v * v > 2.0 * ob.COMMIT_DECEL_MPS2 * max(at, 0.0) + 1e-9:
+                return []
+            return [ob.stop_leader(at)]
+
         yielding = state in ob.YIELD_STATES
         if yielding and to_end < 0.0 and d.move_via:
             origin = sim.via_origin(d.move_via)
             if origin is not None and sim.link_state(*origin) in ob.RED_STATES | ob.YELLOW_STATES:
                 yielding = False  # its phase is over: it clears the junction, which the others must let it do
-        half = ob.CONFLICT_HALF_WIDTH_M
         # a yielding vehicle goes only if it clears the whole junction before a foe with priority arrives,
         # accelerating at half its a_max (the policy starts gently), so the decision does not flip once taken
         t_clear = ob.time_to_cover(ahead + total + d.length_m, v, 0.5 * d.a_max, d.v_cap_mps)
@@ -377,6 +382,7 @@ class Lookahead:
                     continue  # not on this part of the movement (it may cross a later one)
                 seen_foes.add(f)
                 c_mine, c_foe = off + cp[0], cp[1]
+                half = max(ob.CONFLICT_HALF_WIDTH_M, cp[2])
                 if ahead + c_mine + half < 0.0:
                     continue  # already past this crossing
                 t_in = ob.time_to_cover(ahead + c_mine - half, v, d.a_max, d.v_cap_mps)
@@ -385,12 +391,15 @@ class Lookahead:
                     w_len = self._length(w)
                     if w_pos - w_len > c_foe + half:
                         continue  # passed the crossing
-                    if w_pos < c_foe - half and (w_v < 0.5 or not yielding):
-                        continue  # short of the crossing: waiting, or it yields to this vehicle
+                    if w_pos < c_foe - half and w_v < 0.5:
+                        continue  # waiting short of the crossing (one already moving in the junction goes first)
                     w_in = max(c_foe - half - w_pos, 0.0) / max(w_v, 0.1)
                     w_out = (c_foe + half + w_len - w_pos) / max(w_v, 0.1)
                     if w_in < t_out + ob.CONFLICT_GAP_S and t_in < w_out + ob.CONFLICT_GAP_S:
-                        return [ob.stop_leader(stop_at)]
+                        # in the junction already: stop short of this crossing, as SUMO's drivers brake for one
+                        got = stop(max(ahead + c_mine - half - 0.5, 0.0) if inside else wait_at)
+                        if got:
+                            return got
                 if not yielding:
                     continue
                 origin = sim.via_origin(f)
@@ -407,7 +416,9 @@ class Lookahead:
                     if w_v < 0.5 or (f_state not in ob.PASS_STATES and w_v * w_v < 2.0 * ob.COMMIT_DECEL_MPS2 * to_line):
                         continue  # standing, or able to stop for its yellow or red
                     if (to_line + c_foe - half) / w_v < t_clear + ob.CONFLICT_GAP_S:
-                        return [ob.stop_leader(stop_at)]
+                        got = stop(wait_at)
+                        if got:
+                            return got
         return []
 
     def _length(self, w: str) -> float:

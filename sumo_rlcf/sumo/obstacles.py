@@ -144,26 +144,30 @@ CONFLICT_HALF_WIDTH_M = 2.0
 """Half the length of path two crossing vehicles share around their lanes' crossing point."""
 
 
-def crossing_point(shape_a, shape_b) -> tuple[float, float] | None:
-    """Where two lane centre lines first meet: the distances along each (m), or ``None``. Lanes that only
-    merge meet where both end."""
-    a, b = np.asarray(shape_a, dtype=float), np.asarray(shape_b, dtype=float)
-    if len(a) < 2 or len(b) < 2:
+CONFLICT_WIDTH_M = 2.2
+"""Centre lines of two paths closer than this put the vehicles on them in each other's way (a car's width and
+a margin)."""
+
+
+def crossing_point(shape_a, shape_b, step_m: float = 0.5) -> tuple[float, float, float] | None:
+    """Where two lane centre lines are within :data:`CONFLICT_WIDTH_M` of each other (they cross, merge or pass
+    close): the middle of that stretch along each (m) and half its length along ``a``; ``None`` if nowhere."""
+    pa, la = _resample(np.asarray(shape_a, dtype=float), step_m)
+    pb, lb = _resample(np.asarray(shape_b, dtype=float), step_m)
+    if pa is None or pb is None:
         return None
-    la = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(a, axis=0).T))])
-    lb = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(b, axis=0).T))])
-    for i in range(len(a) - 1):
-        p, r = a[i], a[i + 1] - a[i]
-        for j in range(len(b) - 1):
-            q, s = b[j], b[j + 1] - b[j]
-            den = r[0] * s[1] - r[1] * s[0]
-            if abs(den) < 1e-12:
-                continue
-            qp = q - p
-            t = (qp[0] * s[1] - qp[1] * s[0]) / den
-            u = (qp[0] * r[1] - qp[1] * r[0]) / den
-            if -1e-9 <= t <= 1 + 1e-9 and -1e-9 <= u <= 1 + 1e-9:
-                return float(la[i] + t * (la[i + 1] - la[i])), float(lb[j] + u * (lb[j + 1] - lb[j]))
-    if np.hypot(*(a[-1] - b[-1])) < 1.0:
-        return float(la[-1]), float(lb[-1])
-    return None
+    dist = np.hypot(pa[:, None, 0] - pb[None, :, 0], pa[:, None, 1] - pb[None, :, 1])
+    close = np.flatnonzero((dist < CONFLICT_WIDTH_M).any(axis=1))
+    if close.size == 0:
+        return None
+    i = (int(close[0]) + int(close[-1])) // 2  # the middle of the stretch of a that is close to b
+    return float(la[i]), float(lb[int(np.argmin(dist[i]))]), 0.5 * float(la[close[-1]] - la[close[0]])
+
+
+def _resample(shape: np.ndarray, step_m: float) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Points every ``step_m`` along a polyline and their distances from its start."""
+    if len(shape) < 2:
+        return None, None
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(shape, axis=0).T))])
+    s = np.append(np.arange(0.0, cum[-1], step_m), cum[-1])
+    return np.column_stack([np.interp(s, cum, shape[:, 0]), np.interp(s, cum, shape[:, 1])]), s
