@@ -214,6 +214,10 @@ class Controller:
         self.stats = VehicleStats(self.dt)
         self.vehicles: dict[str, _Vehicle] = {}
         self._active: list[str] = []
+        self._ids: list[str] = []
+        self._index: dict[str, int] = {}
+        self._prev_v = np.zeros(0)
+        """Speeds read last step, m/s, aligned with ``_ids`` (NaN: not read then)."""
         self._dirty = True
         self._profiles: dict[str, Profile] = {}
         self._vtype_of: dict[str, str] = {}
@@ -291,6 +295,8 @@ class Controller:
         for vid in sim.teleport_started():
             self.teleports += 1
             self.look.teleported(vid)
+            if vid in self._index and self._ids:
+                self._prev_v[self._index[vid]] = np.nan  # its speed before the teleport says nothing after
             if vid in self.vehicles and vid in self._active:
                 self._active.remove(vid)
                 self.stats.break_jerk(self.vehicles[vid].slot)
@@ -393,6 +399,8 @@ class Controller:
         """Arrays over the active vehicles, recomputed only when the set changes."""
         ids = self._active
         veh = [self.vehicles[v] for v in ids]
+        last = dict(zip(self._ids, self._prev_v.tolist())) if self._ids else {}
+        self._prev_v = np.fromiter(map(last.get, ids, repeat(np.nan)), dtype=float, count=len(ids))
         self._ids = list(ids)
         self._index = {v: i for i, v in enumerate(ids)}
         self._slots = np.array([x.slot for x in veh], dtype=int)
@@ -427,7 +435,13 @@ class Controller:
             return
         sim = self.sim
         v = sim.speeds_mps(ids)
-        a = sim.accelerations_mps2(ids)
+        # SUMO's acceleration is (v - v_prev) / dt: computed here from last step's readings, asked only for
+        # vehicles not read then (just departed, back from a teleport)
+        a = (v - self._prev_v) / self.dt
+        fresh = np.flatnonzero(np.isnan(self._prev_v))
+        if fresh.size:
+            a[fresh] = sim.accelerations_mps2([ids[i] for i in fresh.tolist()])
+        self._prev_v = v
         leaders, gap = sim.leaders(ids, self._min_gaps, LOOKAHEAD_M)
         vl = self._leader_speeds(leaders, v)
 
