@@ -77,14 +77,14 @@ class _Layers:
     def forward(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
         """The actor's output before its tanh for the rows ``x`` ``(c, in)``, written into ``out`` ``(c,)``, in
         chunks of ``CHUNK_ROWS`` rows."""
-        bufs = [scratch(f"hidden{i}", min(x.shape[0], CHUNK_ROWS), k) for i, k in enumerate(self.widths)]
+        bufs = [scratch(key, min(x.shape[0], CHUNK_ROWS), k) for key, k in zip(_HIDDEN_KEYS, self.widths)]
         for s, e in chunks(x.shape[0]):
             self._forward(x[s:e], out[s:e], bufs)
         return out
 
     def _forward(self, x: np.ndarray, out: np.ndarray, bufs: list[np.ndarray]) -> np.ndarray:
         c = x.shape[0]
-        tiled = c - c % BIAS_TILE_ROWS
+        tiled = c - c % BIAS_TILE_ROWS if c >= 8 * BIAS_TILE_ROWS else 0  # few rows: one call is cheaper
         h = x
         for (w, b), tile, buf in zip(self.hidden, self.bias_tiles, bufs):
             o = buf[:c]
@@ -114,6 +114,7 @@ def chunks(n: int, size: int | None = None) -> list[tuple[int, int]]:
 
 
 _scratch = threading.local()
+_HIDDEN_KEYS = tuple(f"hidden{i}" for i in range(16))
 
 
 def scratch(name: str, rows: int, cols: int = 0, dtype=np.float64) -> np.ndarray:
@@ -123,7 +124,7 @@ def scratch(name: str, rows: int, cols: int = 0, dtype=np.float64) -> np.ndarray
     if rows > BLOCK_ROWS:
         return np.empty((rows, cols) if cols else rows, dtype)
     store = _scratch.__dict__.setdefault("arrays", {})
-    key = (name, cols, np.dtype(dtype).str)
+    key = (name, cols, dtype)
     buf = store.get(key)
     if buf is None or buf.shape[0] < rows:
         buf = store[key] = np.empty((max(rows, 64), cols) if cols else max(rows, 64), dtype)
@@ -190,29 +191,35 @@ class Policy:
         thread."""
         p = self.params if params is None else params
         xs = [None if x is None else np.asarray(x, dtype=float) for x in (speed, accel, leader_speed, gap)]
-        shape = np.broadcast_shapes(*(x.shape for x in xs if x is not None),
-                                    *(np.shape(getattr(p, f.name)) for f in dataclasses.fields(p)))  # fmt: skip
+        shapes = {x.shape for x in xs if x is not None} | {getattr(getattr(p, k), "shape", ()) for k in PARAM_FIELDS}
+        shapes.discard(())
+        shape = shapes.pop() if len(shapes) == 1 else np.broadcast_shapes(*shapes, ())  # the common case, cheaply
         if len(shape) != 1:
             raise ValueError(f"drive takes speeds, accelerations, gaps and parameters of shape (n,) or scalars, "
                              f"which broadcast to shape {shape}")  # fmt: skip
         n = shape[0]
-        xs = [None if x is None else np.broadcast_to(x, shape) for x in xs]
-        layers = self.layers
         out = np.empty(n)
-        with one_blas_thread(min(n, CHUNK_ROWS) > layers.one_thread_rows):
+        with one_blas_thread(min(n, CHUNK_ROWS) > self.layers.one_thread_rows):
+            if n <= BLOCK_ROWS:
+                return self._drive_rows(xs, p, out)
+            xs = [None if x is None else np.broadcast_to(x, shape) for x in xs]
             for s, e in chunks(n, BLOCK_ROWS):
-                v, a, vl, g = (None if x is None else x[s:e] for x in xs)
-                q = param_rows(p, s, e, n)
-                if self.kind == "free":
-                    obs = free_observation(v, a, q)
-                else:
-                    obs = follow_observation(v, a, vl, g, q, self.style.speed_scale or None)
-                if self.style:
-                    obs = np.concatenate([obs, self.style.inputs(q, v, g)], axis=1)
-                u = np.tanh(layers.forward(obs, out[s:e]), out=out[s:e])
-                np.multiply(u, -np.asarray(q.a_min, dtype=float), out=u)  # action_to_accel, in place
-                np.minimum(u, q.a_max, out=u)
+                self._drive_rows([None if x is None else x[s:e] for x in xs], param_rows(p, s, e, n), out[s:e])
         return out
+
+    def _drive_rows(self, xs: list, p: RewardParams, out: np.ndarray) -> np.ndarray:
+        v, a, vl, g = xs
+        if self.kind == "free":
+            obs = free_observation(v, a, p)
+        else:
+            obs = follow_observation(v, a, vl, g, p, self.style.speed_scale or None)
+        if self.style:
+            rows = out.shape
+            g_in = None if g is None else np.broadcast_to(g, rows)
+            obs = np.concatenate([obs, self.style.inputs(p, np.broadcast_to(v, rows), g_in)], axis=1)
+        u = np.tanh(self.layers.forward(obs, out), out=out)
+        np.multiply(u, -np.asarray(p.a_min, dtype=float), out=u)  # action_to_accel, in place
+        return np.minimum(u, p.a_max, out=u)
 
     # -- files -------------------------------------------------------------------------------------------------
     def tensors(self, prefix: str = "") -> dict[str, np.ndarray]:
@@ -311,10 +318,11 @@ class Model:
     def _braked(self, acc: np.ndarray, v: np.ndarray, vl: np.ndarray, g: np.ndarray) -> np.ndarray:
         if not self.emergency_brake:
             return acc
-        acc, v, vl, g = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (acc, v, vl, g)))
-        if acc.ndim != 1:
-            return np.minimum(acc, emergency_brake(g, v, vl, self.params.a_min))
-        return _brake_in_place(acc.copy(), v, vl, g, self.params.a_min)
+        if np.size(acc) >= BRAKE_SCREEN_ROWS:
+            acc, v, vl, g = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (acc, v, vl, g)))
+            if acc.ndim == 1:
+                return _brake_in_place(acc.copy(), v, vl, g, self.params.a_min)
+        return np.minimum(acc, emergency_brake(g, v, vl, self.params.a_min))
 
     @property
     def params(self) -> RewardParams:
@@ -515,10 +523,13 @@ class one_blas_thread:  # noqa: N801 - used as a function, ``with one_blas_threa
                     _blas_saved = []
 
 
+PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(RewardParams))
+
+
 def param_rows(p: RewardParams, start: int, stop: int, n: int) -> RewardParams:
     """``p`` for the drivers ``start:stop`` of ``n``: its ``(n,)`` array fields cut to those rows, the rest as they
     are. Not validated again (rows of valid arrays are valid)."""
-    cut = {f.name: x[start:stop] for f in dataclasses.fields(p) if np.shape(x := getattr(p, f.name)) == (n,)}
+    cut = {k: x[start:stop] for k in PARAM_FIELDS if getattr(x := getattr(p, k), "shape", ()) == (n,)}
     if not cut:
         return p
     q = copy.copy(p)

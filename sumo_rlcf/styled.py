@@ -242,6 +242,8 @@ class StyledModel(Model):
             kw.update(style)
         n = v.shape[0]
         params = self.style_params(n, **kw)
+        if n <= BLOCK_ROWS:
+            return self._accel_fn(params)(v, a, vl, g)
         out = np.empty(n)
         for s, e in chunks(n, BLOCK_ROWS):  # the time-gap map and the policies block by block: bounded memory
             out[s:e] = self._accel_fn(param_rows(params, s, e, n))(v[s:e], a[s:e], vl[s:e], g[s:e])
