@@ -194,6 +194,7 @@ class Lookahead:
         attention = d.attention_m
         found = []  # (gap, speed) of this vehicle's obstacles
         d.first_state = ""
+        links: list[tuple] = []
         if to_end <= attention or inside:
             links = sim.next_links(vid)
             dist = to_end + (self._rest_of_junction(lane) if inside else 0.0)
