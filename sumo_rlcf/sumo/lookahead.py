@@ -92,6 +92,9 @@ class Lookahead:
     dt_s: float
     yellow_decel: float = 3.0
     """SUMO's ``tls.yellow.min-decel``: at yellow a driver stops if it can with ``max(b_comf, this)``."""
+    foe_pairs: bool = True
+    """Ask SUMO for junction foe pairs (``getJunctionFoes``); off in networks with unregulated junctions, where
+    libsumo 1.28's call dereferences their missing junction logic and crashes the process."""
     drivers: dict[str, Driver] = field(default_factory=dict)
     red_light_violations: int = 0
     violation_events: list[dict] = field(default_factory=list)
@@ -224,7 +227,7 @@ class Lookahead:
         if inside or to_end <= v * v / (2.0 * d.b_comf) + JUNCTION_WATCH_M:
             # SUMO's foe pairs decide before the junction; inside it, the crossings of its own path do (below), which
             # know the waiting points of internal junctions (pairs there had two vehicles wait for each other)
-            for foe, e_dist, f_dist, e_exit, f_exit, _el, _fl, e_yield, _f_yield in ([] if inside else self._foes(t, vid, v, to_end)):
+            for foe, e_dist, f_dist, e_exit, f_exit, _el, _fl, e_yield, _f_yield in ([] if inside or not self.foe_pairs else self._foes(t, vid, v, to_end)):
                 if f_dist > 0 and not e_yield:
                     continue
                 f_speed = float(sim.speeds_mps([foe])[0]) if f_dist > 0 else 0.0

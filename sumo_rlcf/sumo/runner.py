@@ -132,6 +132,11 @@ def prepare(path: str | Path, options: RunOptions) -> Prepared:
         warnings.append(
             f"{sc.path.name} asks for the Euler update: running with the ballistic update, as the model was trained"
         )
+    if sc.unregulated_junctions:
+        warnings.append(
+            f"{sc.net_file.name} has {sc.unregulated_junctions} unregulated junctions: SUMO's junction foe pairs are "
+            "not asked for in this network (libsumo crashes on them); RL drivers yield by the crossings' geometry only"
+        )
     for feature, count in sc.unsupported.items():
         warnings.append(f"{sc.net_file.name} has {count} x {feature}: not obeyed by the RL drivers yet")
     return Prepared(sc, selection, warnings, styles)
@@ -232,7 +237,7 @@ class Controller:
         self.steps = 0
         self.share_candidates = 0
         """Selected vehicles that departed, before the ``--rl-share`` draw."""
-        self.look = Lookahead(sim, self.dt, self.sc.yellow_min_decel)
+        self.look = Lookahead(sim, self.dt, self.sc.yellow_min_decel, foe_pairs=not self.sc.unregulated_junctions)
         declared = set(self.sc.loops)  # not the loops SUMO adds for its actuated signals
         self.loops = {d: LoopCounter(self.begin_s) for d in sim.loops() if d in declared}
         self._loop_where = {d: (sim.loop_lane(d), sim.loop_position_m(d)) for d in self.loops}

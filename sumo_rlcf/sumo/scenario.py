@@ -68,6 +68,8 @@ class Scenario:
     """Vehicle or flow id -> its ``<param>`` children."""
     loops: list[str] = field(default_factory=list)
     """Induction loop ids."""
+    unregulated_junctions: int = 0
+    """Junctions of type ``unregulated`` (no right-of-way logic: libsumo's getJunctionFoes crashes on them)."""
     unsupported: dict[str, int] = field(default_factory=dict)
     """Network features the RL drivers do not obey yet -> how many the network has (each a warning)."""
 
@@ -127,6 +129,8 @@ def load_scenario(path: str | Path) -> Scenario:
         if depth == -1 and el.tag != "net":
             raise ScenarioError(f"network file {sc.net_file}: root element <{el.tag}> is not <net>")
         if depth == 1:
+            if el.tag == "junction" and el.get("type") == "unregulated":
+                sc.unregulated_junctions += 1
             feature = _unsupported(el)
             if feature:
                 sc.unsupported[feature] = sc.unsupported.get(feature, 0) + 1
