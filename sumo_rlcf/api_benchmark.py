@@ -1,12 +1,13 @@
 """``python -m sumo_rlcf.api_benchmark [--model NAME ...] [--sizes N,N,...] [--repeats N] [--json PATH]``.
 
 Speed, memory and agreement of the model API, ``load_model(NAME).acceleration``, on random batches of n
-vehicles (speeds 0-30 m/s, accelerations -3 to 2 m/s^2, gaps 1-200 m, a fifth without a leader; the styled
-model with a style drawn per vehicle over its trained ranges), against ``reference_acceleration``, the plain
-float64 implementation the chunked one replaced:
+vehicles (``random_inputs``: ``--states traffic``, following at 0.5-3 s, or ``uniform``; a fifth without a
+leader; the styled model with a style drawn per vehicle over its trained ranges), against
+``reference_acceleration``, the plain float64 implementation the chunked one replaced:
 
-* decisions per second, the fastest of ``--repeats`` timings, with one BLAS thread (``threadpoolctl``) and with
-  the process's default threads, for the API and the reference;
+* decisions per second, the fastest of ``--repeats`` timings taken in turns, with one BLAS thread
+  (``threadpoolctl``; also by the process's CPU time) and with the process's default threads, for the API and
+  the reference;
 * peak memory allocated during one call at the largest n (``tracemalloc``), as a multiple of the inputs' size;
 * the largest absolute difference to the reference, m/s^2, and how many results differ at all.
 
@@ -73,7 +74,8 @@ def reference_acceleration(model, speed, accel, leader_speed, gap, **style) -> n
     else:
         free, follow = model.free, model.follow
         a_free = action_to_accel(_reference_action(free, free_observation(v, a, free.params)), free.params)
-        a_follow = action_to_accel(_reference_action(follow, follow_observation(v, a, vl, g, follow.params)), follow.params)
+        obs = follow_observation(v, a, vl, g, follow.params)
+        a_follow = action_to_accel(_reference_action(follow, obs), follow.params)
         acc = np.minimum(a_free, a_follow)
     if model.emergency_brake:
         acc = np.minimum(acc, emergency_brake(g, v, vl, model.params.a_min))
@@ -157,7 +159,8 @@ def benchmark_model(name: str, sizes=DEFAULT_SIZES, repeats: int = 5, reference:
     from sumo_rlcf.policy import load_model
 
     model = load_model(name)
-    blas = [f"{i['internal_api']} {i['version']}, {i['num_threads']} threads" for i in threadpool_info() if i["user_api"] == "blas"]
+    blas = [f"{i['internal_api']} {i['version']}, {i['num_threads']} threads"
+            for i in threadpool_info() if i["user_api"] == "blas"]  # fmt: skip
     out: dict = {"model": name, "states": states, "blas": blas, "repeats": repeats, "sizes": []}
     for n in sizes:
         (v, a, vl, g), style = random_inputs(model, n, seed=n, states=states)
@@ -173,7 +176,8 @@ def benchmark_model(name: str, sizes=DEFAULT_SIZES, repeats: int = 5, reference:
     out["memory"] = {"n": n, "inputs_mb": nbytes / 1e6,
                      "api_peak_ratio": _peak_ratio(lambda: model.acceleration(v, a, vl, g, **style), nbytes)}  # fmt: skip
     if reference:
-        out["memory"]["reference_peak_ratio"] = _peak_ratio(lambda: reference_acceleration(model, v, a, vl, g, **style), nbytes)
+        ref = lambda: reference_acceleration(model, v, a, vl, g, **style)  # noqa: E731
+        out["memory"]["reference_peak_ratio"] = _peak_ratio(ref, nbytes)
     return out
 
 
@@ -192,7 +196,8 @@ def report(res: dict) -> str:
                                                                                 ("1_thread_cpu", 11)))  # fmt: skip
         lines.append(line + f" {r['max_abs_diff']:12.1e} {r['differing']:11d}")
     m = res["memory"]
-    mem = f"peak memory of one call at n = {m['n']} ({m['inputs_mb']:.0f} MB of inputs): {m['api_peak_ratio']:.2f}x the inputs"
+    mem = (f"peak memory of one call at n = {m['n']} ({m['inputs_mb']:.0f} MB of inputs): "
+           f"{m['api_peak_ratio']:.2f}x the inputs")
     if "reference_peak_ratio" in m:
         mem += f" (before: {m['reference_peak_ratio']:.1f}x)"
     lines.append(mem)

@@ -84,7 +84,8 @@ def test_policy_action_and_drive_equal_the_reference(models, small_chunks):
         (v, a, vl, g), style = random_inputs(styled, n, seed=n)
         p = styled.style_params(n, **style)
         for pol, args in ((styled.free, (v, a)), (styled.follow, (v, a, vl, g))):
-            np.testing.assert_allclose(pol.drive(*args, params=p), _reference_drive(pol, *args, params=p), rtol=0, atol=TOL)
+            want = _reference_drive(pol, *args, params=p)
+            np.testing.assert_allclose(pol.drive(*args, params=p), want, rtol=0, atol=TOL)
     with pytest.raises(ValueError, match="shape"):
         styled.free.drive(np.zeros((2, 3)), np.zeros((2, 3)), params=p)
 
@@ -113,7 +114,8 @@ def test_brake_screen_misses_no_brake():
 def test_follow_observation_into_is_follow_observation(models):
     (v, a, vl, g), _ = random_inputs(models["default"], 500, seed=2, states="uniform")
     p = models["default"].params
-    np.testing.assert_array_equal(follow_observation_into(np.empty((500, 4)), v, a, vl, g, p), follow_observation(v, a, vl, g, p))
+    got = follow_observation_into(np.empty((500, 4)), v, a, vl, g, p)
+    np.testing.assert_array_equal(got, follow_observation(v, a, vl, g, p))
 
 
 def test_chunks_cover_the_rows_in_blocks_of_16():
