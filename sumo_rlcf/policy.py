@@ -59,7 +59,8 @@ class _Layers:
     its bias, also repeated for ``BIAS_TILE_ROWS`` rows, and the output layer's weight as a contiguous vector.
     Activations go into per-thread buffers (``scratch``) reused chunk after chunk and call after call; biases and
     ReLUs are applied in place. The operations and their order are those of ``h = max(h @ W.T + b, 0)`` and
-    ``h @ w.T + b``, so the results are the same to the bit."""
+    ``h @ w.T + b``, so the results are those of the whole-batch products (to the bit with OpenBLAS's Haswell
+    kernels on one thread, as tested)."""
 
     def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]]) -> None:
         # W.T as a view of W (out, in), not a copy: BLAS then takes the same kernels as for ``h @ W.T``; a copy

@@ -62,6 +62,9 @@ def test_accelerations_equal_the_reference_across_chunk_boundaries(models, name,
                                    err_msg=f"{name}, n={n}")  # fmt: skip
 
 
+@pytest.mark.skipif(not any(i["user_api"] == "blas" and i["internal_api"] == "openblas" and i.get("architecture") in
+                            ("Haswell", "Zen") for i in threadpool_info()),
+                    reason="bit-identity established for OpenBLAS's Haswell/Zen kernels; elsewhere within TOL")  # fmt: skip
 def test_one_thread_gives_the_reference_to_the_bit(models):
     # on one BLAS thread the chunks group the rows into BLAS's register blocks as one product over all rows does
     with threadpool_limits(1, user_api="blas"):
