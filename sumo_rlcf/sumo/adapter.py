@@ -265,6 +265,11 @@ class Simulation:
         ``is_open`` is SUMO's junction model's answer for now (signal and foes), ``state`` SUMO's link state."""
         return [tuple(c) for c in self._next_links(veh)]
 
+    def lane_links(self, lane: str) -> list[tuple]:
+        """``lane.getLinks``: a lane's links now, in ``next_links``' format (``is_open`` for a default vehicle
+        that has not waited)."""
+        return [tuple(c) for c in self._t.lane.getLinks(lane)]
+
     def junction_foes(self, veh: str, dist_m: float) -> list[tuple]:
         """``vehicle.getJunctionFoes``: vehicles whose paths cross or merge with the ego's at junctions within
         ``dist_m``, each ``(foe, ego_dist, foe_dist, ego_exit_dist, foe_exit_dist, ego_lane, foe_lane,

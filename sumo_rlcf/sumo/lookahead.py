@@ -107,6 +107,7 @@ class Lookahead:
     _state_cache: dict = field(default_factory=dict)
     _veh_cache: dict = field(default_factory=dict)
     _switch_cache: dict = field(default_factory=dict)
+    _links_cache: dict = field(default_factory=dict)
     _mirror_t: float = -1.0
     _mirror_cur: dict[str, list[tuple]] = field(default_factory=dict)
     _mirror_prev: dict[str, list[tuple]] = field(default_factory=dict)
@@ -199,8 +200,8 @@ class Lookahead:
         d.first_state = ""
         links: list[tuple] = []
         if to_end <= attention or inside:
-            links = sim.next_links(vid)
             dist = to_end + (self._rest_of_junction(lane) if inside else 0.0)
+            links = self._route_links(vid, d, lane, edge, inside, attention - dist, v, dist)
             for k, (approached, _prio, is_open, _foe, via, state, _dir, _len) in enumerate(links):
                 if k == 0:
                     d.first_state = state
@@ -277,6 +278,48 @@ class Lookahead:
             left = self._switch_cache[sig[0]] = self.sim.signal_switch_in_s(sig[0])
         return dist / max(0.5 * (v + min(v, v_turn)), 0.1) > left
 
+    def _route_links(self, vid: str, d: Driver, lane: str, edge: str, inside: bool, budget: float, v: float,
+                     dist: float) -> list[tuple]:  # fmt: skip
+        """The links ahead along the route, nearest first, in ``getNextLinks``' format, as far as ``budget`` m
+        past the first: from the lanes' own links (cached for the step). ``getNextLinks`` lists every link to
+        the route's end (2 ms a call on a ring route that goes round 20 times), so it is asked only for the
+        first link's ``is_open`` where that decides (a yield link within sight), and where the vehicle left
+        its route."""
+        sim = self.sim
+        try:
+            i = d.route.index(edge, d.route_index) if not inside else d.route_index
+        except ValueError:
+            return sim.next_links(vid)
+        cur = lane
+        if inside:
+            while cur.startswith(":"):
+                cur = sim.lane_next(cur)
+                if not cur:
+                    return []
+            i += 1
+        out: list[tuple] = []
+        run = 0.0
+        while i + 1 < len(d.route) and len(out) < 8:
+            links = self._links_cache.get(cur)
+            if links is None:
+                links = self._links_cache[cur] = sim.lane_links(cur)
+            nxt = d.route[i + 1]
+            link = next((c for c in links if c[0].rpartition("_")[0] == nxt), None)
+            if link is None:
+                break  # this lane does not lead on: a lane change first (an obstacle at its end)
+            out.append(link)
+            if len(out) > 1:
+                run += sim.lane_info(cur)[0]
+            if run > budget:
+                break
+            run += sim.lane_info(link[4])[0] if link[4] else 0.0
+            cur, i = link[0], i + 1
+        if out and out[0][5] in ob.YIELD_STATES and dist <= ob.FOE_VISIBILITY_M + d.g_min_m:
+            own = sim.next_links(vid)  # SUMO's answer for this vehicle (its waiting time counts at stop signs)
+            if own and own[0][0] == out[0][0]:
+                out[0] = own[0]
+        return out
+
     def _rest_of_junction(self, lane: str) -> float:
         """From the end of a junction-internal lane to the next link ``getNextLinks`` reports (which skips the
         links inside a junction): the rest of the junction and the lane after it, m."""
@@ -316,6 +359,7 @@ class Lookahead:
         if t != self._cache_t:
             self._cache_t, self._lane_cache, self._state_cache, self._veh_cache = t, {}, {}, {}
             self._switch_cache = {}
+            self._links_cache = {}
 
     def _on_lane(self, lane: str) -> list[tuple[str, float, float]]:
         """``(vehicle, position m, speed m/s)`` of the vehicles on a lane this step (cached for the step)."""
