@@ -213,7 +213,8 @@ class Lookahead:
                 if state in ob.YELLOW_STATES and not stops and k == 0:
                     stops = self._late_for_yellow(vid, dist, v, sim.lane_info(via)[1] * d.speed_factor if via else v)
                 via_len = sim.lane_info(via)[0] if via else 0.0
-                if not stops and k == 0:
+                if not stops and k == 0 and via and sim.internal_foes(via):
+                    # only where the junction has crossing paths to block (a plain joint of two edges has none)
                     stops = ob.queue_blocks(gap, vl, dist, via_len, d.length_m, d.g_min_m)
                 if stops:
                     found.append(ob.stop_leader(dist))
