@@ -1,4 +1,4 @@
-"""``python -m sumo_rlcf.stress [--policy P] [--out DIR] [--quick]``: adversarial leaders (issue 4, beyond the paper).
+"""``python -m sumo_rlcf.stress [--policy P] [--out DIR] [--quick]``: adversarial leaders (beyond the paper).
 
 Families of scenarios, each a batch of leader speed profiles with the follower's initial state:
 

@@ -1,4 +1,4 @@
-"""Style-conditioned policies (issue 5): one free and one car-following actor for every driver style.
+"""Style-conditioned policies: one free and one car-following actor for every driver style.
 
 The paper trains one policy per driver (section 5.4) and per calibration (section 5.5). Here the
 driver parameters that define the reward (T, g_min, b_comf, v_des; a_max, which the action mapping

@@ -11,8 +11,7 @@ def worker_signals() -> None:
     A forked worker inherits its parent's Python signal handlers (``run`` and ``sweep`` install a SIGTERM handler
     that raises, and stay installed in a process that calls them, such as a test session). A Python handler runs
     only between bytecodes, so the SIGTERM of ``Pool.terminate`` arriving just before an idle worker blocked on its
-    task queue's lock was lost, and the pool's join waited forever (seen in CI on 2026-12-15, in the calibration's
-    pool). With the default action the kernel ends the worker at once; Ctrl-C reaches the parent, which then
+    task queue's lock was lost, and the pool's join waited forever (the calibration's pool in CI). With the default action the kernel ends the worker at once; Ctrl-C reaches the parent, which then
     terminates its pool."""
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.SIG_IGN)

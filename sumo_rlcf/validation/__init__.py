@@ -1,4 +1,4 @@
-"""Validation of a car-following model against the paper's section 5 (issue 4).
+"""Validation of a car-following model against the paper's section 5.
 
 ``experiments`` runs the scenarios (pure functions of an acceleration function
 and leader arrays), ``figures`` draws them, ``report`` writes Markdown and a

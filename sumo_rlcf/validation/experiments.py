@@ -28,10 +28,9 @@ WARMUP_S = 60.0
 """Seconds each platoon drives behind its leader at the leader's initial speed before the profile, cut off
 afterwards. No model keeps the reward's nominal gap g_min + T v exactly (the default RL model keeps 1.35-1.42 s
 for T = 1.5, the IDM s*(v) / sqrt(1 - (v / v_des)^4)), so a follower started there adjusts its gap in the first
-seconds, and each follower of a platoon does so again. Behind the 48 NGSIM chains (20-25 s each) the default
-model of 2026-12-14 (step 400 k, 1.30-1.84 s) grew its acceleration variance along 6 platoons started so and along
-1 after the warm-up (the IDM's: 5 and 1): the start transient, not the leader, made the difference. Statistics are
-then about the leader only."""
+seconds, and each follower of a platoon does so again: that start transient, not the leader, can make the
+variance grow along a platoon started so (measured in docs/research-log.md). Statistics are then about the
+leader only."""
 
 
 def idm_follower(params: IDMParams, a_min: float = A_MIN) -> AccelFn:
