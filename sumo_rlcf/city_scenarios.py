@@ -52,7 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sumo_rlcf.scenarios import P, _rl_vtype
+from sumo_rlcf.scenarios import P, _rl_vtype, sumocfg
 from sumo_rlcf.sumo.adapter import SumoError, sumo_binary
 
 KMH = 1 / 3.6
@@ -146,27 +146,10 @@ def loops(items: list[tuple[str, float]]) -> str:
 def city_sumocfg(net: str, route_files: list[str], additional: list[str], end_s: float, signals: bool = False) -> str:
     """The config; ``signals``: SUMO's drivers stop at yellow only where they can with 2 m/s^2 (the model's b_comf;
     SUMO's own threshold is 3 m/s^2, which made the IDM brake at 9 m/s^2 for a yellow light 28 m ahead at 50 km/h)."""
-    yellow = f'        <tls.yellow.min-decel value="{P.b_comf:g}"/>\n' if signals else ""
-    return (
-        "<configuration>\n"
-        "    <input>\n"
-        f'        <net-file value="{net}.net.xml"/>\n'
-        f'        <route-files value="{",".join(route_files)}"/>\n'
-        f'        <additional-files value="{",".join(additional)}"/>\n'
-        "    </input>\n"
-        "    <time>\n"
-        '        <begin value="0"/>\n'
-        f'        <end value="{end_s:g}"/>\n'
-        '        <step-length value="0.1"/>\n'
-        "    </time>\n"
-        "    <processing>\n"
-        '        <step-method.ballistic value="true"/>\n'
-        '        <time-to-teleport value="300"/>\n'
-        '        <collision.check-junctions value="true"/>\n'
-        f"{yellow}"
-        "    </processing>\n"
-        "</configuration>\n"
-    )
+    options = ['<time-to-teleport value="300"/>', '<collision.check-junctions value="true"/>']
+    if signals:
+        options.append(f'<tls.yellow.min-decel value="{P.b_comf:g}"/>')
+    return sumocfg(net, route_files, end_s, additional, teleport=True, net_path=f"{net}.net.xml", processing=options)
 
 
 # -- (a) signalised grid -------------------------------------------------------------------------------------------

@@ -61,13 +61,17 @@ def _leader_vtype(profile: str, vid: str = "leader") -> str:
     )
 
 
-def sumocfg(net: str, routes: list[str], end_s: float, additional: list[str] = (), teleport: bool = False) -> str:
+def sumocfg(net: str, routes: list[str], end_s: float, additional: list[str] = (), teleport: bool = False,
+            net_path: str | None = None, processing: list[str] = ()) -> str:  # fmt: skip
+    """A ``.sumocfg`` at 0.1 s ballistic steps; ``net_path``: where the network is (default the shared
+    ``networks/NET``); ``teleport=False`` switches teleporting off; ``processing``: further option lines."""
+    net_path = net_path or f"../../networks/{net}/{net}.net.xml"
     adds = f'        <additional-files value="{",".join(additional)}"/>\n' if additional else ""
     tele = "" if teleport else '        <time-to-teleport value="-1"/>\n'
     return (
         "<configuration>\n"
         "    <input>\n"
-        f'        <net-file value="../../networks/{net}/{net}.net.xml"/>\n'
+        f'        <net-file value="{net_path}"/>\n'
         f'        <route-files value="{",".join(routes)}"/>\n'
         f"{adds}"
         "    </input>\n"
@@ -79,7 +83,8 @@ def sumocfg(net: str, routes: list[str], end_s: float, additional: list[str] = (
         "    <processing>\n"
         '        <step-method.ballistic value="true"/>\n'
         f"{tele}"
-        "    </processing>\n"
+        + "".join(f"        {line}\n" for line in processing)
+        + "    </processing>\n"
         "</configuration>\n"
     )
 
