@@ -73,10 +73,7 @@ class _Binding:
     known: np.ndarray
     next_check: np.ndarray
     limit: np.ndarray
-    v_cap: np.ndarray
     b_comf: np.ndarray
-    g_min: np.ndarray
-    T: np.ndarray
     inside: np.ndarray
 
 
@@ -105,7 +102,6 @@ class Lookahead:
     _now: float = 0.0
     _lane_cache: dict = field(default_factory=dict)
     _state_cache: dict = field(default_factory=dict)
-    _veh_cache: dict = field(default_factory=dict)
     _switch_cache: dict = field(default_factory=dict)
     _links_cache: dict = field(default_factory=dict)
     _mirror_t: float = -1.0
@@ -142,8 +138,8 @@ class Lookahead:
             b = self._bound[id(ids)] = _Binding(
                 ids, ds, known,
                 np.where(known, arr("next_check_s", np.inf), np.inf),
-                arr("limit_now_mps", np.inf), arr("v_cap_mps", np.inf), arr("b_comf", 1.0), arr("g_min_m", 0.0),
-                arr("T_s", 0.0), np.array([d is not None and d.lane.startswith(":") for d in ds], dtype=bool),
+                arr("limit_now_mps", np.inf), arr("b_comf", 1.0),
+                np.array([d is not None and d.lane.startswith(":") for d in ds], dtype=bool),
             )  # fmt: skip
         return b
 
@@ -358,7 +354,7 @@ class Lookahead:
 
     def _step_cache(self, t: float) -> None:
         if t != self._cache_t:
-            self._cache_t, self._lane_cache, self._state_cache, self._veh_cache = t, {}, {}, {}
+            self._cache_t, self._lane_cache, self._state_cache = t, {}, {}
             self._switch_cache = {}
             self._links_cache = {}
 
