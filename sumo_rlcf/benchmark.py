@@ -13,12 +13,13 @@ import json
 import sys
 from pathlib import Path
 
-from sumo_rlcf import cli
-from sumo_rlcf.config import TRAINING_DIR, load_config
-from sumo_rlcf.outputs import OutputDir
-from sumo_rlcf.train import COMMAND as TRAIN_COMMAND
-from sumo_rlcf.train import LEGACY as TRAIN_LEGACY
-from sumo_rlcf.train import SEED_MAX
+from sumo_rlcf.model.registry import load_free_policy
+from sumo_rlcf.training.config import COMMAND as TRAIN_COMMAND
+from sumo_rlcf.training.config import LEGACY as TRAIN_LEGACY
+from sumo_rlcf.training.config import SEED_MAX, TRAINING_DIR, load_config
+from sumo_rlcf.training.gates import make_gate
+from sumo_rlcf.util import cli
+from sumo_rlcf.util.outputs import OutputDir
 
 PAPER_FOLLOW_STEPS = 8900 * 500
 
@@ -32,7 +33,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=cli.integer(), help="cap on environment steps (default: the config's total_steps)")
     ap.add_argument("--out", type=Path, help="also write the run (policy, log, learning curve) here, as train does")
     args = ap.parse_args(argv)
-    from sumo_rlcf.training import load_free_policy, make_gate
 
     try:
         folder = OutputDir(args.out, TRAIN_COMMAND, TRAIN_LEGACY) if args.out else None
@@ -40,11 +40,9 @@ def main(argv: list[str] | None = None) -> int:
         free = load_free_policy(cfg.free_policy) if (cfg.kind == "follow" and cfg.free_policy) else None
     except ValueError as exc:
         return cli.error(str(exc))
-    import torch
+    from sumo_rlcf.training.td3 import TORCH_VERSION, save_run, train  # torch: loaded only to train
 
-    from sumo_rlcf.agents.td3 import save_run, train
-
-    print(f"benchmark: {cfg.kind} policy from {args.config}, seed {cfg.seed}, torch {torch.__version__} "
+    print(f"benchmark: {cfg.kind} policy from {args.config}, seed {cfg.seed}, torch {TORCH_VERSION} "
           f"(one intra-op thread), gate every {cfg.eval_every} steps")
     try:
         res = train(cfg, make_gate(cfg, free), progress=True)

@@ -5,7 +5,7 @@ external-leader scenario, the time gap behind smooth synthetic leaders and
 behind the measured NGSIM lead cars (where ``--data`` holds them). Prints the
 verdict, writes ``gate_NAME.json`` and ``external_leader_NAME.png`` into
 ``--out`` (checked before any model runs, written all at once:
-``sumo_rlcf.outputs``), and exits non-zero if any model fails.
+``sumo_rlcf.util.outputs``), and exits non-zero if any model fails.
 """
 
 from __future__ import annotations
@@ -14,8 +14,13 @@ import json
 import sys
 from pathlib import Path
 
-from sumo_rlcf import cli
-from sumo_rlcf.outputs import Legacy, OutputDir
+from sumo_rlcf import load_model
+from sumo_rlcf.eval.figures import external_leader
+from sumo_rlcf.eval.gate import full_gate
+from sumo_rlcf.eval.metrics import external_leader_run
+from sumo_rlcf.model.policy import limit_blas_threads
+from sumo_rlcf.util import cli
+from sumo_rlcf.util.outputs import Legacy, OutputDir
 
 COMMAND = "check"
 LEGACY = Legacy("gate_*.json", ("gate_*.json", "external_leader_*.png"))
@@ -29,10 +34,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, help="write gate JSON and the external-leader plot here")
     ap.add_argument("--data", type=Path, help="measured data directory (default: ../shared/data)")
     args = ap.parse_args(argv)
-    from sumo_rlcf import load_model
-    from sumo_rlcf.gate import external_leader_run, full_gate
-    from sumo_rlcf.plots import external_leader
-    from sumo_rlcf.policy import limit_blas_threads
 
     limit_blas_threads(1)
     try:

@@ -52,8 +52,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sumo_rlcf.scenarios import P, _rl_vtype, sumocfg
 from sumo_rlcf.sumo.adapter import SumoError, sumo_binary
+from sumo_rlcf.sumo.generate import P, _rl_vtype, sumocfg
 
 KMH = 1 / 3.6
 V50 = round(50 * KMH, 2)

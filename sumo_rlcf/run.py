@@ -5,7 +5,7 @@ and by ``--control``; scripted leaders by ``rlcf.speed_profile`` (a CSV file or
 ``ou:...``, see ``sumo_rlcf.sumo.profiles``). Outputs in ``--out``:
 ``trajectories.csv``, ``metrics.json``, PNG plots, and with ``--compare-idm``
 an ``idm/`` run plus ``comparison.json`` and side-by-side plots. ``--out`` follows
-``sumo_rlcf.outputs``: a folder is replaced only when it is an earlier run's
+``sumo_rlcf.util.outputs``: a folder is replaced only when it is an earlier run's
 output holding nothing else, and written all at once.
 
 Bad arguments, a scenario SUMO refuses and an output folder that may not be
@@ -23,12 +23,12 @@ import sys
 import threading
 from pathlib import Path
 
-from sumo_rlcf import cli
-from sumo_rlcf.outputs import OutputError
 from sumo_rlcf.sumo.adapter import SumoError
 from sumo_rlcf.sumo.batch import RunInterrupted, run_scenarios
 from sumo_rlcf.sumo.runner import DT_S, RunOptions
 from sumo_rlcf.sumo.scenario import ScenarioError
+from sumo_rlcf.util import cli
+from sumo_rlcf.util.outputs import OutputError
 
 SUMO_SEED_MAX = 2**31 - 1
 """SUMO's ``--seed`` is a C int; the derived OU profile seeds must not be negative."""
@@ -38,26 +38,26 @@ def parser() -> argparse.ArgumentParser:
     ap = cli.Parser(prog="python -m sumo_rlcf.run", description=__doc__.split("\n")[0])
     ap.add_argument("scenarios", nargs="+", type=Path, metavar="SCENARIO.sumocfg")
     ap.add_argument("--policy", help="model of every selected vehicle: default, T1.0, T2.0 or a .safetensors path "
-                    "(default: each vType's rlcf.policy; 'default' for --control)")  # fmt: skip
+                    "(default: each vType's rlcf.policy; 'default' for --control)")
     ap.add_argument("--control", nargs="+", default=[], metavar="VTYPE_OR_VEHICLE",
-                    help="also drive these vTypes, vTypeDistributions, vehicles or flows with the policy")  # fmt: skip
+                    help="also drive these vTypes, vTypeDistributions, vehicles or flows with the policy")
     ap.add_argument("--compare-idm", action="store_true",
-                    help="run again with the selected vehicles on SUMO's IDM with the model's parameters")  # fmt: skip
+                    help="run again with the selected vehicles on SUMO's IDM with the model's parameters")
     ap.add_argument("--out", type=Path, help="output folder (default runs/NAME; with several scenarios OUT/NAME each)")
     ap.add_argument("--end", type=cli.number(gt=0, what="a simulation time in seconds"), metavar="SECONDS",
-                    help="simulation end time (default: the config's)")  # fmt: skip
+                    help="simulation end time (default: the config's)")
     ap.add_argument("--seed", type=cli.integer(ge=0, le=SUMO_SEED_MAX, what="a seed"), default=42,
-                    help="SUMO's seed and the base of derived OU profile seeds, 0 to 2^31-1 (default 42)")  # fmt: skip
+                    help="SUMO's seed and the base of derived OU profile seeds, 0 to 2^31-1 (default 42)")
     ap.add_argument("--jobs", type=cli.integer(ge=1), default=1, metavar="N",
-                    help="simulations run in parallel processes (default 1)")  # fmt: skip
+                    help="simulations run in parallel processes (default 1)")
     ap.add_argument("--trajectory-period", type=cli.number(ge=0, what="a period in seconds"), default=0.1, metavar="S",
                     help="seconds between trajectories.csv rows, a multiple of the 0.1 s step; 0 writes none "
-                    "(default 0.1: every step)")  # fmt: skip
+                    "(default 0.1: every step)")
     ap.add_argument("--rl-share", type=cli.number(ge=0, le=100, what="a percentage"), metavar="PERCENT",
                     help="the policy drives only this percentage of the selected vehicles (a stable draw per vehicle "
-                    "and --seed); the others keep their vType's SUMO model (default: all)")  # fmt: skip
+                    "and --seed); the others keep their vType's SUMO model (default: all)")
     ap.add_argument("--scale", type=cli.number(gt=0, what="a factor"), metavar="FACTOR",
-                    help="SUMO's --scale: multiply the demand by FACTOR (default: as the route files say)")  # fmt: skip
+                    help="SUMO's --scale: multiply the demand by FACTOR (default: as the route files say)")
     ap.add_argument("--no-emergency-brake", action="store_true",
                     help="drive with the two trained policies alone (the paper's model), without the emergency brake "
                          "that brakes at -9 m/s^2 once 7 m/s^2 are needed to stop 0.5 m short of the leader")
@@ -76,7 +76,7 @@ def check_arguments(args: argparse.Namespace) -> str | None:
         lo, hi = math.floor(steps) * DT_S, math.ceil(steps) * DT_S
         alt = f"{hi:g}" if lo == 0 else f"{lo:g} or {hi:g}"
         return (f"--trajectory-period {args.trajectory_period:g} s is not a multiple of the simulation's {DT_S:g} s "
-                f"step: use {alt}")  # fmt: skip
+                f"step: use {alt}")
     if args.gui and sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         return "--gui needs a display; DISPLAY is not set"
     return None

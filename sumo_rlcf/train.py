@@ -1,6 +1,6 @@
 """``python -m sumo_rlcf.train {free,follow} --config training/NAME.toml --out DIR``.
 
-``--out`` is checked before training starts and written all at once when it ends (``sumo_rlcf.outputs``).
+``--out`` is checked before training starts and written all at once when it ends (``sumo_rlcf.util.outputs``).
 """
 
 from __future__ import annotations
@@ -8,16 +8,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from sumo_rlcf import cli
-from sumo_rlcf.config import load_config
-from sumo_rlcf.outputs import Legacy, OutputDir
-
-COMMAND = "train"
-LEGACY = Legacy("train_log.json", ("train_log.json", "policy.safetensors", "learning_curve.png", "checkpoints",
-                                   "checkpoints/step_*"))  # fmt: skip
-"""A run folder from before the marker: the training log beside what ``agents.td3.save_run`` writes, nothing else."""
-SEED_MAX = 2**32 - 1
-"""Training seeds are numpy seeds."""
+from sumo_rlcf.training.config import COMMAND, LEGACY, SEED_MAX, load_config
+from sumo_rlcf.training.gates import run_training
+from sumo_rlcf.util import cli
+from sumo_rlcf.util.outputs import OutputDir
 
 
 @cli.entry
@@ -36,7 +30,6 @@ def main(argv: list[str] | None = None) -> int:
         cfg = load_config(args.config, seed=args.seed, total_steps=args.steps, free_policy=args.free_policy)
         if cfg.kind != args.kind:
             raise ValueError(f"{args.config} configures a {cfg.kind!r} policy, but {args.kind!r} was asked for")
-        from sumo_rlcf.training import run_training
 
         with folder.writing() as tmp:
             res = run_training(cfg, tmp, progress=not args.no_progress)

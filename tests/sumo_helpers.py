@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sumo_rlcf.policy import Model, Policy
-from sumo_rlcf.reward import RewardParams
+from sumo_rlcf.core.reward import RewardParams
+from sumo_rlcf.model.policy import Model, Policy
 
 REPO = Path(__file__).resolve().parents[1]
 NETWORKS = REPO / "networks"

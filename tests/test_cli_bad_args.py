@@ -19,10 +19,10 @@ import pytest
 from sumo_helpers import REPO, leader_vtype, rl_vtype, save_linear_model, write_scenario
 from test_outputs import listing
 
-from sumo_rlcf.data import Platoon, write_canonical
+from sumo_rlcf.core.data import Platoon, write_canonical
 
 DIR_COMMANDS = ["run", "sweep", "validate", "crossval", "calibrate", "check", "styled_check", "stress", "train",
-                "benchmark"]  # fmt: skip
+                "benchmark"]
 """Commands whose ``--out`` is a folder (``pack``'s is a file)."""
 MODULES = {c: f"sumo_rlcf.{c}" for c in [*DIR_COMMANDS, "pack"]} | {"sweep": "sumo_rlcf.sweep.__main__"}
 
@@ -97,7 +97,7 @@ BAD_NUMBERS = {
     "benchmark": [["--seed", "-1"], ["--steps", "inf"]],
     "pack": [["--follow-v-des", "nan", "25"], ["--follow-v-des", "20", "inf"], ["--follow-v-des", "25", "20"],
              ["--map-seed", "-1"], ["--map-t-above", "-1"], ["--map-t-below", "nan"]],
-}  # fmt: skip
+}
 BAD_DIRS = [".", "..", "/", "~", "REPO", "afile.txt", "afile.txt/sub", "/proc/x", "foreign"]
 BAD_FILES = [".", "..", "/", "afile.txt", "afile.txt/sub", "/proc/x", "foreign"]
 CASES = (
@@ -143,11 +143,10 @@ def test_gui_without_a_display(world, monkeypatch, capsys):
 
 @pytest.mark.parametrize("command", ["calibrate", "crossval"])
 @pytest.mark.parametrize("data, expect", [("data_1s", "time step 1 s, but the models step 0.1 s"),
-                                          ("data_2rows", "a calibration needs at least 10 s")])  # fmt: skip
+                                          ("data_2rows", "a calibration needs at least 10 s")])
 def test_data_a_calibration_cannot_use_is_refused_before_fitting(world, monkeypatch, capsys, command, data, expect):
-    from sumo_rlcf import calibration
-
-    monkeypatch.setattr(calibration, "calibrate_idm", lambda *a, **k: pytest.fail("fitted before checking the data"))
+    fits = {"calibrate": "sumo_rlcf.calibrate", "crossval": "sumo_rlcf.training.crossval"}[command]
+    monkeypatch.setattr(importlib.import_module(fits), "calibrate_idm", lambda *a, **k: pytest.fail("fitted before checking the data"))
     monkeypatch.chdir(world["cwd"])
     before = listing(world["W"])
     args = ["--data", world[data], "--out", "o"] + (["--model", "idm"] if command == "calibrate" else ["--policy", "styled"])
@@ -183,7 +182,7 @@ def test_the_messages_say_what_is_wrong(world, monkeypatch, capsys):
     ["sumo_rlcf.calibrate", "--data", "{data}", "--out", "afile.txt"],
     ["sumo_rlcf.pack", "--free", "default", "--follow", "{model}", "--name", "x", "--out", "afile.txt"],
     ["sumo_rlcf.sweep", "{sweep}", "--workers", "0"],
-])  # fmt: skip
+])
 def test_as_a_program(world, argv):
     before = listing(world["W"])
     cmd = [sys.executable, "-m", *(a.format(**world) for a in argv)]
@@ -199,14 +198,14 @@ def _interrupt(*a, **k):
 
 
 INTERRUPTED_WORK = {
-    "calibrate": ("sumo_rlcf.calibration", "calibrate_idm"),
-    "crossval": ("sumo_rlcf.calibration", "calibrate_idm"),
-    "validate": ("sumo_rlcf.validate", "_run"),
-    "check": ("sumo_rlcf.gate", "full_gate"),
-    "styled_check": ("sumo_rlcf.styled_check", "ou_collisions"),
+    "calibrate": ("sumo_rlcf.calibrate", "calibrate_idm"),
+    "crossval": ("sumo_rlcf.training.crossval", "calibrate_idm"),
+    "validate": ("sumo_rlcf.eval.validate", "_run"),
+    "check": ("sumo_rlcf.check", "full_gate"),
+    "styled_check": ("sumo_rlcf.eval.styled_check", "ou_collisions"),
     "stress": ("sumo_rlcf.stress", "run_stress"),
-    "train": ("sumo_rlcf.training", "run_training"),
-    "pack": ("sumo_rlcf.training", "pack"),
+    "train": ("sumo_rlcf.train", "run_training"),
+    "pack": ("sumo_rlcf.pack", "pack"),
 }
 
 
@@ -233,7 +232,7 @@ def test_ctrl_c_during_a_run_keeps_the_earlier_output(world, tmp_path):
     before = listing(tmp_path)
     proc = subprocess.Popen([*base, "--end", "100000", "--compare-idm", "--jobs", "2"], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not list(tmp_path.glob(".out.tmp-*/sumo.log")):
         time.sleep(0.1)

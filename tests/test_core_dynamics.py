@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sumo_rlcf.dynamics import ballistic_step
-from sumo_rlcf.leader import OUParams, ou_speed_profile
+from sumo_rlcf.core.dynamics import ballistic_step
+from sumo_rlcf.core.leader import OUParams, ou_speed_profile
 
 speeds = st.floats(0.0, 60.0)
 accels = st.floats(-9.0, 2.0)

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from sumo_rlcf.env import EnvConfig, FollowEnv, FreeEnv
-from sumo_rlcf.gym_env import FollowGymEnv, FreeGymEnv
+from sumo_rlcf.core.episodes import EnvConfig
+from sumo_rlcf.training.env import FollowEnv, FreeEnv
+from sumo_rlcf.training.gym_env import FollowGymEnv, FreeGymEnv
 
 
 @pytest.mark.parametrize("cls,dim", [(FollowEnv, 4), (FreeEnv, 2)])

@@ -3,10 +3,12 @@
 import numpy as np
 import pytest
 
-from sumo_rlcf.data import load_canonical, load_ngsim_chain, load_openacc, write_canonical
-from sumo_rlcf.gate import GateLimits, evaluate_gate, external_leader_profile, following_time_gap
-from sumo_rlcf.idm import IDMParams, idm_acceleration
-from sumo_rlcf.reward import RewardParams
+from sumo_rlcf.core.data import load_canonical, load_ngsim_chain, load_openacc, write_canonical
+from sumo_rlcf.core.idm import IDMParams, idm_acceleration
+from sumo_rlcf.core.leader import external_leader_profile
+from sumo_rlcf.core.reward import RewardParams
+from sumo_rlcf.eval.gate import GateLimits, evaluate_gate
+from sumo_rlcf.eval.metrics import following_time_gap
 
 P = RewardParams()
 LIM = GateLimits(n_episodes=200)
@@ -41,7 +43,7 @@ def test_a_reckless_controller_crashes():
 
 
 def test_time_gap_measure():
-    from sumo_rlcf.simulate import Trajectory
+    from sumo_rlcf.core.rollout import Trajectory
 
     v = np.full((1, 5), 10.0)
     tr = Trajectory(pos=v, speed=v, accel=0 * v, gap=np.full((1, 5), 17.0))
@@ -107,7 +109,7 @@ def test_string_stability_advisories():
 
 
 def test_stress_emergency_advisory_and_checkpoint_order():
-    from sumo_rlcf.gate import GateResult
+    from sumo_rlcf.eval.gate import GateResult
 
     assert evaluate_gate(idm, P, LIM).advisories["stress_emergency"]  # IDM brakes in time in every emergency stop
     late = evaluate_gate(lambda v, a, vl, gap: np.clip(idm(v, a, vl, gap), -2.0, 2.0), P, LIM)  # never brakes hard

@@ -1,5 +1,5 @@
 """The chunked inference of the model API against the plain whole-batch implementation it replaced
-(``api_benchmark.reference_acceleration``): the same accelerations, bounded memory, BLAS threads left as found.
+(``eval.api_benchmark.reference_acceleration``): the same accelerations, bounded memory, BLAS threads left as found.
 No timings are asserted (they depend on the machine); ``python -m sumo_rlcf.api_benchmark`` measures them."""
 
 import threading
@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_info, threadpool_limits
 
-import sumo_rlcf.policy as policy
+import sumo_rlcf.model.policy as policy
 from sumo_rlcf import load_model
-from sumo_rlcf.api_benchmark import _reference_action, _reference_drive, main, random_inputs, reference_acceleration
-from sumo_rlcf.observation import follow_observation, follow_observation_into
-from sumo_rlcf.policy import _brake_in_place, chunks, one_blas_thread
-from sumo_rlcf.safety import emergency_brake
+from sumo_rlcf.api_benchmark import main
+from sumo_rlcf.core.observation import follow_observation, follow_observation_into
+from sumo_rlcf.core.safety import emergency_brake
+from sumo_rlcf.eval.api_benchmark import _reference_action, _reference_drive, random_inputs, reference_acceleration
+from sumo_rlcf.model.policy import _brake_in_place, chunks, one_blas_thread
 
 MODELS = ("default", "T1.0", "T2.0", "styled")
 TOL = 1e-12
@@ -59,12 +60,12 @@ def test_accelerations_equal_the_reference_across_chunk_boundaries(models, name,
         (v, a, vl, g), style = random_inputs(model, n, seed=1000 + n, states="uniform" if n % 2 else "traffic")
         got = model.acceleration(v, a, vl, g, **style)
         np.testing.assert_allclose(got, reference_acceleration(model, v, a, vl, g, **style), rtol=0, atol=TOL,
-                                   err_msg=f"{name}, n={n}")  # fmt: skip
+                                   err_msg=f"{name}, n={n}")
 
 
 @pytest.mark.skipif(not any(i["user_api"] == "blas" and i["internal_api"] == "openblas" and i.get("architecture") in
                             ("Haswell", "Zen") for i in threadpool_info()),
-                    reason="bit-identity established for OpenBLAS's Haswell/Zen kernels; elsewhere within TOL")  # fmt: skip
+                    reason="bit-identity established for OpenBLAS's Haswell/Zen kernels; elsewhere within TOL")
 def test_one_thread_gives_the_reference_to_the_bit(models):
     # on one BLAS thread the chunks group the rows into BLAS's register blocks as one product over all rows does
     with threadpool_limits(1, user_api="blas"):

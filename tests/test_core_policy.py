@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 from sumo_rlcf import load_model
-from sumo_rlcf.observation import action_to_accel, follow_observation, free_observation
-from sumo_rlcf.policy import Model, Policy, load_policy, shipped_models
-from sumo_rlcf.reward import RewardParams
-from sumo_rlcf.safety import EMERGENCY_MARGIN_M, emergency_brake, required_deceleration
+from sumo_rlcf.core.observation import action_to_accel, follow_observation, free_observation
+from sumo_rlcf.core.reward import RewardParams
+from sumo_rlcf.core.safety import EMERGENCY_MARGIN_M, emergency_brake, required_deceleration
+from sumo_rlcf.model.policy import Model, Policy, load_policy
+from sumo_rlcf.model.registry import shipped_models
 
 
 def random_policy(kind: str, hidden: list[int], seed: int = 0) -> Policy:

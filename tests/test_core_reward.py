@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from sumo_rlcf.reward import (
+from sumo_rlcf.core.reward import (
     RewardParams,
     follow_reward,
     free_reward,
@@ -23,7 +23,7 @@ P = RewardParams()
 def test_table3_defaults():
     assert (P.b_comf, P.j_comf, P.v_des, P.T, P.g_min, P.T_lim, P.w_gap, P.w_jerk, P.g_max, P.a_min, P.a_max) == (
         2.0, 2.0, 15.0, 1.5, 2.0, 15.0, 0.5, 0.004, 200.0, -9.0, 2.0,
-    )  # fmt: skip
+    )
 
 
 def test_r_speed():

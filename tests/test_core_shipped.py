@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from sumo_rlcf import __version__, load_model
-from sumo_rlcf.data import default_data_dir, measured_leaders
-from sumo_rlcf.gate import evaluate_gate, measured_time_gap
-from sumo_rlcf.policy import shipped_models
+from sumo_rlcf.core.data import default_data_dir, measured_leaders
+from sumo_rlcf.eval.gate import evaluate_gate, measured_time_gap
+from sumo_rlcf.model.registry import shipped_models
 
 STYLES = {"T1.0": 1.0, "default": 1.5, "T2.0": 2.0}
 KNOWN_ADVISORY_FAILURES: dict[str, set[str]] = {}
@@ -54,8 +54,9 @@ def test_shipped_model_passes_the_synthetic_gate(name):
 
 @pytest.mark.parametrize("name", [*STYLES, "styled"])
 def test_emergency_brake_is_silent_in_ordinary_driving(name):
-    from sumo_rlcf.gate import external_leader_run, ou_episodes
-    from sumo_rlcf.simulate import follow_speed_profile
+    from sumo_rlcf.core.episodes import ou_episodes
+    from sumo_rlcf.core.rollout import follow_speed_profile
+    from sumo_rlcf.eval.metrics import external_leader_run
 
     if name not in shipped_models():
         pytest.skip(f"no shipped {name!r} model")

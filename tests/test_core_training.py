@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 import torch
 
-from sumo_rlcf.agents.td3 import TD3, NStepCollector, ReplayBuffer, polyak_update, train
-from sumo_rlcf.config import AlgoConfig, TrainConfig, config_from_dict, load_config
-from sumo_rlcf.env import ENVS
-from sumo_rlcf.reward import RewardParams
-from sumo_rlcf.observation import StyleRanges
-from sumo_rlcf.training import make_gate
+from sumo_rlcf.core.observation import StyleRanges
+from sumo_rlcf.core.reward import RewardParams
+from sumo_rlcf.training.config import AlgoConfig, TrainConfig, config_from_dict, load_config
+from sumo_rlcf.training.env import ENVS
+from sumo_rlcf.training.gates import make_gate
+from sumo_rlcf.training.td3 import TD3, NStepCollector, ReplayBuffer, polyak_update, train
 
 
 def test_polyak_update():
@@ -25,7 +25,7 @@ def test_ddpg_is_a_td3_preset():
     a = paper.algo
     assert (a.algorithm, a.actor_lr, a.critic_lr, a.gamma, a.buffer_size, a.batch_size, a.tau) == (
         "ddpg", 1e-3, 1e-3, 0.95, 100_000, 32, 0.001,
-    )  # fmt: skip
+    )
     assert (a.exploration, a.ou_theta, a.ou_sigma, a.actor_hidden, a.critic_hidden, a.n_step) == ("ou", 0.15, 0.2, [32, 32], [32, 32], 1)
     assert paper.n_envs == 1
 
@@ -62,7 +62,7 @@ def _short_cfg(steps: int) -> TrainConfig:
     return TrainConfig(
         kind="free", seed=3, total_steps=steps, n_envs=8, learning_starts=1000, updates_per_step=4.0,
         eval_every=max(steps // 4, 1000), algo=AlgoConfig(actor_hidden=[16], critic_hidden=[64, 64], n_step=3, target_noise=0.05, target_noise_clip=0.1),
-    )  # fmt: skip
+    )
 
 
 def test_training_is_reproducible_with_the_gate_in_line_or_in_the_background():
@@ -95,7 +95,7 @@ def test_short_training_improves_return():
         kind="follow", seed=0, total_steps=20000, n_envs=8, learning_starts=4000, updates_per_step=4.0,
         eval_every=20000, eval_episodes=100,
         algo=AlgoConfig(n_step=5, target_noise=0.05, target_noise_clip=0.1, exploration="gaussian", gauss_sigma=0.1),
-    )  # fmt: skip
+    )
     res = train(cfg, make_gate(cfg), progress=False, log=None)
     r = np.array(res.episode_returns)
     first, last = r[:40].mean(), r[-40:].mean()
@@ -103,12 +103,12 @@ def test_short_training_improves_return():
 
 
 def test_run_is_saved_with_checkpoints_and_can_be_reselected(tmp_path):
-    from sumo_rlcf.agents.td3 import save_run
-    from sumo_rlcf.policy import load_policy
-    from sumo_rlcf.training import reselect
+    from sumo_rlcf.model.policy import load_policy
+    from sumo_rlcf.training.gates import reselect
+    from sumo_rlcf.training.td3 import save_run
 
     cfg = TrainConfig(kind="follow", seed=1, total_steps=1600, n_envs=8, learning_starts=800, eval_every=400,
-                      eval_episodes=20, algo=AlgoConfig(critic_hidden=[16, 16]))  # fmt: skip
+                      eval_episodes=20, algo=AlgoConfig(critic_hidden=[16, 16]))
     res = train(cfg, make_gate(cfg), progress=False, log=None)
     save_run(res, tmp_path)
     assert (tmp_path / "policy.safetensors").is_file() and (tmp_path / "learning_curve.png").is_file()
@@ -136,11 +136,11 @@ def test_a_run_continues_from_the_agent_state_of_a_checkpoint_critics_included(t
     not start from fresh critics; the learning rates are the new config's; another agent's state is refused."""
     from dataclasses import replace
 
-    from sumo_rlcf.agents.td3 import save_run
-    from sumo_rlcf.policy import load_policy
+    from sumo_rlcf.model.policy import load_policy
+    from sumo_rlcf.training.td3 import save_run
 
     cfg = TrainConfig(kind="follow", seed=1, total_steps=1600, n_envs=8, learning_starts=400, eval_every=800,
-                      eval_episodes=20, algo=AlgoConfig(critic_hidden=[16, 16]))  # fmt: skip
+                      eval_episodes=20, algo=AlgoConfig(critic_hidden=[16, 16]))
     save_run(train(cfg, make_gate(cfg), progress=False, log=None), tmp_path)
     state_file = tmp_path / "checkpoints" / "step_00000800.agent.pt"
     saved = torch.load(state_file, weights_only=True)
@@ -157,7 +157,7 @@ def test_a_run_continues_from_the_agent_state_of_a_checkpoint_critics_included(t
         np.testing.assert_array_equal(w, w0)
     # continued with the actor frozen: the actor stays the checkpoint's, the critics go on learning from theirs
     res = train(replace(cont, total_steps=800, eval_every=400, actor_warmup_steps=10_000, keep="last"), make_gate(cfg),
-                progress=False, log=None)  # fmt: skip
+                progress=False, log=None)
     assert [s for s, _ in res.checkpoints] == [400, 800] and res.best is res.checkpoints[-1][1]  # keep: the last
     np.testing.assert_array_equal(res.best.weights[0][0], ckpt.weights[0][0])
     after = res.agent_states[800]
@@ -186,7 +186,7 @@ def test_an_anchor_holds_the_actor_near_a_policy_where_its_style_weight_says(tmp
     from dataclasses import replace
 
     cfg = TrainConfig(kind="follow", seed=1, total_steps=3200, n_envs=8, learning_starts=400, eval_every=3200,
-                      eval_episodes=20, algo=AlgoConfig(critic_hidden=[16, 16], actor_lr=1e-3))  # fmt: skip
+                      eval_episodes=20, algo=AlgoConfig(critic_hidden=[16, 16], actor_lr=1e-3))
     start = TD3(cfg)  # a fresh actor, whose actions are not yet cut at the floor or the a_max kink
     ckpt = str(tmp_path / "anchor.safetensors")
     start.actor.to_policy("follow", {"reward_params": cfg.reward.to_dict()}).save(ckpt)
@@ -206,11 +206,11 @@ def test_an_anchor_holds_the_actor_near_a_policy_where_its_style_weight_says(tmp
     before = realized()
     moved = {w: float((realized(train(replace(cfg, init_policy=ckpt, anchor_policy=ckpt if w else "", anchor_weight=w),
                                      make_gate(cfg), progress=False, log=None).best) - before).abs().mean())
-             for w in (0.0, 100.0)}  # fmt: skip
+             for w in (0.0, 100.0)}
     assert moved[100.0] < 0.3 * moved[0.0], moved
     # the ramp over T, on a style-conditioned agent
     styled = TrainConfig(kind="follow", style=StyleRanges(T=[0.6, 2.5]), anchor_policy="x", anchor_weight=1.0,
-                         anchor_T=[0.5, 0.7])  # fmt: skip
+                         anchor_T=[0.5, 0.7])
     agent = TD3.__new__(TD3)
     agent.cfg = styled
     o = torch.zeros(4, ENVS["follow"].obs_dim + 1)

@@ -1,4 +1,4 @@
-"""Output folders (``sumo_rlcf.outputs``): a command never deletes or overwrites what it did not write.
+"""Output folders (``sumo_rlcf.util.outputs``): a command never deletes or overwrites what it did not write.
 
 The module's rules first (no SUMO), then the data-loss cases through ``python -m sumo_rlcf.run`` on a tiny
 scenario: ``--out .`` and ``--out ..`` refused with nothing deleted, a re-run into a folder holding a user's file
@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 from sumo_helpers import REPO, leader_vtype, rl_vtype, save_linear_model, write_scenario
 
-from sumo_rlcf import outputs
-from sumo_rlcf.outputs import MARKER, Legacy, OutputDir, OutputError, OutputFile
 from sumo_rlcf.run import main as run_main
+from sumo_rlcf.util import outputs
+from sumo_rlcf.util.outputs import MARKER, Legacy, OutputDir, OutputError, OutputFile
 
 
 def listing(root: Path) -> dict[str, bytes | None]:

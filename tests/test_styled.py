@@ -9,12 +9,14 @@ import numpy as np
 import pytest
 from sumo_helpers import linear_model
 
-from sumo_rlcf.env import EnvConfig
-from sumo_rlcf.leader import OUParams
-from sumo_rlcf.observation import StyleRanges
-from sumo_rlcf.policy import Policy, load_model
-from sumo_rlcf.reward import RewardParams, follow_reward, free_reward
-from sumo_rlcf.styled import StyledFollowEnv, StyledFreeEnv, StyledModel, scaled_ou
+from sumo_rlcf.core.episodes import EnvConfig, scaled_ou
+from sumo_rlcf.core.leader import OUParams
+from sumo_rlcf.core.observation import StyleRanges
+from sumo_rlcf.core.reward import RewardParams, follow_reward, free_reward
+from sumo_rlcf.model.policy import Policy
+from sumo_rlcf.model.registry import load_model
+from sumo_rlcf.model.styled import StyledModel
+from sumo_rlcf.training.styled_env import StyledFollowEnv, StyledFreeEnv
 
 FOLLOW_STYLE = StyleRanges(T=[0.6, 2.5], g_min=[1.0, 5.0], b_comf=[1.0, 3.5], v_des=[10.0, 35.0], a_max=[1.0, 4.0])
 FREE_STYLE = StyleRanges(v_des=[10.0, 35.0], a_max=[1.0, 4.0])
@@ -41,7 +43,7 @@ def test_rewards_broadcast_over_per_driver_parameters():
     T, gm, b, vd = rng.uniform(0.6, 2.5, n), rng.uniform(1, 5, n), rng.uniform(1, 3.5, n), rng.uniform(10, 35, n)
     arr = RewardParams(T=T, g_min=gm, b_comf=b, v_des=vd)
     want = [follow_reward(g[i : i + 1], v[i : i + 1], vl[i : i + 1], a[i : i + 1], ap[i : i + 1],
-                          RewardParams(T=T[i], g_min=gm[i], b_comf=b[i], v_des=vd[i]))[0] for i in range(n)]  # fmt: skip
+                          RewardParams(T=T[i], g_min=gm[i], b_comf=b[i], v_des=vd[i]))[0] for i in range(n)]
     np.testing.assert_allclose(follow_reward(g, v, vl, a, ap, arr), want, rtol=1e-12)
     np.testing.assert_allclose(
         free_reward(v, a, ap, arr)[:2], [free_reward(v[i], a[i], ap[i], RewardParams(v_des=vd[i])) for i in range(2)]
@@ -95,8 +97,8 @@ def test_styled_free_env_uses_each_drivers_a_max():
     env.step(np.ones(16))  # full throttle: each car accelerates at its own a_max
     np.testing.assert_allclose(env.a, env.params.a_max)
     with pytest.raises(ValueError, match="free policy"):
-        from sumo_rlcf.config import TrainConfig
-        from sumo_rlcf.styled import make_env
+        from sumo_rlcf.training.config import TrainConfig
+        from sumo_rlcf.training.styled_env import make_env
 
         make_env(TrainConfig(kind="free", style=FOLLOW_STYLE), 0)
     with pytest.raises(ValueError, match="neither can be hidden"):
@@ -106,20 +108,20 @@ def test_styled_free_env_uses_each_drivers_a_max():
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """A few thousand steps of styled follow training: enough to exercise the whole path, not to drive well."""
-    from sumo_rlcf.agents.td3 import save_run, train
-    from sumo_rlcf.config import load_config
-    from sumo_rlcf.training import make_gate
+    from sumo_rlcf.training.config import load_config
+    from sumo_rlcf.training.gates import make_gate
+    from sumo_rlcf.training.td3 import save_run, train
 
     out = tmp_path_factory.mktemp("styled")
     cfg = load_config("training/styled_follow.toml", total_steps=1600, eval_every=1600, learning_starts=800, free_policy="",
-                      eval_episodes=20)  # fmt: skip
+                      eval_episodes=20)
     res = train(cfg, make_gate(cfg), progress=False, log=None)
     save_run(res, out)
     return out
 
 
 def test_styled_training_records_style_and_round_trips(trained):
-    from sumo_rlcf.policy import load_policy
+    from sumo_rlcf.model.policy import load_policy
 
     pol = load_policy(trained / "policy.safetensors")
     assert pol.style == replace(FOLLOW_STYLE, derived=["g_opt", "gap_err"]) and pol.weights[0][0].shape[1] == 11
@@ -135,13 +137,13 @@ def test_styled_training_records_style_and_round_trips(trained):
 def test_experimental_tolerance_config_trains_a_v_des_blind_policy_with_a_gap_tolerance_input(tmp_path):
     """training/experiments/styled_follow_tolerance.toml, a few thousand steps: the style record, a follow actor
     blind to v_des, and the gap tolerance as a model input (README, 'Tried to close the time-gap target')."""
-    from sumo_rlcf.agents.td3 import save_run, train
-    from sumo_rlcf.config import load_config
-    from sumo_rlcf.policy import load_policy
-    from sumo_rlcf.training import make_gate
+    from sumo_rlcf.model.policy import load_policy
+    from sumo_rlcf.training.config import load_config
+    from sumo_rlcf.training.gates import make_gate
+    from sumo_rlcf.training.td3 import save_run, train
 
     cfg = load_config("training/experiments/styled_follow_tolerance.toml", total_steps=1600, eval_every=1600,
-                      learning_starts=800, free_policy="", eval_episodes=20)  # fmt: skip
+                      learning_starts=800, free_policy="", eval_episodes=20)
     assert cfg.reward.gap_sd_frac == 0.25 and cfg.style.hidden == ["v_des"]
     save_run(train(cfg, make_gate(cfg), progress=False, log=None), tmp_path)
     pol = load_policy(tmp_path / "policy.safetensors")
@@ -161,15 +163,15 @@ def test_fine_tune_starts_from_a_trained_actor_keeps_it_frozen_during_warm_up_an
     """training/experiments/styled_follow_finetune_lowT.toml, a few thousand steps: the actor starts from the shipped
     styled follow policy, stays exactly that while only the critics warm up, and T is drawn below the 0.6 s its input
     is normalised over (README, 'Tried to close the time-gap target')."""
-    from sumo_rlcf.agents.td3 import TD3, save_run, train
-    from sumo_rlcf.config import load_config
-    from sumo_rlcf.policy import load_policy
-    from sumo_rlcf.styled import make_env
-    from sumo_rlcf.training import make_gate
+    from sumo_rlcf.model.policy import load_policy
+    from sumo_rlcf.training.config import load_config
+    from sumo_rlcf.training.gates import make_gate
+    from sumo_rlcf.training.styled_env import make_env
+    from sumo_rlcf.training.td3 import TD3, save_run, train
 
     shipped = load_model("styled").follow
     cfg = load_config("training/experiments/styled_follow_finetune_lowT.toml", total_steps=960, eval_every=960,
-                      learning_starts=96, actor_warmup_steps=2000, free_policy="", eval_episodes=20)  # fmt: skip
+                      learning_starts=96, actor_warmup_steps=2000, free_policy="", eval_episodes=20)
     assert cfg.style.bounds("T") == (0.6, 2.5) and cfg.style.draw_bounds("T") == (0.35, 2.5)
     assert StyleRanges.from_dict(cfg.style.to_dict()) == cfg.style
     env = make_env(replace(cfg, n_envs=256), 0)
@@ -224,7 +226,7 @@ def test_hidden_v_des_is_drawn_but_not_observed():
     assert np.ptp(env.params.v_des) > 5  # still drawn per episode: it spreads the leaders' speeds
     np.testing.assert_allclose(obs[:, 0], env.v / 25.0)  # speeds on the constant scale, not v / v_des
     # the policy's inputs do not change with v_des: two drivers differing only in v_des get the same observation
-    from sumo_rlcf.observation import follow_observation
+    from sumo_rlcf.core.observation import follow_observation
 
     p1, p2 = RewardParams(v_des=10.0), RewardParams(v_des=35.0)
     args = (np.array([12.0]), np.array([0.5]), np.array([10.0]), np.array([30.0]))
@@ -285,9 +287,10 @@ def test_styled_model_api_and_errors(tmp_path):
 
 def test_calibrate_styled_fits_its_own_trajectory(tmp_path):
     """A follower driven by the styled model with a known v_des: the calibration recovers a fit at least as good."""
-    from sumo_rlcf.calibrate import calibrate_styled, vtype_snippet
-    from sumo_rlcf.data import Platoon
-    from sumo_rlcf.simulate import follow_speed_profile
+    from sumo_rlcf.core.data import Platoon
+    from sumo_rlcf.core.rollout import follow_speed_profile
+    from sumo_rlcf.eval.calibrate import calibrate_styled
+    from sumo_rlcf.sumo.control import vtype_snippet
 
     m = styled_linear_model()
     t = np.arange(0, 60.0, 0.1)
@@ -322,10 +325,10 @@ def test_calibrate_cli_seed_reaches_the_optimiser(tmp_path):
     import json
 
     from sumo_rlcf.calibrate import main
-    from sumo_rlcf.data import Platoon, write_canonical
-    from sumo_rlcf.idm import IDMParams
-    from sumo_rlcf.simulate import follow_speed_profile
-    from sumo_rlcf.validation.experiments import idm_follower
+    from sumo_rlcf.core.data import Platoon, write_canonical
+    from sumo_rlcf.core.idm import IDMParams
+    from sumo_rlcf.core.rollout import follow_speed_profile
+    from sumo_rlcf.eval.experiments import idm_follower
 
     t = np.arange(0, 40.0, 0.1)
     lv = 12.0 + 3.0 * np.sin(2 * np.pi * t / 20.0)
@@ -344,12 +347,12 @@ def test_calibrate_cli_seed_reaches_the_optimiser(tmp_path):
 
 
 def test_calibration_goes_into_the_validation_report(tmp_path):
-    from sumo_rlcf.calibrate import report_calibration
-    from sumo_rlcf.validation.report import Report
+    from sumo_rlcf.eval.calibrate import report_calibration
+    from sumo_rlcf.eval.report import Report
 
     p = {"T": 1.2, "g_min": 2.0, "b_comf": 1.5, "v_des": 25.0, "a_max": 1.1}
     res = {"platoon": "x", "steps": 10, "models": {"styled": {"params": p, "sse_ln_gap": 300.0, "collision": False},
-                                                   "idm": {"params": p, "sse_ln_gap": 400.0, "collision": False}}}  # fmt: skip
+                                                   "idm": {"params": p, "sse_ln_gap": 400.0, "collision": False}}}
     rep = Report("t")
     summary = report_calibration(rep, res, tmp_path / "calibration.json")
     assert rep.checks[-1].mark == "PASS" and summary["styled"]["sse_ln_gap"] == 300.0
@@ -361,8 +364,8 @@ def test_calibration_goes_into_the_validation_report(tmp_path):
 
 
 def test_styled_check_pieces():
-    from sumo_rlcf.data import Platoon
-    from sumo_rlcf.styled_check import grid_styles, measured_time_gaps, ou_collisions, report_md
+    from sumo_rlcf.core.data import Platoon
+    from sumo_rlcf.eval.styled_check import grid_styles, measured_time_gaps, ou_collisions, report_md
 
     m = styled_linear_model()
     grid = grid_styles(m)
@@ -375,24 +378,24 @@ def test_styled_check_pieces():
     pl = Platoon("const", t, np.vstack([lv, lv]), np.full((1, t.size), 10.0), {})
     tgs = measured_time_gaps(m, styles, [pl])
     # the batched evaluation equals the gate's one-style-at-a-time measured_time_gap
-    from sumo_rlcf.gate import measured_time_gap
+    from sumo_rlcf.eval.gate import measured_time_gap
 
     for s, tg in zip(styles, tgs):
         want, n, crashes = measured_time_gap(m.with_style(**s), [pl], m.style_params(None, **s))
         assert (
             tg["steps"] == n > 0 and tg["time_gap_s"] == pytest.approx(want, rel=1e-9) and tg["collisions"] == crashes
         )
-    from sumo_rlcf.styled_check import string_stability
+    from sumo_rlcf.eval.styled_check import string_stability
 
     gains = string_stability(m, styles)
     assert [g["T"] for g in gains] == [0.6, 2.5] and all(np.isfinite(g["gain_max"]) and g["gain_max"] > 0 for g in gains)
-    from sumo_rlcf.gate import GateLimits
-    from sumo_rlcf.styled_check import GAIN_SPEED_FRACTIONS
-    from sumo_rlcf.validation.experiments import frequency_response
+    from sumo_rlcf.eval.experiments import frequency_response
+    from sumo_rlcf.eval.gate import GateLimits
+    from sumo_rlcf.eval.styled_check import GAIN_SPEED_FRACTIONS
 
     for s, g in zip(styles, gains):  # the one batched rollout gives each style what its own rollout gives
         fr = frequency_response(m.with_style(**s), m.style_params(None, **s), np.array(GateLimits().gain_freqs_hz),
-                                tuple(c * s["v_des"] for c in GAIN_SPEED_FRACTIONS))  # fmt: skip
+                                tuple(c * s["v_des"] for c in GAIN_SPEED_FRACTIONS))
         assert g["gain_max"] == pytest.approx(fr.gain.max(), rel=1e-9) and g["collisions"] == fr.collisions
     res = {"model": "x", "trained_range": m.trained_range(), "episodes_per_style": 5,
            "grid": [{**c, **{f"measured_{k}": v for k, v in g.items() if k not in c}, "gain_max": s["gain_max"],
@@ -400,10 +403,10 @@ def test_styled_check_pieces():
            "dedicated": [{"T": 1.0, "dedicated": "d", "error": "absent"}],
            "summary": {"styles": 2, "styles_with_collisions": 0, "total_collisions": 0, "time_gap_within_15pct": 1,
                        "max_time_gap_rel_err": 0.1, "measured_collisions": 0, "min_reward_ratio": float("nan"),
-                       "string_stable_styles": 1, "max_gain": 1.2}}  # fmt: skip
+                       "string_stable_styles": 1, "max_gain": 1.2}}
     md = report_md(res)
     assert "| 0.6 | 1 | 10 |" in md and "string stable" in md and f"| {gains[0]['gain_max']:.3f} |" in md
-    from sumo_rlcf.styled_check import standstill_starts
+    from sumo_rlcf.eval.styled_check import standstill_starts
 
     starts = standstill_starts(m, duration_s=5.0)
     assert [r["gap0_m"] for r in starts] == [30.0, 100.0, 200.0, None] and all(r["styles"] == 135 for r in starts)
@@ -425,8 +428,8 @@ def test_no_leader_within_g_max_is_free_driving():
 
 
 def test_shipped_styled_model_is_collision_free_on_the_style_grid():
-    from sumo_rlcf.policy import shipped_models
-    from sumo_rlcf.styled_check import grid_styles, ou_collisions
+    from sumo_rlcf.eval.styled_check import grid_styles, ou_collisions
+    from sumo_rlcf.model.registry import shipped_models
 
     if "styled" not in shipped_models():
         pytest.skip("no shipped 'styled' model")

@@ -9,8 +9,8 @@ import pytest
 from sumo_helpers import REPO, leader_vtype, rl_vtype, save_linear_model, write_scenario
 
 from sumo_rlcf import load_model, shipped_models
-from sumo_rlcf.gate import external_leader_profile
-from sumo_rlcf.simulate import follow_speed_profile
+from sumo_rlcf.core.leader import external_leader_profile
+from sumo_rlcf.core.rollout import follow_speed_profile
 from sumo_rlcf.sumo.runner import RunOptions, prepare, simulate
 
 SCENARIO_1 = REPO / "scenarios" / "1_external_leader" / "external_leader.sumocfg"

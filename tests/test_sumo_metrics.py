@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sumo_rlcf.safety import time_to_collision
+from sumo_rlcf.core.safety import time_to_collision
 from sumo_rlcf.sumo.metrics import FLOW_BIN_S, LoopCounter, VehicleStats
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sumo_rlcf.leader import OUParams, ou_speed_profile
+from sumo_rlcf.core.leader import OUParams, ou_speed_profile
 from sumo_rlcf.sumo.profiles import CsvProfile, OUProfile, ProfileError, parse_profile, write_profile_csv
 
 
@@ -76,7 +76,7 @@ def test_ou_default_seed_depends_on_run_seed_and_vehicle(tmp_path):
     ("value", "message"),
     [("ou:speed=3", "unknown key 'speed'"), ("ou:seed", "expected KEY=VALUE"), ("ou:duration=-1", "positive"),
      ("ou:v_max=-1", "v_max"), ("ou:seed=1.5", "not a number"), ("", "empty")],
-)  # fmt: skip
+)
 def test_bad_ou_specs(tmp_path, value, message):
     with pytest.raises(ProfileError, match=message):
         parse_profile(value, tmp_path)

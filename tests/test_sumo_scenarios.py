@@ -8,7 +8,7 @@ import shutil
 import pytest
 from sumo_helpers import REPO, save_linear_model, write_scenario
 
-from sumo_rlcf import scenarios
+from sumo_rlcf.sumo import generate as scenarios
 from sumo_rlcf.sumo import networks
 from sumo_rlcf.sumo.control import select
 from sumo_rlcf.sumo.runner import RunOptions, prepare, simulate
@@ -117,7 +117,7 @@ def test_selected_type_without_vehicles_is_an_error(tmp_path):
 
 def test_warns_about_step_length_and_euler(tmp_path, policy):
     cfg = write_scenario(tmp_path, f'<vType id="rl"><param key="rlcf.policy" value="{policy}"/></vType>'
-                         '<route id="r" edges="road"/><vehicle id="v" type="rl" route="r" depart="0"/>')  # fmt: skip
+                         '<route id="r" edges="road"/><vehicle id="v" type="rl" route="r" depart="0"/>')
     cfg.write_text(
         cfg.read_text()
         .replace('value="0.1"', 'value="1.0"')

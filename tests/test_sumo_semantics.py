@@ -157,7 +157,7 @@ def test_idm_run_switches_selected_vehicles_to_idm(policy, tmp_path):
 
 def test_two_driver_styles_in_one_scenario(tmp_path):
     """Two vTypes with their own policy files (v_des 10 and 15 m/s), batched per policy; a vehicle-level profile."""
-    from sumo_rlcf.reward import RewardParams
+    from sumo_rlcf.core.reward import RewardParams
 
     slow = save_linear_model(tmp_path / "slow.safetensors", params=RewardParams(v_des=10.0))
     fast = save_linear_model(tmp_path / "fast.safetensors")

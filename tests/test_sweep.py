@@ -160,7 +160,7 @@ def test_an_interrupted_sweep_resumes_without_rerunning_finished_cells(tmp_path)
     # a shell without job control starts background commands with SIGINT ignored, and Python keeps an ignored
     # SIGINT ignored: give the sweep the default disposition, as a terminal's Ctrl-C would find it
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not (out / JOURNAL).is_file():
         time.sleep(0.1)

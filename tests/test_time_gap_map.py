@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sumo_rlcf.time_gap_map import TimeGapMap, fit_time_gap_map, policy_time_gap
+from sumo_rlcf.eval.time_gap_fit import fit_time_gap_map
+from sumo_rlcf.model.time_gap_map import TimeGapMap, policy_time_gap
 
 T_IN = np.linspace(0.6, 2.5, 5)
 G_AX = np.array([1.0, 5.0])
@@ -38,7 +39,7 @@ def test_policy_time_gap_takes_the_first_input_of_a_plateau_and_ignores_dips():
     kept = np.zeros((2, 2, 5)) + np.array([1.0, 0.9, 1.0, 1.5, 2.0])  # a dip, then flat to 1.0, then rising
     # 0.95 and 1.0 are first reached at T_in[0]; 1.25 halfway between T_in[2] and T_in[3]
     np.testing.assert_allclose(policy_time_gap(np.array([0.95, 1.0, 1.25]), 2.0, 20.0, T_IN, G_AX, V_AX, kept),
-                               [T_IN[0], T_IN[0], 0.5 * (T_IN[2] + T_IN[3])])  # fmt: skip
+                               [T_IN[0], T_IN[0], 0.5 * (T_IN[2] + T_IN[3])])
 
 
 def test_time_gap_map_round_trips_and_rejects_bad_tables():
@@ -58,7 +59,7 @@ def test_time_gap_map_round_trips_and_rejects_bad_tables():
 
 @pytest.fixture(scope="module")
 def styled():
-    from sumo_rlcf.policy import load_model, shipped_models
+    from sumo_rlcf.model.registry import load_model, shipped_models
 
     if "styled" not in shipped_models():
         pytest.skip("no shipped 'styled' model")
@@ -73,12 +74,12 @@ def test_mapped_model_feeds_the_mapped_T_and_keeps_the_requested_style(styled, t
     rng = np.random.default_rng(3)
     v, a, vl, g = rng.uniform(5, 20, 6), rng.uniform(-1, 1, 6), rng.uniform(5, 20, 6), rng.uniform(5, 60, 6)
     np.testing.assert_allclose(mapped.acceleration(v, a, vl, g, T=1.3, g_min=2.0, v_des=20.0),
-                               raw.acceleration(v, a, vl, g, T=1.6, g_min=2.0, v_des=20.0))  # fmt: skip
+                               raw.acceleration(v, a, vl, g, T=1.6, g_min=2.0, v_des=20.0))
     # the requested style is what the model's drivers are scored with
     assert mapped.style_params(None, T=1.3).T == 1.3
     path = tmp_path / "m.safetensors"
     mapped.save(path)
-    from sumo_rlcf.policy import load_model
+    from sumo_rlcf.model.registry import load_model
 
     back = load_model(path)
     assert back.time_gap_map == tgm
@@ -88,8 +89,9 @@ def test_mapped_model_feeds_the_mapped_T_and_keeps_the_requested_style(styled, t
 def _time_gap_errors(models: dict, style: dict, seed: int, n: int) -> dict:
     """Per model: |kept following time gap - T| behind ``n`` fresh smooth leaders (scaled to v_des), from
     g_min + T v; no collision allowed."""
-    from sumo_rlcf.gate import following_time_gap, smooth_leaders
-    from sumo_rlcf.simulate import follow_speed_profile
+    from sumo_rlcf.core.leader import smooth_leaders
+    from sumo_rlcf.core.rollout import follow_speed_profile
+    from sumo_rlcf.eval.metrics import following_time_gap
 
     dt = next(iter(models.values())).params.dt
     lv = smooth_leaders(dt, seed, n, 80.0) * style["v_des"] / 15.0
@@ -118,7 +120,7 @@ def test_map_t_inputs_reach_above_the_trained_range_where_the_policy_needs_them(
     """With T-input nodes above the trained range (MAP_T_ABOVE), a driver asking for T 2.5 with g_min 5 at v_des 10
     (the policy fed 2.5 keeps about 2.0 s) is fed more than 2.5, and keeps closer to 2.5 s; the nodes within the
     range are those of the map without the extension."""
-    from sumo_rlcf.time_gap_map import t_input_axis
+    from sumo_rlcf.model.time_gap_map import t_input_axis
 
     raw = styled.without_time_gap_map()
     grid = {"T": 5, "g_min": 2, "v_des": 2}
@@ -145,7 +147,7 @@ def test_map_t_inputs_reach_above_the_trained_range_where_the_policy_needs_them(
     # pack's default: nodes below the input range only as far down as training drew T
     from dataclasses import replace
 
-    from sumo_rlcf.time_gap_map import t_below_drawn, t_floor_drawn
+    from sumo_rlcf.model.time_gap_map import t_below_drawn, t_floor_drawn
 
     plain = replace(styled.style, draw={})
     draws = ({}, {"T": [0.35, 2.5]}, {"T": [0.25, 2.5]}, {"T": [0.6 - 1.9 / 11, 2.5]})
@@ -171,13 +173,15 @@ def test_shipped_styled_model_carries_its_time_gap_map(styled):
 
 
 def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeypatch):
-    import sumo_rlcf.time_gap_map as tgm_mod
     from test_styled import styled_linear_model
 
+    import sumo_rlcf.eval.time_gap_fit as fit_mod
+    import sumo_rlcf.training.pack as pack_mod
+    from sumo_rlcf.model.registry import load_model
     from sumo_rlcf.pack import main as pack_main
-    from sumo_rlcf.policy import load_model
 
-    monkeypatch.setattr(tgm_mod, "MAP_GRID", {"T": 3, "g_min": 2, "v_des": 2})
+    monkeypatch.setattr(fit_mod, "MAP_GRID", {"T": 3, "g_min": 2, "v_des": 2})
+    monkeypatch.setattr(pack_mod, "MAP_GRID", fit_mod.MAP_GRID)
     m = styled_linear_model()
     m.free.save(tmp_path / "free.safetensors")
     m.follow.save(tmp_path / "follow.safetensors")
@@ -215,7 +219,7 @@ def test_pack_fits_the_map_for_styled_pairs_unless_told_not_to(tmp_path, monkeyp
 def test_follow_v_des_band_feeds_the_follow_policy_only(styled):
     from dataclasses import replace
 
-    from sumo_rlcf.styled import styled_accel_fn
+    from sumo_rlcf.model.styled import styled_accel_fn
 
     own = styled.with_follow_v_des(None)
     banded = own.with_follow_v_des((20.0, 25.0))
@@ -236,7 +240,7 @@ def test_follow_v_des_band_feeds_the_follow_policy_only(styled):
 def test_equilibrium_errors_show_why_the_band_is_fed(styled):
     """Behind constant-speed leaders the shipped policy keeps its equilibrium time gap better fed v_des 20-25
     than fed a v_des-10 driver's own (the reason for FOLLOW_V_DES_BAND)."""
-    from sumo_rlcf.time_gap_map import FOLLOW_V_DES_BAND, equilibrium_errors
+    from sumo_rlcf.eval.time_gap_fit import FOLLOW_V_DES_BAND, equilibrium_errors
 
     rows = equilibrium_errors(styled, 10.0, [10.0, *FOLLOW_V_DES_BAND], duration_s=60.0)
     assert [r["v_des_input"] for r in rows] == [10.0, 20.0, 25.0] and all(r["collisions"] == 0 for r in rows)
@@ -257,8 +261,8 @@ def test_map_leaders_keep_measured_like_accelerations_and_stay_within_the_follow
     """``"shifted"`` map leaders: a driver meets the smooth leaders slowed (low v_des) or shifted up by 0, 5 and 10
     m/s, never sped up by a factor (which multiplies accelerations too), never faster than 0.9 v_des (``MAP_LEADERS``,
     the shipped map); ``"scaled"`` (the first styled model's) is v_des / 15."""
-    from sumo_rlcf.gate import smooth_leaders
-    from sumo_rlcf.time_gap_map import leader_description, map_leader_rows
+    from sumo_rlcf.core.leader import smooth_leaders
+    from sumo_rlcf.eval.time_gap_fit import leader_description, map_leader_rows
 
     base = smooth_leaders(0.1, 3, 10, 60.0)
     v_des = np.array([10.0, 15.0, 20.0, 25.0, 30.0, 35.0])

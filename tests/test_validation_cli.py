@@ -10,7 +10,11 @@ import pytest
 from sumo_helpers import save_linear_model
 
 from sumo_rlcf import crossval, stress, validate
-from sumo_rlcf.data import default_data_dir, write_canonical
+from sumo_rlcf.core.data import default_data_dir, write_canonical
+from sumo_rlcf.eval import crossval as crossval_eval
+from sumo_rlcf.eval import stress as stress_eval
+from sumo_rlcf.eval import validate as validate_eval
+from sumo_rlcf.training import crossval as crossval_training
 
 DATA = default_data_dir()
 HAS_DATA = (DATA / "openacc_astazero").is_dir() and (DATA / "ngsim_i80").is_dir()
@@ -61,7 +65,7 @@ def test_validate_quick_on_real_data(tmp_path, model_path):
     (["--styles", "styled:T=1.0,,styled:T=9"], "outside the trained range"),
     (["--policy", "default:T=1.0"], "takes no style"),
     (["--policy", "styled:T"], "is not KEY=VALUE"),
-])  # fmt: skip
+])
 def test_validate_bad_input_one_line_error_no_output(tmp_path, capsys, model_path, args, message):
     out = tmp_path / "val"
     base = ["--policy", model_path, "--out", str(out), "--quick", "--quiet"]
@@ -73,14 +77,15 @@ def test_validate_bad_input_one_line_error_no_output(tmp_path, capsys, model_pat
 
 def test_validate_default_styles_follow_the_model():
     from sumo_rlcf import load_model
-    from sumo_rlcf.styled import FixedStyle, parse_model_spec
+    from sumo_rlcf.model.registry import parse_model_spec
+    from sumo_rlcf.model.styled import FixedStyle
 
-    assert validate.default_styles("default", load_model("default")) == ("T1.0", "", "T2.0")
-    assert validate.default_styles("styled", load_model("styled")) == ("styled:T=1.0", "", "styled:T=2.0")
+    assert validate_eval.default_styles("default", load_model("default")) == ("T1.0", "", "T2.0")
+    assert validate_eval.default_styles("styled", load_model("styled")) == ("styled:T=1.0", "", "styled:T=2.0")
     spec = "styled:g_min=3:T=1.5"
     m = parse_model_spec(spec)
     assert isinstance(m, FixedStyle) and m.params.g_min == 3.0 and m.params.T == 1.5 and m.name == "styled g_min=3 T=1.5"
-    assert validate.default_styles(spec, m) == ("styled:g_min=3:T=1.0", "", "styled:g_min=3:T=2.0")
+    assert validate_eval.default_styles(spec, m) == ("styled:g_min=3:T=1.0", "", "styled:g_min=3:T=2.0")
     # the fixed style drives as the styled model given that style per call, brake included
     v, a, vl, g = np.array([10.0, 5.0]), np.zeros(2), np.array([8.0, 0.0]), np.array([20.0, 3.0])
     want = load_model("styled").acceleration(v, a, vl, g, T=1.5, g_min=3.0)
@@ -89,10 +94,10 @@ def test_validate_default_styles_follow_the_model():
 
 
 def _small_platoon_csv(tmp_path, seconds=60.0):
-    from sumo_rlcf.data import Platoon
-    from sumo_rlcf.gate import smooth_leaders
-    from sumo_rlcf.idm import IDMParams
-    from sumo_rlcf.validation.experiments import LeaderSet, idm_follower, run_platoon
+    from sumo_rlcf.core.data import Platoon
+    from sumo_rlcf.core.idm import IDMParams
+    from sumo_rlcf.core.leader import smooth_leaders
+    from sumo_rlcf.eval.experiments import LeaderSet, idm_follower, run_platoon
 
     lv = smooth_leaders(n=1, duration_s=seconds, seed=5)
     run = run_platoon(idm_follower(IDMParams(T=1.0)), LeaderSet("s", lv, np.ones_like(lv, bool), ["s"]), IDMParams(T=1.0), 1)
@@ -122,16 +127,16 @@ def test_crossval_with_given_policy_writes_json(tmp_path, model_path, capsys):
 
 
 def test_time_gap_band_bound_is_the_lowest_sse_of_any_follower_inside_the_band():
-    from sumo_rlcf.calibration import sse_ln_gap
-    from sumo_rlcf.data import Platoon
-    from sumo_rlcf.reward import RewardParams
+    from sumo_rlcf.core.data import Platoon
+    from sumo_rlcf.core.reward import RewardParams
+    from sumo_rlcf.eval.calibration import sse_ln_gap
 
     rng = np.random.default_rng(3)
     v = np.concatenate([rng.uniform(0.0, 5.0, 50), rng.uniform(5.5, 25.0, 400)])
     g = 2.0 + rng.uniform(0.3, 3.0, v.size) * 1.5 * v + rng.uniform(0.5, 3.0, v.size)
     pl = Platoon("p", np.arange(v.size) * 0.1, np.vstack([v, v]), g[None])
     p = RewardParams(T=1.5, g_min=2.0)
-    bound = crossval.time_gap_band_sse(p, pl)
+    bound = crossval_eval.time_gap_band_sse(p, pl)
     lo, hi = 2.0 + 0.8 * 1.5 * v, 2.0 + 1.2 * 1.5 * v
     fast = v > 5.0
     assert bound > 0
@@ -140,25 +145,27 @@ def test_time_gap_band_bound_is_the_lowest_sse_of_any_follower_inside_the_band()
         assert sse_ln_gap(other, g) >= bound - 1e-9
     # a measured follower already inside the band everywhere: the bound is 0; the reward optimum is one such follower
     inside = np.where(fast, np.clip(g, lo, hi), g)
-    assert crossval.time_gap_band_sse(p, Platoon("q", pl.time, pl.speed, inside[None])) == pytest.approx(0.0, abs=1e-12)
-    assert crossval.reward_optimum_sse(p, pl) >= bound
+    assert crossval_eval.time_gap_band_sse(p, Platoon("q", pl.time, pl.speed, inside[None])) == pytest.approx(0.0, abs=1e-12)
+    assert crossval_eval.reward_optimum_sse(p, pl) >= bound
 
 
 def _fixed_calibration(monkeypatch, **params):
-    """Make crossval's IDM calibration return ``params`` (the calibration itself is tested above)."""
-    from sumo_rlcf import calibration
-    from sumo_rlcf.idm import IDMParams
+    """Make crossval's and validate's IDM calibration return ``params`` (the calibration itself is tested above)."""
+    from sumo_rlcf.core.idm import IDMParams
+    from sumo_rlcf.eval import calibration
 
-    monkeypatch.setattr(calibration, "calibrate_idm", lambda pl, **kw: calibration.Calibration(IDMParams(**params), 1.0))
+    fixed = lambda pl, **kw: calibration.Calibration(IDMParams(**params), 1.0)  # noqa: E731
+    monkeypatch.setattr(crossval_training, "calibrate_idm", fixed)  # python -m sumo_rlcf.crossval
+    monkeypatch.setattr(validate_eval, "calibrate_idm", fixed)  # validate's section 5.5
 
 
 def test_crossval_drives_a_style_conditioned_model_with_the_calibrated_parameters(tmp_path, monkeypatch):
     from sumo_rlcf import load_model
-    from sumo_rlcf.calibration import sse_ln_gap
-    from sumo_rlcf.data import load_any
-    from sumo_rlcf.idm import IDMParams
-    from sumo_rlcf.simulate import follow
-    from sumo_rlcf.validation.experiments import idm_follower
+    from sumo_rlcf.core.data import load_any
+    from sumo_rlcf.core.idm import IDMParams
+    from sumo_rlcf.core.rollout import follow
+    from sumo_rlcf.eval.calibration import sse_ln_gap
+    from sumo_rlcf.eval.experiments import idm_follower
 
     cal = {"T": 1.2, "g_min": 3.0, "a_max": 1.5, "b_comf": 2.5, "v_des": 25.0}
     _fixed_calibration(monkeypatch, **cal)
@@ -189,9 +196,7 @@ def test_crossval_styled_refuses_a_calibration_outside_its_trained_range(tmp_pat
 
 
 def test_crossval_unknown_policy_fails_before_calibrating(tmp_path, monkeypatch, capsys):
-    from sumo_rlcf import calibration
-
-    monkeypatch.setattr(calibration, "calibrate_idm", lambda *a, **k: pytest.fail("calibrated before checking the policy"))
+    monkeypatch.setattr(crossval_training, "calibrate_idm", lambda *a, **k: pytest.fail("calibrated before checking the policy"))
     rc = crossval.main(["--data", str(_small_platoon_csv(tmp_path)), "--out", str(tmp_path / "cv"), "--policy", "nope"])
     assert rc == 2 and "unknown policy" in capsys.readouterr().err
 
@@ -200,7 +205,7 @@ def _human_lap(tmp_path, name):
     """The synthetic IDM platoon under the name of a human-driven OpenACC lap (what validate's 5.5 looks for)."""
     from dataclasses import replace
 
-    from sumo_rlcf.data import load_any
+    from sumo_rlcf.core.data import load_any
 
     return replace(load_any(_small_platoon_csv(tmp_path)), name=name)
 
@@ -208,21 +213,21 @@ def _human_lap(tmp_path, name):
 @pytest.mark.parametrize("b_comf, evaluated", [(2.5, True), (0.66, False)])
 def test_validate_cross_compares_a_styled_model_on_every_human_lap_in_its_trained_range(tmp_path, monkeypatch, b_comf, evaluated):
     from sumo_rlcf import load_model
-    from sumo_rlcf.validation.report import Report
+    from sumo_rlcf.eval.report import Report
 
     cal = {"T": 1.2, "g_min": 3.0, "a_max": 1.5, "b_comf": b_comf, "v_des": 25.0}
     _fixed_calibration(monkeypatch, **cal)
-    laps = [_human_lap(tmp_path, name) for name in validate.HUMAN_DRIVEN_OPENACC]
+    laps = [_human_lap(tmp_path, name) for name in validate_eval.HUMAN_DRIVEN_OPENACC]
     rep, summary = Report("t"), {}
-    validate._crossval_section(rep, laps, None, False, lambda m: None, tmp_path, summary, load_model("styled"))
+    validate_eval._crossval_section(rep, laps, None, False, lambda m: None, tmp_path, summary, load_model("styled"))
     checks = {c.name.split(" (")[0]: c for c in rep.checks}
     assert set(checks) == {"RL SSE(ln g) below IDM's", "RL accumulated reward above IDM's"}
-    assert set(summary["idm_calibrations"]) == set(validate.HUMAN_DRIVEN_OPENACC)
+    assert set(summary["idm_calibrations"]) == set(validate_eval.HUMAN_DRIVEN_OPENACC)
     for lap in summary["idm_calibrations"].values():
         assert lap["sse_ln_gap_reward_optimum"] >= lap["sse_ln_gap_time_gap_band"] >= 0
     if evaluated:
         res = summary["crossval_styled"]
-        assert set(res) == set(validate.HUMAN_DRIVEN_OPENACC)
+        assert set(res) == set(validate_eval.HUMAN_DRIVEN_OPENACC)
         r = next(iter(res.values()))
         assert checks["RL SSE(ln g) below IDM's"].passed == all(x["sse_ln_gap"]["rl"] < x["sse_ln_gap"]["idm"] for x in res.values())
         assert r["rl_params"]["b_comf"] == pytest.approx(b_comf)
@@ -234,12 +239,12 @@ def test_validate_cross_compares_a_styled_model_on_every_human_lap_in_its_traine
 
 def test_validate_without_a_styled_model_reports_the_reward_optimum_and_asks_for_crossval(tmp_path, monkeypatch, model_path):
     from sumo_rlcf import load_model
-    from sumo_rlcf.validation.report import Report
+    from sumo_rlcf.eval.report import Report
 
     _fixed_calibration(monkeypatch, T=1.2, g_min=3.0, a_max=1.5, b_comf=2.5, v_des=25.0)
     rep, summary = Report("t"), {}
-    validate._crossval_section(rep, [_human_lap(tmp_path, validate.HUMAN_DRIVEN_OPENACC[0])], None, False, lambda m: None,
-                               tmp_path, summary, load_model(model_path))  # fmt: skip
+    validate_eval._crossval_section(rep, [_human_lap(tmp_path, validate_eval.HUMAN_DRIVEN_OPENACC[0])], None, False, lambda m: None,
+                               tmp_path, summary, load_model(model_path))
     (check,) = rep.checks
     assert check.passed is None and "sumo_rlcf.crossval" in check.detail
     assert "crossval_styled" not in summary and summary["idm_calibration"]["sse_ln_gap_reward_optimum"] > 0
@@ -256,18 +261,18 @@ def test_crossval_bad_data(tmp_path, capsys):
 
 
 def test_crossval_training_configs_cover_the_data_speed_range():
-    from sumo_rlcf.idm import IDMParams
+    from sumo_rlcf.core.idm import IDMParams
 
     cal = IDMParams(v_des=30.0, T=1.1, g_min=3.0, a_max=1.2, b_comf=1.5)
     lv = np.linspace(0.0, 27.0, 100)
-    cfgs = crossval.training_configs(cal, lv, 2000, 1000, "free.safetensors")
+    cfgs = crossval_training.training_configs(cal, lv, 2000, 1000, "free.safetensors")
     for kind in ("free", "follow"):
         c = cfgs[kind]
         assert (c.reward.v_des, c.reward.T, c.reward.g_min, c.reward.a_max, c.reward.b_comf) == (30.0, 1.1, 3.0, 1.2, 1.5)
         assert c.leader.v_max >= 27.0 and c.leader.mu > 7.5
     assert cfgs["follow"].free_policy == "free.safetensors" and cfgs["follow"].total_steps == 2000
     assert cfgs["follow"].n_envs == 8 and not cfgs["follow"].algo.batched_critics and cfgs["follow"].leader.smooth_frac == 0.5
-    fast = crossval.training_configs(cal, lv, 2000, 1000, "free.safetensors", fast=True, smooth_frac=1.0)
+    fast = crossval_training.training_configs(cal, lv, 2000, 1000, "free.safetensors", fast=True, smooth_frac=1.0)
     for kind, per_step in (("free", 12.0), ("follow", 4.0)):
         c = fast[kind]
         assert (c.n_envs, c.updates_per_step, c.algo.batch_size, c.algo.batched_critics, c.algo.fused_adam) == (48, per_step, 1024, True, True)
@@ -279,7 +284,7 @@ def test_crossval_training_configs_cover_the_data_speed_range():
 def test_stress_oracle_and_families(model_path):
     from sumo_rlcf import load_model
 
-    res = stress.run_stress(load_model(model_path), quick=True)
+    res = stress_eval.run_stress(load_model(model_path), quick=True)
     fams = {r.family for r in res}
     assert {"emergency", "cut_in", "standing", "ou_sigma_x3"} <= fams
     by = {(r.family, r.model): r for r in res}
@@ -304,11 +309,11 @@ def test_stress_cli(tmp_path, model_path, capsys):
 @pytest.mark.parametrize("family", ["emergency", "cut_in", "standing", "ou_sigma_x1.5", "ou_sigma_x2", "ou_sigma_x3"])
 def test_shipped_default_has_no_avoidable_collision(family):
     from sumo_rlcf import load_model
-    from sumo_rlcf.policy import shipped_models
+    from sumo_rlcf.model.registry import shipped_models
 
     if "default" not in shipped_models():
         pytest.skip("no shipped 'default' model yet")
     m = load_model("default")
-    fam = next(f for f in stress.scenario_families(m.params, quick=False) if f.name == family)
-    r = stress.evaluate_family(fam, "RL", m.acceleration)
+    fam = next(f for f in stress_eval.scenario_families(m.params, quick=False) if f.name == family)
+    r = stress_eval.evaluate_family(fam, "RL", m.acceleration)
     assert r.collisions_avoidable == 0, r.worst

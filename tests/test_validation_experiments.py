@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from sumo_rlcf.calibration import calibrate_idm, simulate_idm, sse_ln_gap
-from sumo_rlcf.data import Platoon
-from sumo_rlcf.gate import smooth_leaders
-from sumo_rlcf.idm import IDMParams
-from sumo_rlcf.validation import experiments as ex
+from sumo_rlcf.core.data import Platoon
+from sumo_rlcf.core.idm import IDMParams
+from sumo_rlcf.core.leader import smooth_leaders
+from sumo_rlcf.eval import experiments as ex
+from sumo_rlcf.eval.calibration import calibrate_idm, simulate_idm, sse_ln_gap
 
 
 def test_idm_follower_clips_to_braking_limit_and_a_max():
@@ -101,7 +101,7 @@ def test_calibration_recovers_idm_parameters_from_its_own_trajectory():
 def test_calibration_optimiser_escapes_ripples_that_stop_lbfgsb():
     """A rugged objective (a 2-D Rastrigin, minimum 0 at (0.3, -0.6), many local minima): the differential
     evolution finds the global minimum; L-BFGS-B from the best of 48 random points alone stops on a ripple."""
-    from sumo_rlcf.calibration import minimise_sse_ln_gap
+    from sumo_rlcf.eval.calibration import minimise_sse_ln_gap
 
     data_gap = np.full(10, 20.0)
     target = np.array([0.3, -0.6])
@@ -115,7 +115,7 @@ def test_calibration_optimiser_escapes_ripples_that_stop_lbfgsb():
     best, sse, records = minimise_sse_ln_gap(simulate_rows, data_gap, ("a", "b"), bounds, n_starts=2, seed=3)
     assert sse < 1e-4 and best == pytest.approx({"a": 0.3, "b": -0.6}, abs=1e-3)
     assert [r["from"] for r in records] == ["differential evolution", "differential evolution (seed 3)",
-                                            "best 1 of 48 random points"]  # fmt: skip
+                                            "best 1 of 48 random points"]
     _, sse_local, records_local = minimise_sse_ln_gap(simulate_rows, data_gap, ("a", "b"), bounds, n_starts=2, seed=3, generations=0)
     assert sse_local > 0.5 and all(r["from"].endswith("random points") for r in records_local)
     # several evolutions from consecutive seeds, in forked processes or not: the same records, polished from the best
@@ -146,13 +146,13 @@ def test_calibration_workers_end_on_sigterm_whatever_handler_their_parent_instal
     and ``sweep`` install one): a Python handler can miss the pool's terminating SIGTERM and hang its join."""
     import signal
 
-    from sumo_rlcf import calibration
+    from sumo_rlcf.eval import calibration
 
     monkeypatch.setattr(calibration, "_de_run", _report_sigterm_disposition)
     signal.signal(signal.SIGTERM, _raising_sigterm_handler)  # the conftest fixture restores the previous one
     _, _, records = calibration.minimise_sse_ln_gap(lambda x: np.full((len(x), 3), 20.0), np.full(3, 20.0), ("a", "b"),
                                                     {"a": (0.0, 1.0), "b": (0.0, 1.0)}, n_starts=1, seed=0,
-                                                    de_runs=2, jobs=2, generations=1)  # fmt: skip
+                                                    de_runs=2, jobs=2, generations=1)
     de = [r for r in records if "seed" in r]
     assert len(de) == 2 and all(r["sse_ln_gap"] == 1.0 for r in de)
     assert signal.getsignal(signal.SIGTERM) is _raising_sigterm_handler  # the parent's own handler is untouched

@@ -2,7 +2,7 @@
 
 import base64
 
-from sumo_rlcf.validation.report import Report
+from sumo_rlcf.eval.report import Report
 
 
 def test_report_renders_checks_tables_and_embedded_figures(tmp_path):

@@ -21,12 +21,12 @@ from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sumo_rlcf.outputs import Legacy, OutputDir, OutputFile, check_parent
 from sumo_rlcf.sumo import plots
 from sumo_rlcf.sumo.adapter import SumoError
 from sumo_rlcf.sumo.runner import Prepared, RunOptions, prepare, simulate
 from sumo_rlcf.sumo.scenario import ScenarioError
-from sumo_rlcf.workers import worker_signals
+from sumo_rlcf.util.outputs import Legacy, OutputDir, OutputFile, check_parent
+from sumo_rlcf.util.workers import worker_signals
 
 DEFAULT_OUT = Path("runs")
 COMMAND = "run"
@@ -212,7 +212,7 @@ def measured_followers(metrics: dict) -> list[dict]:
 
     Follower k of the recording is drawn beside the k-th selected vehicle.
     """
-    from sumo_rlcf.data import load_canonical
+    from sumo_rlcf.core.data import load_canonical
 
     for m in metrics["vehicles"].values():
         path = m.get("profile_file")

@@ -27,8 +27,11 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from sumo_rlcf.scenarios import ring, sumocfg
+from sumo_rlcf.sumo.adapter import Simulation
 from sumo_rlcf.sumo.batch import single_threaded_blas
+from sumo_rlcf.sumo.generate import ring, sumocfg
+from sumo_rlcf.sumo.runner import RunOptions, prepare, simulate, sumo_args
+from sumo_rlcf.sumo.scenario import load_scenario
 
 N_VEHICLES = 1000
 TARGET_RING = 1.3
@@ -53,9 +56,6 @@ def write_scenario(folder: Path, n: int = N_VEHICLES, policy: str = "default", e
 
 def _plain_sumo(cfg: str, end_s: float) -> dict:
     """SUMO alone: step until the end, touching nothing."""
-    from sumo_rlcf.sumo.adapter import Simulation
-    from sumo_rlcf.sumo.runner import RunOptions, sumo_args
-    from sumo_rlcf.sumo.scenario import load_scenario
 
     sc = load_scenario(cfg)
     t0 = time.perf_counter()
@@ -71,8 +71,6 @@ def _plain_sumo(cfg: str, end_s: float) -> dict:
 
 
 def _plugin(cfg: str, end_s: float, mode: str, policy: str | None) -> dict:
-    from sumo_rlcf.sumo.runner import RunOptions, prepare, simulate
-
     opts = RunOptions(policy=policy, end_s=end_s, trajectory_period_s=0.0, progress=False)
     prep = prepare(cfg, opts)
     with tempfile.TemporaryDirectory() as out:
@@ -111,7 +109,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--end", type=float, default=60.0, help="simulated seconds (default 60)")
     ap.add_argument("--policy", help="model (default: the shipped default)")
     ap.add_argument("--scenario", type=Path, metavar="X.sumocfg",
-                    help="benchmark this scenario (its own selection and end time, --end caps it) instead of the ring")  # fmt: skip
+                    help="benchmark this scenario (its own selection and end time, --end caps it) instead of the ring")
     args = ap.parse_args(argv)
     res = benchmark(args.vehicles, args.end, args.policy, args.scenario)
     print(json.dumps(res, indent=1))

@@ -27,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sumo_rlcf.policy import Model, load_model
-from sumo_rlcf.reward import RewardParams
+from sumo_rlcf.core.reward import RewardParams
+from sumo_rlcf.model.policy import Model
+from sumo_rlcf.model.registry import load_model
 from sumo_rlcf.sumo.obstacles import min_over_constraints
 from sumo_rlcf.sumo.scenario import DEFAULT_VTYPE, POLICY_KEY, Scenario, ScenarioError, VType
 
@@ -178,7 +179,7 @@ def next_speeds(
 
 
 STYLE_ATTRS = {"T": ("tau",), "g_min": ("minGap",), "b_comf": ("decel",), "v_des": ("desiredMaxSpeed", "maxSpeed"), "a_max": ("accel",),
-               "gap_sd_frac": (), "j_comf": ()}  # fmt: skip
+               "gap_sd_frac": (), "j_comf": ()}
 """Style parameter -> the vType attributes it is read from (first one set wins); the gap tolerance and the
 comfortable jerk have no SUMO attribute, only their ``rlcf.gap_sd_frac`` / ``rlcf.j_comf`` params."""
 
@@ -263,7 +264,7 @@ _CF_ATTRS = {
 
 
 def idm_vtypes_xml(types: dict[str, str], scenario: Scenario, models: dict[str, Model],
-                   styles: dict[str, dict[str, float]] | None = None) -> str:  # fmt: skip
+                   styles: dict[str, dict[str, float]] | None = None) -> str:
     """An additional file defining ``<vType id="ORIG@rlcf_idm" carFollowModel="IDM" .../>`` per controlled vType.
 
     Length, vClass, colour and the rest are copied from the original vType;
@@ -282,5 +283,24 @@ def idm_vtypes_xml(types: dict[str, str], scenario: Scenario, models: dict[str, 
         for key, val in (orig.params if orig else {}).items():
             if not key.startswith("rlcf."):
                 ET.SubElement(el, "param", {"key": key, "value": val})
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+VTYPE_ATTRS = {k: attrs[-1] for k, attrs in STYLE_ATTRS.items() if attrs}
+"""Style parameter -> the SUMO vType attribute written for it: the last of those ``sumo_rlcf.sumo.control`` reads
+(``maxSpeed`` for v_des); a style parameter without one is written as its ``rlcf.*`` param."""
+
+
+def vtype_snippet(style: dict[str, float], vtype_id: str = "rlcf_calibrated", policy: str = "styled") -> str:
+    """A SUMO ``<vType>`` that drives with the styled policy and the given style."""
+    attrib = {"id": vtype_id, **{VTYPE_ATTRS[k]: f"{v:.4g}" for k, v in style.items() if k in VTYPE_ATTRS}}
+    el = ET.Element("vType", attrib)
+    ET.SubElement(el, "param", {"key": "rlcf.policy", "value": policy})
+    for k, v in style.items():  # style inputs without a SUMO attribute (the gap tolerance): rlcf.* params
+        if k not in VTYPE_ATTRS:
+            ET.SubElement(el, "param", {"key": f"rlcf.{k}", "value": f"{v:.4g}"})
+    root = ET.Element("additional")
+    root.append(el)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode") + "\n"

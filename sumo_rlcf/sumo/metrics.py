@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sumo_rlcf.gate import following_regime
+from sumo_rlcf.eval.metrics import following_regime
 
 FLOW_BIN_S = 60.0
 """Width of the flow time series bins, s."""
@@ -63,10 +63,10 @@ class VehicleStats:
         self.ref_g_min[slot], self.ref_v_des[slot] = g_min_m, v_des_mps
 
     def update(self, slots: np.ndarray, speed: np.ndarray, accel: np.ndarray, gap: np.ndarray, ttc: np.ndarray,
-               leader_speed: np.ndarray | None = None) -> None:  # fmt: skip
+               leader_speed: np.ndarray | None = None) -> None:
         """One step for the vehicles in ``slots``: m/s, realized m/s^2, bumper gap m, TTC s; with ``leader_speed``
         (m/s, NaN: no leader) also the time gap ``(g - g_min) / v`` of the drivers ``set_driver`` named, in the
-        following regime of the time-gap checks (``gate.following_regime``)."""
+        following regime of the time-gap checks (``eval.metrics.following_regime``)."""
         if leader_speed is not None:
             g_min = self.ref_g_min[slots]
             sel = following_regime(speed, leader_speed, self.ref_v_des[slots]) & np.isfinite(gap) & np.isfinite(g_min)

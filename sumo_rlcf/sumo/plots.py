@@ -1,4 +1,4 @@
-"""PNG figures of SUMO runs (matplotlib imported lazily, Agg backend: no screen needed).
+"""PNG figures of SUMO runs (``sumo_rlcf.util.plotting``: matplotlib imported lazily, Agg backend).
 
 Each function takes the ``series`` (and ``metrics``) a run returns and writes
 one file; the comparison functions put the RL and the IDM run side by side on
@@ -11,18 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
+from sumo_rlcf.util.plotting import pyplot
+
 ROLE_STYLE = {"profile": {"color": "k", "lw": 1.6, "ls": "--"}, "rl": {"lw": 1.1}, "idm": {"lw": 1.1}}
 VARIANCE_MAX_VEHICLES = 40
 """Above this many observed vehicles there is no single platoon to draw bars for."""
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _platoon_axes(axes, series: dict, title: str, measured: list[dict] = ()) -> None:
@@ -61,7 +54,7 @@ def _platoon_axes(axes, series: dict, title: str, measured: list[dict] = ()) -> 
 
 def platoon(series: dict, path: Path, title: str, measured: list[dict] = ()) -> Path:
     """Speed, gap and acceleration over time of the first vehicles to depart (the platoon)."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
     _platoon_axes(axes, series, title, measured)
     _gap_limits([axes[1]], [series])
@@ -116,7 +109,7 @@ def accel_variance(metrics: dict, order: list[str], path: Path, title: str) -> P
     rows = [(vid, metrics["vehicles"][vid]) for vid in order if metrics["vehicles"][vid].get("steps")]
     if not rows or len(rows) > VARIANCE_MAX_VEHICLES:
         return None
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(max(5, 0.45 * len(rows) + 2), 4))
     var = [m["accel_std"] ** 2 for _, m in rows]
     colors = ["k" if m["role"] == "profile" else "C0" for _, m in rows]
@@ -145,7 +138,7 @@ def speed_spread(series: dict, path: Path, title: str) -> Path | None:
     sp = series.get("spread")
     if sp is None:
         return None
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(10, 4))
     ax.plot(sp["time"], sp["mean"], label="mean speed")
     ax.plot(sp["time"], sp["std"], label="std of speed across vehicles")
@@ -181,7 +174,7 @@ def flow(series: dict, path: Path, title: str) -> Path | None:
     flows = series.get("flows") or {}
     if not flows:
         return None
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(10, 4))
     _flow_axes(ax, flows)
     ax.set_title(title)
@@ -194,7 +187,7 @@ def flow(series: dict, path: Path, title: str) -> Path | None:
 
 def comparison(rl: dict, idm: dict, folder: Path, title: str, measured: list[dict] = ()) -> list[Path]:
     """Side-by-side figures of the RL and the IDM run; returns the files written."""
-    plt = _plt()
+    plt = pyplot()
     out = []
     fig, axes = plt.subplots(3, 2, figsize=(14, 8), sharex=True, sharey="row")
     _platoon_axes(axes[:, 0], rl["series"], f"{title}: RL", measured)

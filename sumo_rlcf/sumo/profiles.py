@@ -13,7 +13,7 @@ its own model (the RL policy if it is selected, SUMO's otherwise). Values:
     interpolated to the 0.1 s steps.
 
 ``ou`` or ``ou:KEY=VALUE,...``
-    The paper's Ornstein-Uhlenbeck leader (``sumo_rlcf.leader``), generated at
+    The paper's Ornstein-Uhlenbeck leader (``sumo_rlcf.core.leader``), generated at
     departure. Keys, all optional: ``seed`` (int; default: derived from the
     run's ``--seed`` and the vehicle id, so every vehicle differs and runs
     repeat), ``theta`` (1/s), ``mu`` (m/s), ``sigma`` (m/s^1.5), ``v_min``,
@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sumo_rlcf.dynamics import DT_S
-from sumo_rlcf.leader import OUParams, ou_speed_profile
+from sumo_rlcf.core.dynamics import DT_S
+from sumo_rlcf.core.leader import OUParams, ou_speed_profile
 
 PARAM_KEY = "rlcf.speed_profile"
 DEFAULT_OU_DURATION_S = 3600.0

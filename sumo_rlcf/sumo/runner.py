@@ -19,17 +19,17 @@ from __future__ import annotations
 import csv
 import os
 import time
-from itertools import repeat
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from itertools import repeat
 from pathlib import Path
 from typing import TextIO
 
 import numpy as np
 
-from sumo_rlcf.dynamics import DT_S
-from sumo_rlcf.policy import Model
-from sumo_rlcf.safety import time_to_collision
+from sumo_rlcf.core.dynamics import DT_S
+from sumo_rlcf.core.safety import time_to_collision
+from sumo_rlcf.model.policy import Model
 from sumo_rlcf.sumo.adapter import SPEED_MODE_ALL_CHECKS_OFF, Simulation
 from sumo_rlcf.sumo.control import (
     IDM_SUFFIX,

@@ -23,12 +23,12 @@ import threading
 import time
 from pathlib import Path
 
-from sumo_rlcf import cli
-from sumo_rlcf.outputs import Legacy, OutputDir, OutputError
 from sumo_rlcf.sweep import plots
 from sumo_rlcf.sweep.engine import Interrupted, check_out, make_pool, run_sweep
 from sumo_rlcf.sweep.spec import Sweep, SweepError, check_runs, load_sweep
 from sumo_rlcf.sweep.table import WALL_COLUMNS, atomic_write
+from sumo_rlcf.util import cli
+from sumo_rlcf.util.outputs import Legacy, OutputDir, OutputError
 
 DEFAULT_OUT = Path("runs/sweeps")
 BENCHMARK_TARGET = 1.8
@@ -43,19 +43,19 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("sweep", type=Path, metavar="SWEEP.toml", help="the sweep file (see scenarios/6_sweeps/)")
     ap.add_argument("--out", type=Path, help=f"output folder (default {DEFAULT_OUT}/NAME)")
     ap.add_argument("--workers", type=cli.integer(ge=1), metavar="N",
-                    help="cells run at once (default: this machine's CPUs; with --ray: the cluster's)")  # fmt: skip
+                    help="cells run at once (default: this machine's CPUs; with --ray: the cluster's)")
     ap.add_argument("--ray", metavar="auto|local|ADDRESS",
                     help="run the cells as Ray tasks: 'auto' joins the running cluster, 'local' starts Ray here, "
-                    "or a cluster address (needs pip install 'sumo_rlcf[cluster]')")  # fmt: skip
+                    "or a cluster address (needs pip install 'sumo_rlcf[cluster]')")
     ap.add_argument("--resume", action="store_true", help="continue the sweep in --out: run only the cells not done")
     ap.add_argument("--retries", type=cli.integer(ge=0), metavar="N", help="reruns of a failed cell (default: the file's, else 1)")
     ap.add_argument("--timeout", type=cli.number(gt=0, what="a number of seconds"), metavar="S", help="limit per attempt, s (default: the file's timeout_s)")
     ap.add_argument("--dry-run", action="store_true", help="check the sweep and list its cells; run nothing")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--benchmark", action="store_true",
-                    help="run the whole sweep on 1 worker, then on --workers (default 2), and report the speed-up")  # fmt: skip
+                    help="run the whole sweep on 1 worker, then on --workers (default 2), and report the speed-up")
     ap.add_argument("--repeat", type=cli.integer(ge=1), default=1, metavar="N",
-                    help="with --benchmark: alternate the two passes N times and report the median speed-up")  # fmt: skip
+                    help="with --benchmark: alternate the two passes N times and report the median speed-up")
     return ap
 
 
@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     except Interrupted as exc:
         if args.benchmark:
             return cli.interrupted(f"the sweep benchmark ({exc.done} of {exc.total} cells of a pass recorded)",
-                                   cli.kept(out))  # fmt: skip
+                                   cli.kept(out))
         print(f"{exc}; the table has them. Continue with: --resume", file=sys.stderr)
         return 130
     except KeyboardInterrupt:
@@ -155,7 +155,7 @@ def _busy_cpu_s() -> float | None:
 
 def _own_cpu_s() -> float:
     """CPU time of this process and of the commands it ran (the cells and their simulations), s."""
-    import resource
+    import resource  # POSIX only, and only the benchmark counts CPU time
 
     me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
@@ -187,7 +187,7 @@ def _benchmark_into(tmp: Path, out: Path, sweep: Sweep, args, inputs: dict[str, 
                 others = max(0.0, (_busy_cpu_s() - busy0 - (_own_cpu_s() - ours0)) / wall)
             passes.append({"repeat": rep, "workers": w, "wall_s": round(wall, 2), "load_before": round(load[0], 2),
                            "other_processes_cpus": None if others is None else round(others, 2),
-                           "failed": len(res.failed)})  # fmt: skip
+                           "failed": len(res.failed)})
             tables.append([{k: v for k, v in r.items() if k not in WALL_COLUMNS} for r in res.rows])
             busy = "" if others is None else f", other processes used {others:.2f} of {os.cpu_count()} CPUs meanwhile"
             print(

@@ -18,6 +18,7 @@ from __future__ import annotations
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -64,8 +65,6 @@ class Stopped(Exception):
 
 def attempt(job: Job, stop=None) -> Outcome:
     """Run the command once; ``stop`` (a ``threading.Event``) ends it early (:class:`Stopped`)."""
-    import socket
-
     if not Path(job.cwd).is_dir():
         return Outcome(
             False,

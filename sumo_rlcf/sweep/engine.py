@@ -28,10 +28,13 @@ from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from sumo_rlcf.outputs import OutputError, check_parent
+from tqdm import tqdm
+
+from sumo_rlcf.eval.gate import GateResult
 from sumo_rlcf.sweep import table
 from sumo_rlcf.sweep.cell import Job, Outcome, Stopped, attempt
 from sumo_rlcf.sweep.spec import Cell, Sweep, SweepError, check_runs, policy_argument
+from sumo_rlcf.util.outputs import OutputError, check_parent
 
 JOURNAL = "cells.jsonl"
 RESULTS = "results"
@@ -90,7 +93,7 @@ class RayPool:
 
     def __init__(self, address: str, workers: int | None) -> None:
         try:
-            import ray
+            import ray  # an optional extra (cluster), only for --ray
         except ImportError:
             raise SweepError("--ray needs Ray, an optional extra: pip install 'sumo_rlcf[cluster]'") from None
         self._ray = ray
@@ -139,8 +142,8 @@ def make_pool(workers: int | None, ray: str | None):
 # -- the output folder ---------------------------------------------------------------------------------------------
 def check_out(out: Path, resume: bool) -> None:
     """Refuse an output folder that is not ours, or an earlier sweep's without ``--resume``, and the places no
-    command writes (``outputs.check_parent``: ``.``, ``..``, the home folder, a file, ...). A sweep's folder is
-    written as it goes (``--resume`` continues it), so its journal, not ``outputs.MARKER``, marks it."""
+    command writes (``util.outputs.check_parent``: ``.``, ``..``, the home folder, a file, ...). A sweep's folder is
+    written as it goes (``--resume`` continues it), so its journal, not ``util.outputs.MARKER``, marks it."""
     try:
         check_parent(out)
     except OutputError as exc:
@@ -286,8 +289,6 @@ def run_sweep(
     recorded cell whose inputs changed is run again. ``progress``: ``None`` shows the bar on a terminal only.
     Raises :class:`Interrupted` (after recording what finished) on Ctrl-C.
     """
-    from tqdm import tqdm
-
     inputs = check_runs(sweep) if inputs is None else inputs
     retries = sweep.retries if retries is None else retries
     timeout_s = sweep.timeout_s if timeout_s is None else timeout_s
@@ -429,8 +430,7 @@ def write_table(
 
 def mark_best(sweep: Sweep, cells: list[Cell], records: dict[str, Record], rows: list[dict], out: Path | None) -> None:
     """Per group of cells differing only in their seed: the run whose best checkpoint ranks first by the gate
-    (:meth:`sumo_rlcf.gate.GateResult.key`), among those that passed it; ``out``: copy its policy to ``best/``."""
-    from sumo_rlcf.gate import GateResult
+    (:meth:`sumo_rlcf.eval.gate.GateResult.key`), among those that passed it; ``out``: copy its policy to ``best/``."""
 
     by_cell = {c.slug: c for c in cells}
     best: dict[str, tuple] = {}

@@ -9,8 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sumo_rlcf.plots import _plt, trailing_mean
+from sumo_rlcf.eval.figures import trailing_mean
 from sumo_rlcf.sweep.spec import PlotSpec, Sweep
+from sumo_rlcf.util.plotting import pyplot
 
 DEFAULT_Y = ("mean_speed", "min_gap")
 """Plotted against every crossed option when a SUMO sweep declares no ``[[plot]]``."""
@@ -30,7 +31,7 @@ def _label_value(v) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp.png")
     fig.savefig(tmp, dpi=110)
@@ -58,7 +59,7 @@ def metric_plot(sweep: Sweep, rows: list[dict], spec: PlotSpec, folder: Path) ->
     xs_all = list(dict.fromkeys(r[spec.x] for r in sorted(ok, key=lambda r: _order(sweep, spec.x, r[spec.x]))))
     numeric = all(_is_num(x) for x in xs_all)
     n_seeds = max(len(v) for g in groups.values() for v in g.values())
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
     width = 0.4 / max(len(groups), 1)
     for j, (gkey, by_x) in enumerate(groups.items()):
@@ -91,7 +92,7 @@ def metric_plot(sweep: Sweep, rows: list[dict], spec: PlotSpec, folder: Path) ->
         ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
     name = spec.name or f"{spec.y}_vs_{spec.x}"
-    path = _save(fig, folder / (re.sub(r"[^A-Za-z0-9._-]+", "_", name) + ".png"))
+    path = save_figure(fig, folder / (re.sub(r"[^A-Za-z0-9._-]+", "_", name) + ".png"))
     plt.close(fig)
     return path, None
 
@@ -116,7 +117,7 @@ def training_plot(rows: list[dict], out: Path, folder: Path) -> Path | None:
             curves.append((r, json.loads(log.read_text()).get("episode_returns") or []))
     if not curves:
         return None
-    plt = _plt()
+    plt = pyplot()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [2, 1]})
     for j, (r, ret) in enumerate(curves):
         if ret:
@@ -145,7 +146,7 @@ def training_plot(rows: list[dict], out: Path, folder: Path) -> Path | None:
     a2.set_title("green: gate passed, red: failed; outlined: kept", fontsize=10)
     a2.grid(alpha=0.3, axis="y")
     fig.tight_layout()
-    path = _save(fig, folder / "training.png")
+    path = save_figure(fig, folder / "training.png")
     plt.close(fig)
     return path
 

@@ -33,7 +33,15 @@ import math
 import re
 import tomllib
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
+
+from sumo_rlcf import __version__
+from sumo_rlcf.model.registry import load_free_policy
+from sumo_rlcf.sumo.control import resolve_policy
+from sumo_rlcf.sumo.runner import RunOptions, prepare
+from sumo_rlcf.sumo.scenario import PROFILE_KEY, ScenarioError
+from sumo_rlcf.training.config import load_config
 
 KINDS = ("sumo", "train")
 TOP_KEYS = {"name", "kind", "retries", "timeout_s", "run", "axes", "plot"}
@@ -326,8 +334,6 @@ def check_runs(sweep: Sweep) -> dict[str, str]:
 
 
 def _fingerprint(files: list[Path]) -> str:
-    from sumo_rlcf import __version__
-
     h = hashlib.sha256(__version__.encode())
     for f in sorted({Path(f).resolve() for f in files}):
         h.update(str(f).encode())
@@ -339,8 +345,6 @@ def _fingerprint(files: list[Path]) -> str:
 
 def _model_file(name: str) -> Path:
     """The file behind a policy name (a shipped model) or path."""
-    from importlib import resources
-
     p = Path(name)
     if p.is_file():
         return p
@@ -348,9 +352,6 @@ def _model_file(name: str) -> Path:
 
 
 def _check_scenario(sweep: Sweep, o: dict) -> list[Path]:
-    from sumo_rlcf.sumo.runner import RunOptions, prepare
-    from sumo_rlcf.sumo.scenario import PROFILE_KEY, ScenarioError
-
     path = sweep.resolve(o["scenario"])
     if not path.is_file():
         raise SweepError(f"{sweep.path.name}: scenario {o['scenario']} ({path}) does not exist")
@@ -367,8 +368,6 @@ def _check_scenario(sweep: Sweep, o: dict) -> list[Path]:
 
 
 def _check_training(sweep: Sweep, o: dict) -> list[Path]:
-    from sumo_rlcf.config import load_config
-
     path = sweep.resolve(o["config"])
     free = policy_argument(sweep, o.get("free_policy"))
     try:
@@ -376,8 +375,6 @@ def _check_training(sweep: Sweep, o: dict) -> list[Path]:
         if cfg.kind != o["train"]:
             raise ValueError(f"{path.name} configures a {cfg.kind!r} policy, but train = {o['train']!r}")
         if cfg.kind == "follow" and cfg.free_policy:
-            from sumo_rlcf.training import load_free_policy
-
             load_free_policy(cfg.free_policy)
     except (ValueError, OSError) as exc:
         raise SweepError(f"{sweep.path.name}: config {o['config']}: {str(exc).splitlines()[0]}") from None
@@ -391,6 +388,5 @@ def policy_argument(sweep: Sweep, value: str | None) -> str | None:
     """A policy option for the command line: a shipped name stays a name, a file becomes an absolute path."""
     if value is None:
         return None
-    from sumo_rlcf.sumo.control import resolve_policy
 
     return resolve_policy(value, sweep.folder)

@@ -116,8 +116,8 @@ def write_csv(path: Path, rows: list[dict], cols: list[str]) -> None:
 def write_parquet(path: Path, rows: list[dict], cols: list[str]) -> bool:
     """Parquet beside the CSV where pyarrow is installed; ``False`` where it is not."""
     try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+        import pyarrow as pa  # an optional extra (cluster): Parquet where it is installed
+        import pyarrow.parquet as pq  # the same extra
     except ImportError:
         return False
     arrays = {c: _column(c, [r.get(c) for r in rows]) for c in cols}

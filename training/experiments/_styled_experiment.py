@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from sumo_rlcf import load_model
-from sumo_rlcf.data import default_data_dir, ngsim_leaders
+from sumo_rlcf.core.data import default_data_dir, ngsim_leaders
 
 
 def styled_model_and_ngsim(ap: argparse.ArgumentParser, argv=None):

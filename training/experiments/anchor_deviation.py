@@ -19,9 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from sumo_rlcf.calibrate import replay_styled_trajectory
-from sumo_rlcf.data import load_any
-from sumo_rlcf.policy import load_model, load_policy
+from sumo_rlcf.core.data import load_any
+from sumo_rlcf.eval.calibrate import replay_styled_trajectory
+from sumo_rlcf.model.policy import load_policy
+from sumo_rlcf.model.registry import load_model
 
 
 def main(argv: list[str] | None = None) -> int:

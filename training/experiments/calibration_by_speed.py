@@ -16,10 +16,10 @@ import sys
 
 import numpy as np
 
-from sumo_rlcf.calibrate import replay_styled
-from sumo_rlcf.calibration import MIN_GAP_FOR_LOG_M, measured_gap, sse_ln_gap
-from sumo_rlcf.data import load_any
-from sumo_rlcf.policy import load_model
+from sumo_rlcf.core.data import load_any
+from sumo_rlcf.eval.calibrate import replay_styled
+from sumo_rlcf.eval.calibration import MIN_GAP_FOR_LOG_M, measured_gap, sse_ln_gap
+from sumo_rlcf.model.registry import load_model
 
 BANDS_MPS = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 40.0)
 
@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
             sel = band == b
             if sel.any():
                 print(f"  follower at {BANDS_MPS[b - 1]:g}-{BANDS_MPS[b]:g} m/s: {sel.sum():6d} steps, "
-                      f"SSE {np.sum(err[sel] ** 2):7.1f}, mean ln(g_sim/g_data) {err[sel].mean():+.3f}")  # fmt: skip
+                      f"SSE {np.sum(err[sel] ** 2):7.1f}, mean ln(g_sim/g_data) {err[sel].mean():+.3f}")
     return 0
 
 

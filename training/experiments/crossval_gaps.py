@@ -16,9 +16,9 @@ import sys
 
 import numpy as np
 
-from sumo_rlcf.data import load_any
-from sumo_rlcf.policy import load_model
-from sumo_rlcf.simulate import follow
+from sumo_rlcf.core.data import load_any
+from sumo_rlcf.core.rollout import follow
+from sumo_rlcf.model.registry import load_model
 
 
 def main(argv: list[str] | None = None) -> int:

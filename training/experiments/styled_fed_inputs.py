@@ -5,7 +5,7 @@ fifth round: the first styled policy, ``--model`` a file packed from its step-48
 the map's leaders of then, ``--leaders scaled``, the default): for the drivers T 0.6 s, g_min 1 m at v_des
 10, 20 and 35 m/s (the three misses of the issue-5 time-gap target), the mean following time gap (g - g_min) / v
 behind the 48 NGSIM lead cars (``styled_check``'s measurement) and behind the time-gap map's smooth leaders
-(``time_gap_map.fit_time_gap_map``'s, met as ``--leaders`` says), with the follow policy fed
+(``eval.time_gap_fit.fit_time_gap_map``'s, met as ``--leaders`` says), with the follow policy fed
 v_des 20 and 25 m/s and T inputs from 0.6 s down to 0.25 s, below the range it was trained on. Reads
 ``../shared/data`` (or ``--data``).
 """
@@ -18,8 +18,8 @@ from dataclasses import replace
 import numpy as np
 from _styled_experiment import styled_model_and_ngsim
 
-from sumo_rlcf.styled_check import time_gaps_behind
-from sumo_rlcf.time_gap_map import smooth_leader_time_gaps
+from sumo_rlcf.eval.styled_check import time_gaps_behind
+from sumo_rlcf.eval.time_gap_fit import smooth_leader_time_gaps
 
 T_INPUTS = (0.6, 0.5, 0.43, 0.35, 0.25)
 

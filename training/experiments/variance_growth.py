@@ -17,10 +17,11 @@ import sys
 
 import numpy as np
 
-from sumo_rlcf.data import default_data_dir, measured_leaders
-from sumo_rlcf.policy import limit_blas_threads
-from sumo_rlcf.styled import FixedStyle, StyledModel, parse_model_spec
-from sumo_rlcf.validation import experiments as ex
+from sumo_rlcf.core.data import default_data_dir, measured_leaders
+from sumo_rlcf.eval import experiments as ex
+from sumo_rlcf.model.policy import limit_blas_threads
+from sumo_rlcf.model.registry import parse_model_spec
+from sumo_rlcf.model.styled import FixedStyle, StyledModel
 
 
 def slow_fast(a: np.ndarray, n: int) -> tuple[float, float, float]:

@@ -1,0 +1,267 @@
+"""The quality gate: what 'trained' means for a shipped model (issue: core model).
+
+* 0 collisions in ``n_episodes`` fresh OU-leader episodes of 500 steps;
+* the section 5.1 external-leader scenario: peak deceleration while approaching
+  the standing leader <= 2.5 m/s^2, standstill gap g_min +- 1 m, no collision
+  through the emergency stop with peak deceleration <= 6 m/s^2, speed back to
+  v_des +- 0.3 m/s when the leader is faster;
+* the mean time gap ``(g - g_min) / v`` in the following regime (v > 5 m/s,
+  leader slower than 0.9 v_des) within 20 % of T;
+* beyond the issue, reported as an *advisory* (not gating): from rest behind a
+  standing leader 3-100 m ahead, the follower closes up to g_min +- 1 m within
+  40 s (else an all-RL queue or ring started from rest never moves);
+* advisories for string stability (sections 5.2-5.3): behind leaders at
+  constant speed the follower settles (acceleration std below 0.05 m/s^2
+  after 60 s, no self-sustained oscillation), and in a platoon of five behind
+  smooth leaders the acceleration variance decreases from each vehicle to the
+  next (mean over leaders), and the amplification |G(f)| of a sinusoidal leader
+  speed (1 m/s about 5, 10 and 13 m/s, 0.01-0.5 Hz) stays at or below 1;
+* a safety advisory: no collision in the stress suite's emergency stops
+  (``sumo_rlcf.stress``: equal speeds, 0.25-1.5 x the equilibrium gap, the
+  leader braking at -9 m/s^2) where braking at -9 m/s^2 avoids one.
+
+The gate is a pure function of an acceleration function, so it runs on the
+numpy model, on a policy during training, or on anything else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from sumo_rlcf.core.data import default_data_dir, measured_leaders
+from sumo_rlcf.core.dynamics import ballistic_step
+from sumo_rlcf.core.episodes import EnvConfig, ou_episodes
+from sumo_rlcf.core.leader import smooth_leaders
+from sumo_rlcf.core.reward import RewardParams, free_reward
+from sumo_rlcf.core.rollout import AccelFn, follow, follow_speed_profile
+from sumo_rlcf.eval.experiments import LeaderSet, accel_variance, frequency_response, run_platoon, steady_following
+from sumo_rlcf.eval.metrics import episode_return, external_leader_run, following_time_gap, time_gap_within
+from sumo_rlcf.eval.stress import emergency_family, evaluate_family
+
+STANDSTILL_START_GAPS_M = (3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 50.0, 100.0)
+"""Initial gaps of the standstill-start check: follower and leader at rest, m."""
+
+EXTERNAL_PHASES_S = {"approach": (0.0, 30.0), "emergency": (46.0, 52.0), "fast_leader": (115.0, 130.0)}
+
+
+@dataclass
+class GateLimits:
+    n_episodes: int = 1000
+    approach_decel_max: float = 2.5
+    standstill_gap_tol_m: float = 1.0
+    emergency_decel_max: float = 6.0
+    v_des_tol_mps: float = 0.3
+    time_gap_rel_tol: float = 0.2
+    standstill_start_s: float = 40.0
+    steady_speeds_mps: tuple[float, ...] = (2.0, 4.0, 7.0, 10.0, 13.0)
+    steady_accel_std_max: float = 0.05
+    platoon_followers: int = 5
+    gain_speeds_mps: tuple[float, ...] = (5.0, 10.0, 13.0)
+    gain_freqs_hz: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5)
+
+
+SAFETY_ADVISORIES = ("stress_emergency",)
+"""Advisories that rank before the others when choosing a checkpoint: safety before comfort."""
+
+
+@dataclass
+class GateResult:
+    passed: bool
+    """All ``checks`` passed (``advisories`` are reported, not gating)."""
+    checks: dict[str, bool]
+    figures: dict[str, float]
+    limits: dict = field(default_factory=dict)
+    advisories: dict[str, bool] = field(default_factory=dict)
+    """Checks beyond the issue's gate, reported and preferred when choosing checkpoints."""
+
+    def key(self) -> tuple:
+        """Ordering of checkpoints: passed, checks passed, safety advisories passed, other advisories passed, score."""
+        safety = sum(v for k, v in self.advisories.items() if k in SAFETY_ADVISORIES)
+        other = sum(v for k, v in self.advisories.items() if k not in SAFETY_ADVISORIES)
+        return (self.passed, sum(self.checks.values()), safety, other, self.figures.get("score", 0.0))
+
+    def summary(self) -> str:
+        marks = ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in self.checks.items())
+        if self.advisories:
+            marks += " | advisory: " + ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in self.advisories.items())
+        figs = ", ".join(f"{k}={v:.3g}" for k, v in self.figures.items())
+        return f"gate {'PASSED' if self.passed else 'failed'}: {marks} | {figs}"
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def evaluate_gate(
+    accel_fn: AccelFn,
+    params: RewardParams,
+    limits: GateLimits = GateLimits(),
+    seed: int = 12345,
+    check_free: bool = True,
+) -> GateResult:
+    """Run the synthetic part of the gate (OU collisions, section 5.1 scenario, time gap behind OU leaders).
+
+    ``check_free`` includes the v_des check of the fast-leader phase, which only
+    an arbitrated model (with a free-driving policy) can pass.
+    """
+    figures: dict[str, float] = {}
+    checks: dict[str, bool] = {}
+    advisories: dict[str, bool] = {}
+    prof, v0, g0 = ou_episodes(limits.n_episodes, params, seed)
+    tr = follow_speed_profile(accel_fn, prof, v0, g0, 0.0, params.dt)
+    figures["ou_collisions"] = float(tr.collided.sum())
+    figures["ou_min_gap_m"] = float(tr.gap.min())
+    figures["ou_mean_return"] = float(episode_return(tr, prof, params).mean())
+    figures["score"] = figures["ou_mean_return"]
+    checks["ou_no_collision"] = figures["ou_collisions"] == 0
+
+    t, lv, ext = external_leader_run(accel_fn, params.dt)
+    phase = {k: (t >= a) & (t < b) for k, (a, b) in EXTERNAL_PHASES_S.items()}
+    acc, gap, v = ext.accel[0], ext.gap[0], ext.speed[0]
+    figures["approach_peak_decel"] = float(-acc[phase["approach"]].min())
+    figures["standstill_gap_m"] = float(gap[np.searchsorted(t, 29.95)])
+    figures["emergency_peak_decel"] = float(-acc[phase["emergency"]].min())
+    figures["external_min_gap_m"] = float(gap.min())
+    figures["fast_leader_speed_err"] = float(np.abs(v[phase["fast_leader"]] - params.v_des).max())
+    checks["approach_comfortable"] = figures["approach_peak_decel"] <= limits.approach_decel_max
+    checks["standstill_gap"] = abs(figures["standstill_gap_m"] - params.g_min) <= limits.standstill_gap_tol_m
+    checks["emergency_stop"] = figures["external_min_gap_m"] > 0 and figures["emergency_peak_decel"] <= limits.emergency_decel_max
+    if check_free:
+        checks["v_des_when_leader_fast"] = figures["fast_leader_speed_err"] <= limits.v_des_tol_mps
+
+    # from rest behind a standing leader (queues, a ring started from rest): close up to g_min, never stall
+    g0 = np.array(STANDSTILL_START_GAPS_M)
+    steps = int(round(limits.standstill_start_s / params.dt))
+    st = follow_speed_profile(accel_fn, np.zeros((g0.size, steps + 1)), np.zeros(g0.size), g0, 0.0, params.dt)
+    end_gap = st.gap[:, -1]
+    figures["standstill_start_worst_gap_m"] = float(np.max(np.abs(end_gap - params.g_min)) + params.g_min)
+    advisories["standstill_start"] = bool(
+        np.all(np.abs(end_gap - params.g_min) <= limits.standstill_gap_tol_m) and not st.collided.any()
+    )
+
+    # time gap behind smooth synthetic leaders (the measured-leader check is in the tests and the validation),
+    # the first follower of a platoon whose variance along the chain is the string-stability advisory
+
+    lv_s = smooth_leaders(params.dt, seed + 1)
+    # the gate's advisory starts the chain at the nominal gap, no warm-up: unchanged, so the shipped models' gate
+    # records (computed so) stay reproducible
+    chain = run_platoon(accel_fn, LeaderSet.synthetic("smooth", lv_s), params, limits.platoon_followers, warmup_s=0.0)
+    tg_tr = chain.followers[0]
+    tg, _ = following_time_gap(tg_tr, lv_s, params)
+    figures["smooth_time_gap_s"] = tg
+    checks["time_gap"] = time_gap_within(tg, params.T, limits.time_gap_rel_tol)
+    checks["time_gap_no_collision"] = not tg_tr.collided.any()
+    var = np.nanmean(accel_variance(chain), axis=1)
+    figures["platoon_accel_var_first"] = float(var[1])
+    figures["platoon_accel_var_last"] = float(var[-1])
+    advisories["platoon_variance_decreasing"] = bool(np.all(np.diff(var) < 0) and chain.n_collisions == 0)
+    steady = steady_following(accel_fn, params, np.array([v for v in limits.steady_speeds_mps if v < params.v_des]))
+    figures["steady_accel_std_max"] = float(steady.accel_std.max())
+    advisories["steady_following"] = bool(figures["steady_accel_std_max"] <= limits.steady_accel_std_max and steady.collisions == 0)
+    fr = string_gain(accel_fn, params, limits)
+    figures["gain_max"] = float(fr.gain.max())
+    advisories["string_stable"] = bool(figures["gain_max"] <= 1.0 and fr.collisions == 0)
+
+
+    res = evaluate_family(emergency_family(params), "model", accel_fn)
+    figures["stress_emergency_avoidable_collisions"] = float(res.collisions_avoidable)
+    advisories["stress_emergency"] = res.collisions_avoidable == 0
+    return GateResult(all(checks.values()), checks, figures, asdict(limits), advisories)
+
+
+def string_gain(accel_fn: AccelFn, params: RewardParams, limits: GateLimits = GateLimits(), freqs_hz=None):
+    """The string-stability measure of the gate (advisory ``string_stable``) and of the validation's styles:
+    |G(f)| of one follower at ``limits.gain_speeds_mps`` below v_des, over ``freqs_hz`` (default
+    ``limits.gain_freqs_hz``); a ``eval.experiments.FrequencyResponse``."""
+
+    f = np.array(limits.gain_freqs_hz if freqs_hz is None else freqs_hz, dtype=float)
+    return frequency_response(accel_fn, params, f, tuple(v for v in limits.gain_speeds_mps if v < params.v_des))
+
+
+def measured_time_gap(accel_fn: AccelFn, platoons: list, params: RewardParams) -> tuple[float, int, int]:
+    """Mean following-regime time gap ``(g - g_min) / v`` pooled over measured leaders.
+
+    Each follower starts at its own equilibrium behind the measured leader
+    (speed ``v_l(0)``, gap ``g_min + T v_l(0)``), as the differently
+    parameterised agents of the paper's Fig. differentT follow one leader.
+    ``platoons``: ``sumo_rlcf.core.data.Platoon`` objects. Returns ``(mean time gap s,
+    steps pooled, collisions)``.
+    """
+    num, count, crashes = 0.0, 0, 0
+    for pl in platoons:
+        lv = pl.leader_speed[None]
+        v0 = lv[:, 0]
+        tr = follow(accel_fn, pl.leader_pos[None], lv, v0, params.g_min + params.T * v0, 0.0, params.dt)
+        tg, n = following_time_gap(tr, lv, params)
+        if n:
+            num += tg * n
+            count += n
+        crashes += int(tr.collided.sum())
+    return (num / count if count else float("nan")), count, crashes
+
+
+@dataclass
+class FreeGateLimits:
+    settle_s: float = 25.0
+    v_des_tol_mps: float = 0.3
+    n_episodes: int = 200
+
+
+def evaluate_free_gate(
+    accel_fn, params: RewardParams, limits: FreeGateLimits = FreeGateLimits(), seed: int = 12345
+) -> GateResult:
+    """Free driving from speeds in [0, 1.2 v_des] and accelerations in [a_min, a_max]: within ``v_des_tol``
+    of v_des after ``settle_s``.
+
+    ``accel_fn(speed, accel) -> accel``. The score is the mean accumulated free reward
+    of episodes started as in training.
+    """
+
+    rng = np.random.default_rng(seed)
+    n = limits.n_episodes
+    v = np.concatenate([np.linspace(0.0, 1.2 * params.v_des, 13), rng.uniform(0.0, params.v_des, n)])
+    # the 13 grid starts from rest-acceleration; the random ones inherit any acceleration, as in the
+    # arbitrated model, where the car-following policy may just have braked hard
+    a = np.concatenate([np.zeros(13), rng.uniform(params.a_min, params.a_max, n)])
+    x = np.zeros_like(v)
+    steps = EnvConfig().episode_steps
+    ret = np.zeros_like(v)
+    err = np.zeros_like(v)
+    peak_jerk = np.zeros_like(v)
+    for k in range(steps):
+        cmd = accel_fn(v, a)
+        prev = a
+        x, v, a = ballistic_step(x, v, cmd, params.dt)
+        ret += free_reward(v, a, prev, params)
+        peak_jerk = np.maximum(peak_jerk, np.abs(a - prev) / params.dt)
+        if (k + 1) * params.dt >= limits.settle_s:
+            err = np.maximum(err, np.abs(v - params.v_des))
+    figures = {
+        "score": float(ret[13:].mean()),
+        "settled_speed_err": float(err.max()),
+        "peak_jerk": float(peak_jerk.max()),
+    }
+    checks = {"settles_at_v_des": figures["settled_speed_err"] <= limits.v_des_tol_mps}
+    return GateResult(all(checks.values()), checks, figures, asdict(limits))
+
+
+def full_gate(model, data_dir=None, limits: GateLimits = GateLimits()) -> GateResult:
+    """The whole gate on an arbitrated model: the synthetic part plus the time gap behind measured
+    NGSIM lead cars (within 20 % of T), where the data is present (else reported as skipped)."""
+
+    g = evaluate_gate(model.acceleration, model.params, limits, check_free=True)
+    root = default_data_dir() if data_dir is None else data_dir
+    platoons, _ = measured_leaders(root)
+    ngsim = [p for p in platoons if p.meta.get("format") == "ngsim"]
+    if ngsim:
+        tg, n, crashes = measured_time_gap(model.acceleration, ngsim, model.params)
+        g.figures["ngsim_time_gap_s"] = tg
+        g.figures["ngsim_leaders"] = float(len(ngsim))
+        g.figures["ngsim_collisions"] = float(crashes)
+        g.checks["ngsim_time_gap"] = time_gap_within(tg, model.params.T, limits.time_gap_rel_tol)
+        g.checks["ngsim_no_collision"] = crashes == 0
+    else:
+        g.limits["skipped"] = f"no NGSIM chains under {root}: measured-leader time gap not checked"
+    g.passed = all(g.checks.values())
+    return g

@@ -1,0 +1,85 @@
+"""Library side of the ``train`` and ``pack`` commands: gates wired to policies, runs written to disk."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from sumo_rlcf.core.observation import follow_observation, free_observation
+from sumo_rlcf.eval.gate import GateLimits, GateResult, evaluate_free_gate, evaluate_gate
+from sumo_rlcf.eval.styled_gate import styled_follow_gate, styled_free_gate
+from sumo_rlcf.model.policy import Model, Policy, load_policy
+from sumo_rlcf.model.registry import load_free_policy
+from sumo_rlcf.training.config import TrainConfig
+
+
+def arbitrated(free: Policy | None, follow: Policy):
+    """``accel_fn(speed, accel, leader_speed, gap)`` of min(free, follow), or follow alone."""
+
+    def fn(v, a, vl, g):
+        acc = follow.accel(follow_observation(v, a, vl, g, follow.params))
+        if free is not None:
+            acc = np.minimum(acc, free.accel(free_observation(v, a, free.params)))
+        return acc
+
+    return fn
+
+
+def make_gate(cfg: TrainConfig, free: Policy | None = None):
+    """The gate evaluated during training: free policies settle at v_des; follow policies pass ``evaluate_gate``
+    (style-conditioned ones: ``sumo_rlcf.training.gates.make_styled_gate``)."""
+    if cfg.style:
+        return make_styled_gate(cfg, free)
+    if cfg.kind == "free":
+        return lambda pol: evaluate_free_gate(lambda v, a: pol.accel(free_observation(v, a, pol.params)), cfg.reward)
+    limits = GateLimits(n_episodes=cfg.eval_episodes)
+    return lambda pol: evaluate_gate(arbitrated(free, pol), cfg.reward, limits, check_free=free is not None)
+
+
+def run_training(cfg: TrainConfig, out: Path, progress: bool = True):
+    """Train, keep the best checkpoint, write ``policy.safetensors``, ``train_log.json``, ``learning_curve.png``."""
+    from sumo_rlcf.training.td3 import save_run, train  # torch: loaded only when training
+
+    free = load_free_policy(cfg.free_policy) if (cfg.kind == "follow" and cfg.free_policy) else None
+    result = train(cfg, make_gate(cfg, free), progress=progress)
+    save_run(result, Path(out))
+    return result
+
+
+def reselect(run_dir: str | Path, free: Policy, limits: GateLimits = GateLimits()) -> tuple[Policy, GateResult, int]:
+    """Choose a follow run's best checkpoint again, gated with the given free policy.
+
+    The follow policy trains without the free one; only the gate arbitrates
+    them, so the final choice is made with the free policy it will ship with.
+    Key as in training (GateResult.key).
+    """
+    files = sorted((Path(run_dir) / "checkpoints").glob("step_*.safetensors"))
+    if not files:
+        raise ValueError(f"{run_dir} has no checkpoints/step_*.safetensors to choose from")
+    best = None
+    for f in files:
+        pol = load_policy(f)
+        if pol.style:
+            g = styled_follow_gate(pol, free, pol.params, limits.n_episodes)
+        else:
+            g = evaluate_gate(arbitrated(free, pol), pol.params, limits, check_free=True)
+        key = g.key()
+        if best is None or key > best[0]:
+            best = (key, pol, g, int(f.stem.split("_")[1]))
+    return best[1], best[2], best[3]
+
+
+def model_gate(model: Model, limits: GateLimits = GateLimits()) -> GateResult:
+    """The synthetic gate on a full arbitrated model (a style-conditioned one: ``styled_follow_gate`` of the model as
+    it drives, its policy fed through its time-gap map and follow v_des band)."""
+    if model.follow.style:
+        return styled_follow_gate(model.follow, model.free, model.params, limits.n_episodes, fed=model.policy_inputs)
+    return evaluate_gate(model.acceleration, model.params, limits, check_free=True)
+
+
+def make_styled_gate(cfg, free: Policy | None = None):
+    """The gate evaluated every ``eval_every`` steps of a styled training run."""
+    if cfg.kind == "free":
+        return lambda pol: styled_free_gate(pol, cfg.reward)
+    return lambda pol: styled_follow_gate(pol, free, cfg.reward, cfg.eval_episodes)

@@ -1,0 +1,683 @@
+"""TD3 and DDPG (DDPG = TD3 with one critic, no target smoothing, policy delay 1).
+
+Readable top to bottom: networks, replay buffer, exploration noise, update,
+training loop with gate evaluation and best-checkpoint keeping.
+
+Action scaling: the actor's tanh output ``u`` maps to ``min(9 u, 2)`` m/s^2.
+The critic sees the *realized* acceleration divided by 9: the command, cut at
+a_max above and, for a vehicle that stops within the step, at ``-v / dt``
+below (it cannot brake below standstill). Both cuts are flat regions where
+every command has the same effect, so the true dQ/du there is zero and a
+plain actor gradient stalls: asking for more than a_max, or standing still
+with a negative command behind a leader that is far away (the follower
+would never start). The training forward pass therefore clamps ``u`` to the
+realized range with a straight-through gradient (value of the clamp, slope 1)
+plus a penalty on the part of ``u`` outside it, so the shipped mapping is
+exactly the paper's while learning never stalls.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import multiprocessing as mp
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from sumo_rlcf import __version__
+from sumo_rlcf.core.reward import RewardParams, r_gap, r_jerk, r_safe, r_speed
+from sumo_rlcf.eval.figures import learning_curve
+from sumo_rlcf.model.policy import Policy, limit_blas_threads
+from sumo_rlcf.model.registry import load_kind_policy
+from sumo_rlcf.training.config import TrainConfig
+from sumo_rlcf.training.env import ENVS
+from sumo_rlcf.training.styled_env import make_env
+from sumo_rlcf.util.workers import worker_signals
+
+
+def mlp(sizes: list[int], out_act: nn.Module | None = None) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    if out_act is not None:
+        layers.append(out_act)
+    return nn.Sequential(*layers)
+
+
+class Actor(nn.Module):
+    def __init__(self, obs_dim: int, hidden: list[int], a_min: float, a_max: float) -> None:
+        super().__init__()
+        self.net = mlp([obs_dim, *hidden, 1])
+        # the kink of min(|a_min| u, a_max) in actor units, stored with the weights
+        self.register_buffer("kink", torch.tensor(a_max / -a_min, dtype=torch.float32))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Raw tanh output ``u`` in [-1, 1], shape (n, 1)."""
+        return torch.tanh(self.net(obs))
+
+    def floor(self, obs: torch.Tensor, v_des, dt: float, a_min: float) -> torch.Tensor:
+        """Lowest realized scaled action: ``-v / (dt |a_min|)`` (the vehicle stops within the step).
+
+        ``v_des`` a float, or a tensor ``(n, 1)`` per row (style-conditioned training)."""
+        return -obs[:, :1] * v_des / (dt * -a_min)
+
+    def realized(self, u: torch.Tensor, floor: torch.Tensor, kink=None) -> torch.Tensor:
+        """Realized acceleration / |a_min| with straight-through gradients at both cuts (``kink``: per row, or
+        the stored one)."""
+        kink = self.kink if kink is None else kink
+        cut = torch.maximum(torch.minimum(u, kink), floor)
+        return u + (cut - u).detach()
+
+    def load_policy(self, pol: Policy, field: str = "init_policy") -> None:
+        """Copy a trained policy's weights into this actor (same layer sizes; ``ValueError`` naming ``field``
+        otherwise)."""
+        linears = [m for m in self.net if isinstance(m, nn.Linear)]
+        shapes = [tuple(m.weight.shape) for m in linears]
+        if [w.shape for w, _ in pol.weights] != shapes:
+            raise ValueError(f"{field} has layers {[w.shape for w, _ in pol.weights]}, the actor {shapes} "
+                             "(observation size and actor_hidden must match)")
+        with torch.no_grad():
+            for m, (w, b) in zip(linears, pol.weights):
+                m.weight.copy_(torch.from_numpy(np.asarray(w, dtype=np.float32)))
+                m.bias.copy_(torch.from_numpy(np.asarray(b, dtype=np.float32)))
+
+    def to_policy(self, kind: str, meta: dict) -> Policy:
+        linears = [m for m in self.net if isinstance(m, nn.Linear)]
+        weights = [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy()) for m in linears]
+        return Policy(kind, weights, meta)
+
+
+def load_init_policy(cfg: TrainConfig, field: str = "init_policy") -> Policy:
+    """``cfg.init_policy`` (or the policy another ``field`` of ``cfg`` names, e.g. ``anchor_policy``): a policy
+    file, or the half of kind ``cfg.kind`` of a model (file or shipped name), with the style inputs of ``cfg``."""
+
+    path = getattr(cfg, field)
+    try:
+        pol = load_kind_policy(path, cfg.kind)
+    except (ValueError, FileNotFoundError) as exc:
+        raise ValueError(f"{field} {path!r}: {exc}") from None
+    if pol.style.input_names != cfg.style.input_names or pol.style.derived != cfg.style.derived or any(
+        pol.style.bounds(k) != cfg.style.bounds(k) for k in cfg.style.input_names
+    ):
+        raise ValueError(f"{field} {path!r} takes the style inputs {pol.style.to_dict()}, this run "
+                         f"{cfg.style.to_dict()} (names, normalisation ranges and derived inputs must match)")
+    return pol
+
+
+TORCH_VERSION = torch.__version__
+"""The torch this trainer runs on (reported by the training benchmark)."""
+
+AGENT_SUFFIX = ".agent.pt"
+
+
+def load_agent_state(path: str | Path) -> dict:
+    """An agent state written by ``save_run`` (``checkpoints/step_N.agent.pt``); ``ValueError`` if unreadable."""
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"init_agent {str(path)!r}: no such file (a run writes checkpoints/step_N{AGENT_SUFFIX})")
+    try:
+        state = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises its own error types for files that are not its archives
+        raise ValueError(f"init_agent {str(path)!r} is not an agent state: {exc}") from None
+    if not isinstance(state, dict) or "identity" not in state:
+        raise ValueError(f"init_agent {str(path)!r} is not an agent state (no 'identity' entry)")
+    return state
+
+
+def reward_features(kind: str, params: RewardParams):
+    """Critic input features: the reward terms of the step, predicted from (observation, realized action).
+
+    The reward is a known function of the state after the step; assuming the
+    leader keeps its speed over the 0.1 s, that state follows from the
+    observation and the action by the ballistic update. Handing the critic
+    these terms (computed by the same ``sumo_rlcf.core.reward`` functions, on
+    tensors) spares it learning their sharp shapes (the r_speed cliff at v_des,
+    the r_safe threshold, the narrow r_gap Gaussian at standstill) from
+    samples. Only the critic sees them; the shipped actor is unchanged.
+    """
+    p = params
+
+    def feats(obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        v = obs[:, :1] * p.v_des
+        a_prev = obs[:, 1:2] * (p.a_max - p.a_min) + p.a_min
+        a = act * -p.a_min
+        v1 = (v + a * p.dt).clamp(min=0.0)
+        jerk = p.w_jerk * r_jerk(a, a_prev, p)
+        if kind == "free":
+            return torch.cat([r_speed(v1, p), jerk], dim=1)
+        vl = v + obs[:, 2:3] * p.v_des
+        g1 = obs[:, 3:4] * p.g_max + vl * p.dt - 0.5 * (v + v1) * p.dt
+        return torch.cat([r_safe(g1, v1, vl, p), p.w_gap * r_gap(g1, v1, p), jerk], dim=1)
+
+    feats.n = 2 if kind == "free" else 3
+    return feats
+
+
+class Critics(nn.Module):
+    """``n`` Q networks on (observation, realized scaled action[, reward features]).
+
+    The layers of the ``n`` networks are stacked into one ``(n, out, in)``
+    weight tensor per layer (initialised as ``n`` separate ``nn.Linear``
+    stacks). ``batched`` evaluates all critics with one batched matrix
+    product per layer, about half the operator calls of the update; otherwise
+    each critic is evaluated alone, exactly as separate ``nn.Linear`` layers
+    (bit for bit: the configs of the shipped policies were trained so).
+    """
+
+    def __init__(self, obs_dim: int, hidden: list[int], n: int, features=None, batched: bool = False) -> None:
+        super().__init__()
+        self.features, self.n, self.batched = features, n, batched
+        extra = features.n if features is not None else 0
+        nets = [[m for m in mlp([obs_dim + 1 + extra, *hidden, 1]) if isinstance(m, nn.Linear)] for _ in range(n)]
+        self.weights = nn.ParameterList(nn.Parameter(torch.stack([net[k].weight.detach() for net in nets])) for k in range(len(nets[0])))
+        self.biases = nn.ParameterList(nn.Parameter(torch.stack([net[k].bias.detach() for net in nets])) for k in range(len(nets[0])))
+
+    def inputs(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        parts = [obs, act]
+        if self.features is not None:
+            parts.append(self.features(obs, act))
+        return torch.cat(parts, dim=1)
+
+    def _layers(self, h: torch.Tensor, linear) -> torch.Tensor:
+        """The layer stack on ``h``: ``linear(h, weight, bias)`` per layer, ReLU between layers."""
+        last = len(self.weights) - 1
+        for k, (w, b) in enumerate(zip(self.weights, self.biases)):
+            h = linear(h, w, b)
+            if k < last:
+                h = torch.relu(h)
+        return h
+
+    def single(self, x: torch.Tensor, i: int) -> torch.Tensor:
+        """Critic ``i`` on prepared inputs ``x``, ``(batch, 1)``."""
+        return self._layers(x, lambda h, w, b: nn.functional.linear(h, w[i], b[i]))
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> list[torch.Tensor]:
+        """Each critic's values, ``(batch, 1)`` apiece."""
+        x = self.inputs(obs, act)
+        if not self.batched:
+            return [self.single(x, i) for i in range(self.n)]
+        h = self._layers(x.expand(self.n, *x.shape), lambda h, w, b: torch.baddbmm(b[:, None, :], h, w.transpose(1, 2)))
+        return list(h.unbind(0))
+
+
+def polyak_update(params, target_params, tau: float) -> None:
+    """``target <- tau * online + (1 - tau) * target``, in place."""
+    with torch.no_grad():
+        torch._foreach_lerp_(list(target_params), list(params), tau)
+
+
+class ReplayBuffer:
+    """Circular buffer of (obs, scaled action, return, next obs, bootstrap discount) rows in one float32 tensor.
+
+    The discount column is ``gamma^k`` for a k-step return that bootstraps, 0 after a terminal state."""
+
+    def __init__(self, size: int, obs_dim: int, generator: torch.Generator) -> None:
+        self.size, self.ptr, self.full, self.d = size, 0, False, obs_dim
+        self.data = torch.zeros(size, 2 * obs_dim + 3)
+        self.gen = generator
+
+    def __len__(self) -> int:
+        return self.size if self.full else self.ptr
+
+    def add(self, obs, act, rew, nobs, disc) -> None:
+        n = obs.shape[0]
+        if n == 0:
+            return
+        idx = torch.from_numpy((self.ptr + np.arange(n)) % self.size)
+        rows = np.concatenate([obs, act[:, None], rew[:, None], nobs, disc[:, None]], axis=1)
+        self.data[idx] = torch.from_numpy(rows.astype(np.float32))
+        self.full = self.full or self.ptr + n >= self.size
+        self.ptr = (self.ptr + n) % self.size
+
+    def sample(self, batch: int):
+        rows = self.data[torch.randint(0, len(self), (batch,), generator=self.gen)]
+        d = self.d
+        return rows[:, :d], rows[:, d : d + 1], rows[:, d + 1 : d + 2], rows[:, d + 2 : 2 * d + 2], rows[:, 2 * d + 2 :]
+
+
+class NStepCollector:
+    """Turns per-step transitions of ``n_envs`` environments into n-step returns for the buffer.
+
+    ``R = sum_k gamma^k r_{t+k}`` over up to ``n`` steps, bootstrapped from the
+    state ``n`` steps later with ``gamma^n``; an episode end flushes what is
+    pending (no bootstrap after a termination, ``gamma^m`` after a truncation).
+    ``n = 1`` is the ordinary one-step target.
+    """
+
+    def __init__(self, n_envs: int, n: int, obs_dim: int, gamma: float, buf: ReplayBuffer) -> None:
+        self.n, self.gamma, self.buf = n, gamma, buf
+        self.obs = np.zeros((n_envs, n, obs_dim))
+        self.act = np.zeros((n_envs, n))
+        self.rew = np.zeros((n_envs, n))
+        self.len = np.zeros(n_envs, dtype=int)
+        self.powers = gamma ** np.arange(n)
+
+    def add(self, obs, act, rew, nobs, term, trunc) -> None:
+        k = self.len
+        rows = np.arange(len(k))
+        self.obs[rows, k], self.act[rows, k], self.rew[rows, k] = obs, act, rew
+        self.len = k + 1
+        done = term | trunc
+        full = (self.len == self.n) & ~done
+        if full.any():
+            ret = self.rew[full] @ self.powers
+            self.buf.add(self.obs[full, 0], self.act[full, 0], ret, nobs[full], np.full(full.sum(), self.gamma**self.n))
+            self.obs[full, :-1] = self.obs[full, 1:]
+            self.act[full, :-1] = self.act[full, 1:]
+            self.rew[full, :-1] = self.rew[full, 1:]
+            self.len[full] -= 1
+        for e in np.flatnonzero(done):
+            m = self.len[e]
+            for j in range(m):
+                steps = m - j
+                ret = self.rew[e, j:m] @ self.powers[:steps]
+                disc = 0.0 if term[e] else self.gamma**steps
+                self.buf.add(self.obs[e, j : j + 1], self.act[e, j : j + 1], np.array([ret]), nobs[e : e + 1], np.array([disc]))
+            self.len[e] = 0
+
+
+class OUNoise:
+    """Zero-reverting OU noise per environment: ``dx = -theta x dt + sigma dW`` (paper section 3.4)."""
+
+    def __init__(self, n: int, theta: float, sigma: float, dt: float, rng: np.random.Generator) -> None:
+        self.x = np.zeros(n)
+        self.theta, self.sigma, self.dt, self.rng = theta, sigma, dt, rng
+
+    def __call__(self) -> np.ndarray:
+        self.x = self.x - self.theta * self.x * self.dt + self.sigma * self.rng.normal(0.0, np.sqrt(self.dt), self.x.shape)
+        return self.x
+
+    def reset(self, mask: np.ndarray) -> None:
+        self.x[mask] = 0.0
+
+
+class GaussianNoise:
+    def __init__(self, n: int, sigma: float, rng: np.random.Generator) -> None:
+        self.n, self.sigma, self.rng = n, sigma, rng
+
+    def __call__(self) -> np.ndarray:
+        return self.rng.normal(0.0, self.sigma, self.n)
+
+    def reset(self, mask: np.ndarray) -> None:
+        pass
+
+
+@dataclass
+class TrainResult:
+    best: Policy | None
+    best_gate: dict | None
+    first_pass_step: int | None
+    first_pass_wall_s: float | None
+    episode_returns: list[float] = field(default_factory=list)
+    evals: list[dict] = field(default_factory=list)
+    checkpoints: list[tuple[int, Policy]] = field(default_factory=list)
+    """Every evaluated actor, so the choice can be redone with another gate (``training.gates.reselect``)."""
+    agent_states: dict[int, dict] = field(default_factory=dict)
+    """``TD3.state`` at each checkpoint's step, so a run can be continued from any of them (``init_agent``)."""
+    steps: int = 0
+    wall_s: float = 0.0
+    env_steps_per_s: float = 0.0
+
+
+class TD3:
+    def __init__(self, cfg: TrainConfig) -> None:
+        self.cfg = cfg
+        a = cfg.algo
+        torch.manual_seed(cfg.seed)
+        self.obs_dim = ENVS[cfg.kind].obs_dim + cfg.style.n_inputs
+        self.actor = Actor(self.obs_dim, a.actor_hidden, cfg.reward.a_min, cfg.reward.a_max)
+        if cfg.init_policy:
+            self.actor.load_policy(load_init_policy(cfg))
+        feats = reward_features(cfg.kind, cfg.reward) if a.reward_features else None
+        self.critic = Critics(self.obs_dim, a.critic_hidden, a.n_critics, feats, batched=a.batched_critics)
+        self.actor_t = copy.deepcopy(self.actor)
+        self.critic_t = copy.deepcopy(self.critic)
+        kernel = {"fused": True} if a.fused_adam else {"foreach": True}
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=a.actor_lr, **kernel)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=a.critic_lr, **kernel)
+        for net in (self.actor_t, self.critic_t):
+            net.requires_grad_(False)
+        self.gen = torch.Generator().manual_seed(cfg.seed)
+        self.n_updates = 0
+        if cfg.init_agent:
+            self.load_state(load_agent_state(cfg.init_agent))
+        self.anchor = None
+        """Frozen actor the actor loss keeps this one near (``TrainConfig.anchor_policy``), or None."""
+        if cfg.anchor_policy:
+            self.anchor = Actor(self.obs_dim, a.actor_hidden, cfg.reward.a_min, cfg.reward.a_max)
+            self.anchor.load_policy(load_init_policy(cfg, "anchor_policy"), "anchor_policy")
+            self.anchor.requires_grad_(False)
+        self.actor_frozen = False
+        """True while only the critics learn (``TrainConfig.actor_warmup_steps``)."""
+        self.floor_args = (cfg.reward.v_des, cfg.reward.dt, cfg.reward.a_min)
+
+    def identity(self) -> dict:
+        """What an agent state must share with this agent to be loaded into it (the style's draw ranges may
+        differ: they change what training sees, not what the networks take)."""
+        c, a = self.cfg, self.cfg.algo
+        style = {k: v for k, v in c.style.to_dict().items() if k != "draw"}
+        return {"kind": c.kind, "obs_dim": self.obs_dim, "style": style, "actor_hidden": list(a.actor_hidden),
+                "critic_hidden": list(a.critic_hidden), "n_critics": a.n_critics, "batched_critics": a.batched_critics}
+
+    def state(self) -> dict:
+        """A copy of everything the updates carry from one step to the next, except the replay buffer: the four
+        networks, both optimisers and the update count (``save_run`` writes one beside each checkpoint)."""
+        nets = {k: getattr(self, k).state_dict() for k in ("actor", "actor_t", "critic", "critic_t", "actor_opt", "critic_opt")}
+        return copy.deepcopy({**nets, "n_updates": self.n_updates, "identity": self.identity()})
+
+    def load_state(self, state: dict) -> None:
+        """Continue from ``state`` (``TD3.state``); ``ValueError`` naming the difference if it belongs to another
+        kind of agent. The optimisers keep this config's learning rates."""
+        mine, theirs = self.identity(), state.get("identity", {})
+        diff = {k: (theirs.get(k), v) for k, v in mine.items() if theirs.get(k) != v}
+        if diff:
+            raise ValueError(f"init_agent {self.cfg.init_agent!r} belongs to another agent: "
+                             + "; ".join(f"{k} {t!r} there, {m!r} here" for k, (t, m) in diff.items()))
+        for k in ("actor", "actor_t", "critic", "critic_t", "actor_opt", "critic_opt"):
+            getattr(self, k).load_state_dict(state[k])
+        for opt, lr in ((self.actor_opt, self.cfg.algo.actor_lr), (self.critic_opt, self.cfg.algo.critic_lr)):
+            for group in opt.param_groups:
+                group["lr"] = lr
+        self.n_updates = int(state["n_updates"])
+
+    def cuts(self, obs: torch.Tensor, actor: Actor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(floor, kink)`` of the realized scaled action per row: from the stored constants, or, for a
+        style-conditioned policy, from the v_des and a_max style inputs of each row."""
+        p, style = self.cfg.reward, self.cfg.style
+        v_des, kink = p.v_des, actor.kink
+        if style.speed_scale:  # the follow observation's constant speed scale (a free config cannot set one)
+            v_des = style.speed_scale
+        elif "v_des" in style.input_names:
+            v_des = self.style_input(obs, "v_des")
+        if "a_max" in style.input_names:
+            kink = self.style_input(obs, "a_max") / -p.a_min
+        return actor.floor(obs, v_des, p.dt, p.a_min), kink
+
+    def style_input(self, obs: torch.Tensor, name: str) -> torch.Tensor:
+        """Style parameter ``name`` of each row ``(n, 1)``, from its normalised input in ``obs``."""
+        col = ENVS[self.cfg.kind].obs_dim + self.cfg.style.input_names.index(name)
+        return self.cfg.style.denormalize(obs[:, col : col + 1], name)
+
+    def update(self, buf: ReplayBuffer) -> None:
+        a = self.cfg.algo
+        obs, act, rew, nobs, term = buf.sample(a.batch_size)
+        with torch.no_grad():
+            nfloor, nkink = self.cuts(nobs, self.actor_t)
+            nact = self.actor_t(nobs)
+            if a.target_noise > 0:
+                eps = torch.randn(nact.shape, generator=self.gen) * a.target_noise
+                nact = nact + eps.clamp(-a.target_noise_clip, a.target_noise_clip)
+            nact = torch.maximum(torch.minimum(nact, nkink), nfloor)
+            q_next = torch.min(torch.cat(self.critic_t(nobs, nact), dim=1), dim=1, keepdim=True).values
+            y = rew + term * q_next  # 'term' holds the bootstrap discount gamma^k (0 after a collision)
+        qs = self.critic(obs, act)
+        loss = sum(((q - y) ** 2).mean() for q in qs)
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.critic_opt.step()
+        self.n_updates += 1
+        if self.actor_frozen:
+            if self.n_updates % a.policy_delay == 0:
+                polyak_update(self.critic.parameters(), self.critic_t.parameters(), a.tau)
+            return
+        if self.n_updates % a.policy_delay == 0:
+            u = self.actor(obs)
+            floor, kink = self.cuts(obs, self.actor)
+            q = self.critic.single(self.critic.inputs(obs, self.actor.realized(u, floor, kink)), 0)
+            sat = (u - kink).clamp(min=0.0) + (floor - u).clamp(min=0.0)
+            actor_loss = -q.mean() + a.saturation_penalty * (sat**2).mean()
+            if self.anchor is not None:
+                actor_loss = actor_loss + self.anchor_loss(obs, u, q, floor, kink)
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor_opt.step()
+            polyak_update(self.actor.parameters(), self.actor_t.parameters(), a.tau)
+            polyak_update(self.critic.parameters(), self.critic_t.parameters(), a.tau)
+
+    def anchor_weights(self, obs: torch.Tensor) -> torch.Tensor:
+        """Per row, how much the anchor holds (``TrainConfig.anchor_T``): 0 at style T <= anchor_T[0], 1 at T >=
+        anchor_T[1], linear between; all 1 without anchor_T."""
+        c = self.cfg
+        if not c.anchor_T:
+            return torch.ones(obs.shape[0], 1)
+        lo, hi = c.anchor_T
+        return ((self.style_input(obs, "T") - lo) / (hi - lo)).clamp(0.0, 1.0)
+
+    def anchor_loss(self, obs, u, q, floor, kink) -> torch.Tensor:
+        """``anchor_weight * mean|Q| * mean(w (a - a_anchor)^2)`` over realized actions (in units of |a_min|), w
+        from ``anchor_weights``: a behaviour-cloning term toward the anchor (as TD3+BC, Fujimoto & Gu 2021, holds a
+        policy near its data), scaled by the critic's magnitude so that its weight does not depend on the reward's
+        units."""
+        with torch.no_grad():
+            a0 = self.actor.realized(self.anchor(obs), floor, kink)
+        diff = self.actor.realized(u, floor, kink) - a0
+        w = self.anchor_weights(obs)
+        return self.cfg.anchor_weight * q.abs().mean().detach() * (w * diff**2).mean()
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return self.actor(torch.from_numpy(obs.astype(np.float32)))[:, 0].double().numpy()
+
+    def policy_meta(self, steps: int) -> dict:
+        cfg = self.cfg
+        style = {"style": cfg.style.to_dict()} if cfg.style else {}
+        return {
+            **style,
+            "reward_params": cfg.reward.to_dict(),
+            "algorithm": cfg.algo.algorithm,
+            "train_config": cfg.to_dict(),
+            "seed": cfg.seed,
+            "steps": steps,
+            "package_version": __version__,
+            "activation": "relu",
+            "output": "tanh -> min(-a_min * u, a_max)",
+        }
+
+
+def decay_progress(step: int, cfg: TrainConfig) -> float:
+    """0 until ``decay_start * total_steps``, then linearly up to 1 at ``total_steps``."""
+    start = cfg.algo.decay_start * cfg.total_steps
+    return float(np.clip((step - start) / max(cfg.total_steps - start, 1.0), 0.0, 1.0))
+
+
+class _Gate:
+    """Evaluates checkpoints with ``gate_fn``, in a forked worker process when ``background`` (so training goes
+    on on one core while the gate runs on another), else in line. Results come back in submission order."""
+
+    _fn = None
+
+    def __init__(self, gate_fn, background: bool) -> None:
+        self.gate_fn, self.pool, self.pending = gate_fn, None, []
+        if background:
+            if "fork" in mp.get_all_start_methods():
+                self.pool = ProcessPoolExecutor(1, mp.get_context("fork"), initializer=_Gate._install, initargs=(gate_fn,))
+
+    @staticmethod
+    def _install(gate_fn) -> None:
+        worker_signals()
+        _Gate._fn = staticmethod(gate_fn)
+
+    @staticmethod
+    def _run(policy):
+        return _Gate._fn(policy)
+
+    def submit(self, step: int, policy: Policy) -> None:
+        fut = self.pool.submit(_Gate._run, policy) if self.pool is not None else self.gate_fn(policy)
+        self.pending.append((step, policy, fut))
+
+    def ready(self, wait: bool = False):
+        """``(step, policy, GateResult)`` of the evaluations finished so far (all of them when ``wait``)."""
+        out = []
+        while self.pending:
+            step, policy, fut = self.pending[0]
+            if self.pool is not None:
+                if not (wait or fut.done()):
+                    break
+                fut = fut.result()
+            out.append((step, policy, fut))
+            self.pending.pop(0)
+        return out
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=False, cancel_futures=True)
+
+
+def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, background_gate: bool | None = None) -> TrainResult:
+    """Train one policy; ``gate_fn(policy) -> GateResult`` is evaluated every ``eval_every`` steps.
+
+    The best checkpoint is the passing one with the highest gate return
+    (or, if none passed, the one passing most checks), as the paper kept its
+    best episode; with ``cfg.keep == "last"`` the final one is kept instead. ``background_gate`` (default: when the machine has at least
+    two cores) runs the gate in a second process while training goes on; the
+    checkpoints, their gate results and the choice are the same either way,
+    only the wall times at which results are known differ (and so the step at
+    which ``stop_after_pass`` stops). In the background the gate's results come
+    back pickled: a ``gate_fn`` returning anything but a module-level class
+    (``GateResult`` is one) needs ``background_gate=False``.
+    """
+    torch.set_num_threads(1)
+    limit_blas_threads(1)
+    agent = TD3(cfg)
+    rng = np.random.default_rng(cfg.seed)
+    env = make_env(cfg, seed=int(rng.integers(2**31)))
+    a = cfg.algo
+    noise_rng = np.random.default_rng(int(rng.integers(2**31)))
+    noise = (
+        OUNoise(cfg.n_envs, a.ou_theta, a.ou_sigma, cfg.reward.dt, noise_rng)
+        if a.exploration == "ou"
+        else GaussianNoise(cfg.n_envs, a.gauss_sigma, noise_rng)
+    )
+    buf = ReplayBuffer(a.buffer_size, agent.obs_dim, agent.gen)
+    collector = NStepCollector(cfg.n_envs, a.n_step, agent.obs_dim, a.gamma, buf)
+    obs = env.reset()
+    ep_ret = np.zeros(cfg.n_envs)
+    result = TrainResult(None, None, None, None)
+    best_key = None
+    passes_since = None
+    t0 = time.perf_counter()
+    bar = None
+    if progress:
+        bar = tqdm(total=cfg.total_steps, unit="step", unit_scale=True, desc=f"train {cfg.kind}", mininterval=1.0)
+    step, next_eval, update_credit = 0, cfg.eval_every, 0.0
+    if background_gate is None:
+        background_gate = (os.cpu_count() or 1) >= 2
+    gate = _Gate(gate_fn, background_gate)
+
+    last_gate = None
+
+    def record(done) -> bool:
+        """Book finished evaluations; True when ``stop_after_pass`` says stop."""
+        nonlocal best_key, passes_since, last_gate
+        for at, policy, g in done:
+            result.checkpoints.append((at, policy))
+            last_gate = g.to_dict()
+            wall = time.perf_counter() - t0
+            rec = {"step": at, "wall_s": wall, "passed": g.passed, **{f"check_{k}": v for k, v in g.checks.items()}, **g.figures}
+            result.evals.append(rec)
+            key = g.key()
+            if best_key is None or key > best_key:
+                best_key = key
+                result.best, result.best_gate = policy, g.to_dict()
+            if g.passed and result.first_pass_step is None:
+                result.first_pass_step, result.first_pass_wall_s = at, wall
+                passes_since = 0
+            elif passes_since is not None:
+                passes_since += 1
+            if bar is not None:
+                bar.set_postfix_str(("PASS " if g.passed else "") + f"score={g.figures.get('score', 0):.1f}")
+            if log is not None and bar is None:
+                log(f"step {at}: {g.summary()}")
+            if cfg.stop_after_pass and passes_since is not None and passes_since >= cfg.stop_after_pass:
+                return True
+        return False
+
+    while step < cfg.total_steps:
+        if step < cfg.learning_starts:
+            u = env.rng.uniform(-1.0, 1.0, cfg.n_envs)
+        else:
+            # noise on the *realized* action: outside [floor, kink] it would have no effect
+            floor = np.maximum(-env.v / (cfg.reward.dt * -cfg.reward.a_min), -1.0)
+            scale = 1.0 - (1.0 - a.noise_final_frac) * decay_progress(step, cfg)
+            kink = env.params.a_max / -cfg.reward.a_min  # per environment when the style draws a_max
+            u = np.clip(np.clip(agent.act(obs), floor, kink) + scale * noise(), -1.0, kink)
+        nobs, rew, term, trunc = env.step(u)
+        collector.add(obs, env.a / -cfg.reward.a_min, rew, nobs, term, trunc)
+        ep_ret += rew
+        done = term | trunc
+        if done.any():
+            result.episode_returns.extend(ep_ret[done].tolist())
+            ep_ret[done] = 0.0
+            noise.reset(done)
+            nobs = env.reset(done)
+        obs = nobs
+        step += cfg.n_envs
+        if bar is not None:
+            bar.update(cfg.n_envs)
+        if step >= cfg.learning_starts and len(buf):  # the n-step collector fills the buffer n_step steps late
+            if a.lr_final_frac != 1.0:
+                frac = 1.0 - (1.0 - a.lr_final_frac) * decay_progress(step, cfg)
+                for opt, lr in ((agent.actor_opt, a.actor_lr), (agent.critic_opt, a.critic_lr)):
+                    for group in opt.param_groups:
+                        group["lr"] = lr * frac
+            update_credit += cfg.updates_per_step
+            agent.actor_frozen = step < cfg.actor_warmup_steps
+            while update_credit >= 1.0:
+                agent.update(buf)
+                update_credit -= 1.0
+        if step >= next_eval:
+            next_eval += cfg.eval_every
+            gate.submit(step, agent.actor.to_policy(cfg.kind, agent.policy_meta(step)))
+            result.agent_states[step] = agent.state()
+        if gate.pending and record(gate.ready(wait=step >= cfg.total_steps)):
+            break  # evaluations still running are dropped: training stopped before their checkpoints mattered
+    gate.close()
+    if cfg.keep == "last" and result.checkpoints:
+        result.best, result.best_gate = result.checkpoints[-1][1], last_gate
+    if bar is not None:
+        bar.close()
+    result.steps = step
+    result.wall_s = time.perf_counter() - t0
+    result.env_steps_per_s = step / result.wall_s
+    return result
+
+
+def save_run(result: TrainResult, out: Path) -> None:
+    """Write the best policy, every checkpoint with its agent state (``step_N.agent.pt``), the evaluation log and the
+    learning curve into ``out``."""
+
+    out.mkdir(parents=True, exist_ok=True)
+    if result.best is not None:
+        result.best.meta["gate"] = result.best_gate
+        result.best.save(out / "policy.safetensors")
+    for step, pol in result.checkpoints:
+        pol.save(out / "checkpoints" / f"step_{step:08d}.safetensors")
+        if step in result.agent_states:
+            torch.save(result.agent_states[step], out / "checkpoints" / f"step_{step:08d}{AGENT_SUFFIX}")
+    (out / "train_log.json").write_text(
+        json.dumps(
+            {
+                "first_pass_step": result.first_pass_step,
+                "first_pass_wall_s": result.first_pass_wall_s,
+                "steps": result.steps,
+                "wall_s": result.wall_s,
+                "env_steps_per_s": result.env_steps_per_s,
+                "best_gate": result.best_gate,
+                "evals": result.evals,
+                "episode_returns": result.episode_returns,
+            },
+            indent=1,
+        )
+    )
+    learning_curve(result.episode_returns, out / "learning_curve.png")
+
