@@ -180,3 +180,14 @@ def test_mismatched_pair_is_refused():
     other.params = RewardParams(v_des=20.0)
     with pytest.raises(ValueError, match="disagree on v_des"):
         Model(random_policy("free", [16]), other)
+
+
+def test_arbitrate_is_the_smaller_acceleration_and_with_g_max_the_free_policy_alone_beyond_it():
+    from sumo_rlcf.model.policy import arbitrate
+
+    a_free, a_follow = np.array([1.0, -2.0, 0.5, 0.3]), np.array([0.5, -1.0, 2.0, -3.0])
+    gap = np.array([10.0, 10.0, 200.0, np.inf])
+    assert arbitrate(a_free, a_follow).tolist() == [0.5, -2.0, 0.5, -3.0]
+    assert arbitrate(a_free, a_follow, gap, 200.0).tolist() == [0.5, -2.0, 0.5, 0.3]
+    out = np.empty(4)
+    assert arbitrate(a_free, a_follow, out=out) is out

@@ -289,6 +289,20 @@ def load_policy(path: str | Path) -> Policy:
     return Policy.from_tensors(meta.get("kind", "?"), tensors, meta)
 
 
+def arbitrate(a_free: np.ndarray, a_follow: np.ndarray, gap: np.ndarray | None = None, g_max=None,
+              out: np.ndarray | None = None) -> np.ndarray:
+    """The arbitration of the free and the car-following policy: the smaller of their accelerations (the paper's).
+
+    With ``g_max`` (a style-conditioned pair, ``model.styled.styled_accel_fn``): where no leader is within
+    ``g_max`` (``gap >= g_max``) the free policy alone drives, since the car-following policy observes the same
+    capped gap whether the leader is 200 m ahead or absent. ``out``: write the minimum there (only without
+    ``g_max``). Monotone maps of both inputs commute with it, so it also takes the policies' pre-tanh outputs."""
+    acc = np.minimum(a_free, a_follow, out=out)
+    if g_max is None:
+        return acc
+    return np.where(np.asarray(gap) >= g_max, a_free, acc)
+
+
 class Model:
     """The arbitrated car-following model: ``a = min(a_free, a_follow)`` (the paper), and, unless
     ``emergency_brake`` is False, the emergency brake of ``sumo_rlcf.core.safety.emergency_brake`` in the minimum."""
@@ -352,7 +366,7 @@ class Model:
                 acc = follow.forward(x, out[s:e])
                 # min(map(tanh(z_free)), map(tanh(z_follow))) as map(tanh(min(z_free, z_follow))): both policies
                 # map their action alike (a_min, a_max checked in __init__), and tanh and the map are monotone
-                np.minimum(zf, acc, out=acc)
+                arbitrate(zf, acc, out=acc)
                 np.tanh(acc, out=acc)
                 np.multiply(acc, -fp.a_min, out=acc)  # action_to_accel, in place
                 np.minimum(acc, fp.a_max, out=acc)

@@ -29,7 +29,7 @@ import numpy as np
 from sumo_rlcf.core.episodes import style_params
 from sumo_rlcf.core.observation import STYLE_FIELDS, StyleRanges
 from sumo_rlcf.core.reward import RewardParams
-from sumo_rlcf.model.policy import BLOCK_ROWS, Model, Policy, _check_inputs, chunks, param_rows
+from sumo_rlcf.model.policy import BLOCK_ROWS, Model, Policy, _check_inputs, arbitrate, chunks, param_rows
 from sumo_rlcf.model.time_gap_map import TimeGapMap
 
 STYLE_UNITS = {"T": "s", "g_min": "m", "b_comf": "m/s^2", "v_des": "m/s", "a_max": "m/s^2", "gap_sd_frac": "of g_opt", "j_comf": "m/s^3"}
@@ -228,7 +228,7 @@ def styled_accel_fn(follow: Policy, free: Policy | None, params: RewardParams, f
         acc = follow.drive(v, a, vl, g, params=fp)
         if free is not None:
             a_free = free.drive(v, a, params=params)
-            acc = np.where(np.asarray(g) >= params.g_max, a_free, np.minimum(acc, a_free))
+            acc = arbitrate(a_free, acc, g, params.g_max)
         return acc
 
     return fn

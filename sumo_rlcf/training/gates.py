@@ -4,12 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from sumo_rlcf.core.observation import follow_observation, free_observation
 from sumo_rlcf.eval.gate import GateLimits, GateResult, evaluate_free_gate, evaluate_gate
 from sumo_rlcf.eval.styled_gate import styled_follow_gate, styled_free_gate
-from sumo_rlcf.model.policy import Model, Policy, load_policy
+from sumo_rlcf.model.policy import Model, Policy, arbitrate, load_policy
 from sumo_rlcf.model.registry import load_free_policy
 from sumo_rlcf.training.config import TrainConfig
 
@@ -20,7 +18,7 @@ def arbitrated(free: Policy | None, follow: Policy):
     def fn(v, a, vl, g):
         acc = follow.accel(follow_observation(v, a, vl, g, follow.params))
         if free is not None:
-            acc = np.minimum(acc, free.accel(free_observation(v, a, free.params)))
+            acc = arbitrate(free.accel(free_observation(v, a, free.params)), acc)
         return acc
 
     return fn
