@@ -191,3 +191,19 @@ def test_arbitrate_is_the_smaller_acceleration_and_with_g_max_the_free_policy_al
     assert arbitrate(a_free, a_follow, gap, 200.0).tolist() == [0.5, -2.0, 0.5, 0.3]
     out = np.empty(4)
     assert arbitrate(a_free, a_follow, out=out) is out
+
+
+def test_the_observed_gap_is_capped_at_g_max_and_no_leader_observes_g_max_in_every_observation():
+    from sumo_rlcf.core.observation import StyleRanges, follow_observation_into, observed_gap
+
+    p = RewardParams()
+    gap = np.array([5.0, 199.0, 200.0, 350.0, np.inf])
+    assert observed_gap(gap, p.g_max).tolist() == [5.0, 199.0, 200.0, 200.0, 200.0]
+    assert observed_gap(np.array([np.nan]), p.g_max).tolist() == [200.0]
+    v, a, vl = np.full(5, 10.0), np.zeros(5), np.full(5, 8.0)
+    obs = follow_observation(v, a, vl, gap, p)
+    assert np.array_equal(obs, follow_observation_into(np.empty((5, 4)), v, a, vl, gap, p))
+    assert obs[:, 3].tolist() == (observed_gap(gap, p.g_max) / p.g_max).tolist()
+    style = StyleRanges(T=[0.6, 2.5], derived=["gap_err"])
+    g_opt = (p.g_min + v * p.T) / p.g_max
+    assert np.allclose(style.inputs(p, v, gap)[:, 1], np.clip(observed_gap(gap, p.g_max) / p.g_max / g_opt - 1, -1, 3))

@@ -15,6 +15,12 @@ FREE_OBS_DIM = 2
 FOLLOW_OBS_DIM = 4
 
 
+def observed_gap(gap_m: np.ndarray, g_max, out: np.ndarray | None = None) -> np.ndarray:
+    """The gap a car-following policy observes, m: the gap capped at ``g_max``; no leader (``inf``, or NaN) is a
+    gap of ``g_max``. ``out``: write it there."""
+    return np.fmin(gap_m, g_max, out=out)
+
+
 def free_observation(speed_mps: np.ndarray, accel_mps2: np.ndarray, params: RewardParams) -> np.ndarray:
     """Eq. (stateFree): ``[v / v_des, (a - a_min) / (a_max - a_min)]``, shape ``(n, 2)``."""
     v = np.asarray(speed_mps, dtype=float)
@@ -41,7 +47,7 @@ def follow_observation(
     g = np.asarray(gap_m, dtype=float)
     no_leader = ~np.isfinite(g)
     vl = np.where(no_leader, v, np.asarray(leader_speed_mps, dtype=float))
-    g = np.where(no_leader, params.g_max, np.minimum(g, params.g_max))
+    g = observed_gap(g, params.g_max)
     scale = params.v_des if speed_scale_mps is None else speed_scale_mps
     return np.stack(
         [
@@ -68,7 +74,7 @@ def follow_observation_into(
     np.subtract(vl, v, out=out[:, 2])
     np.divide(out[:, 2], params.v_des, out=out[:, 2])
     np.copyto(out[:, 2], 0.0, where=~np.isfinite(g))  # no leader: its speed is the follower's, (v - v) / v_des
-    np.minimum(g, params.g_max, out=out[:, 3])  # no leader (inf): g_max
+    observed_gap(g, params.g_max, out=out[:, 3])
     np.divide(out[:, 3], params.g_max, out=out[:, 3])
     return out
 
@@ -166,7 +172,7 @@ class StyleRanges:
         v = np.asarray(speed_mps, dtype=float)
         cols = [np.broadcast_to(self.normalize(params), (v.shape[0], len(self.input_names)))] if self.input_names else []
         if self.derived:
-            g = None if gap_m is None else np.minimum(np.asarray(gap_m, dtype=float), params.g_max)  # as the gap input
+            g = None if gap_m is None else observed_gap(np.asarray(gap_m, dtype=float), params.g_max)
             for d in self.derived:
                 if d in GAP_INPUTS and g is None:
                     raise ValueError(f"derived style input {d!r} needs the gap (a car-following policy)")
