@@ -33,7 +33,7 @@ def test_ddpg_is_a_td3_preset():
 def test_config_errors_name_the_key(tmp_path):
     p = tmp_path / "c.toml"
     p.write_text("kind = 'follow'\n[algo]\nlearning_rate = 1\n")
-    with pytest.raises(ValueError, match="unknown keys \\['learning_rate'\\]"):
+    with pytest.raises(ValueError, match=r"c\.toml \[algo\]: unknown keys \['learning_rate'\]; known: \['actor_hidden', 'actor_lr'"):
         load_config(p)
     p.write_text("kind = 'drive'\n")
     with pytest.raises(ValueError, match="kind must be"):

@@ -17,12 +17,13 @@ import numpy as np
 from sumo_rlcf.core.dynamics import DT_S
 
 
-def reject_unknown_fields(cls, d: dict, what: str) -> None:
-    """ValueError naming the keys of ``d`` that are not fields of the dataclass ``cls``."""
+def reject_unknown_fields(cls, d: dict, what: str, where: str = "") -> None:
+    """ValueError naming the keys of ``d`` that are not fields of the dataclass ``cls`` (``what`` they are, and
+    ``where`` they were read, if given)."""
     known = {f.name for f in dataclasses.fields(cls)}
     unknown = set(d) - known
     if unknown:
-        raise ValueError(f"unknown {what} {sorted(unknown)}; known: {sorted(known)}")
+        raise ValueError(f"{where + ': ' if where else ''}unknown {what} {sorted(unknown)}; known: {sorted(known)}")
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from pathlib import Path
 from sumo_rlcf.core.episodes import EnvConfig
 from sumo_rlcf.core.leader import OUParams
 from sumo_rlcf.core.observation import StyleRanges
-from sumo_rlcf.core.reward import RewardParams
+from sumo_rlcf.core.reward import RewardParams, reject_unknown_fields
 from sumo_rlcf.util.outputs import Legacy
 
 TRAINING_DIR = Path(__file__).resolve().parents[2] / "training"
@@ -170,10 +170,7 @@ DDPG_PRESET = {"n_critics": 1, "target_noise": 0.0, "policy_delay": 1}
 
 
 def _build(cls, data: dict, where: str):
-    known = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = set(data) - set(known)
-    if unknown:
-        raise ValueError(f"{where}: unknown keys {sorted(unknown)}; known: {sorted(known)}")
+    reject_unknown_fields(cls, data, "keys", where)
     return data
 
 
