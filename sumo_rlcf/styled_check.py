@@ -1,4 +1,4 @@
-"""``python -m sumo_rlcf.styled_check [--model styled] [--out DIR]``: the issue-5 targets of a styled model.
+"""``python -m sumo_rlcf.styled_check [--model styled] [--out DIR]``: the targets of a styled model.
 
 1. On a grid of styles (T x g_min x v_des; b_comf and a_max at Table 3): collisions in ``--episodes``
    fresh OU episodes per style (the paper's unlagged process, mean and clip scaled by v_des / 15, as in

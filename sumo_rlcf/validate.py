@@ -2,7 +2,7 @@
 
 Writes the figures, ``report.md``, a self-contained ``report.html`` and
 ``summary.json`` into ``--out``; each item names the paper figure or table it
-reproduces and states PASS/FAIL against the issue-4 targets. ``--out`` is
+reproduces and states PASS/FAIL against the targets of docs/validation.md. ``--out`` is
 checked before anything runs and written all at once (``sumo_rlcf.util.outputs``):
 the results are staged in a hidden folder beside it and moved into place only
 when the whole run succeeded; an existing folder is replaced only when it is

@@ -13,9 +13,8 @@ from sumo_rlcf.model.registry import shipped_models
 
 STYLES = {"T1.0": 1.0, "default": 1.5, "T2.0": 2.0}
 KNOWN_ADVISORY_FAILURES: dict[str, set[str]] = {}
-"""None: every shipped style passes every advisory (the default since 2026-12-15, step 490 000 of
-training/default_follow.toml; the previous default, step 400 000, did not start from rest 50 m behind a standing
-leader. T1.0: |G| 0.998, retrained 2026-12-14 with 80 % lagged leaders; the previous T1.0 amplified, |G| 1.14)."""
+"""None: every shipped style passes every advisory (the default is step 490 000 of training/default_follow.toml;
+T1.0, trained with 80 % lagged leaders, keeps |G| at 0.998; docs/research-log.md has the earlier checkpoints)."""
 
 
 def test_styles_are_shipped():

@@ -1,4 +1,4 @@
-"""Style-conditioned policies (issue 5): array rewards, styled environments, training, the model API, calibration."""
+"""Style-conditioned policies: array rewards, styled environments, training, the model API, calibration."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The time-gap map of a styled model (issue 5): requested time gap -> the policy's T input."""
+"""The time-gap map of a styled model: requested time gap -> the policy's T input."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The validate, crossval and stress commands (issue 4): quick runs, bad input, real data where present."""
+"""The validate, crossval and stress commands: quick runs, bad input, real data where present."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Validation experiments (issue 4): pure functions on synthetic leaders, no data needed."""
+"""Validation experiments: pure functions on synthetic leaders, no data needed."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""The quality gate: what 'trained' means for a shipped model (issue: core model).
+"""The quality gate: what 'trained' means for a shipped model.
 
 * 0 collisions in ``n_episodes`` fresh OU-leader episodes of 500 steps;
 * the section 5.1 external-leader scenario: peak deceleration while approaching
@@ -7,7 +7,7 @@
   v_des +- 0.3 m/s when the leader is faster;
 * the mean time gap ``(g - g_min) / v`` in the following regime (v > 5 m/s,
   leader slower than 0.9 v_des) within 20 % of T;
-* beyond the issue, reported as an *advisory* (not gating): from rest behind a
+* beyond these, reported as an *advisory* (not gating): from rest behind a
   standing leader 3-100 m ahead, the follower closes up to g_min +- 1 m within
   40 s (else an all-RL queue or ring started from rest never moves);
 * advisories for string stability (sections 5.2-5.3): behind leaders at
@@ -74,7 +74,7 @@ class GateResult:
     figures: dict[str, float]
     limits: dict = field(default_factory=dict)
     advisories: dict[str, bool] = field(default_factory=dict)
-    """Checks beyond the issue's gate, reported and preferred when choosing checkpoints."""
+    """Checks beyond the gate's, reported and preferred when choosing checkpoints."""
 
     def key(self) -> tuple:
         """Ordering of checkpoints: passed, checks passed, safety advisories passed, other advisories passed, score."""

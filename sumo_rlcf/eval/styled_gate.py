@@ -24,7 +24,7 @@ TIME_GAP_STYLES = ((0.6, 15.0), (1.0, 15.0), (1.5, 15.0), (2.0, 15.0), (2.5, 15.
 
 
 TIME_GAP_REL_TOL = 0.15
-"""Issue 5: mean following time gap within 15 % of T."""
+"""The styled model's target: mean following time gap within 15 % of T."""
 
 
 def _clip_style(style: StyleRanges, name: str, value: float, base: RewardParams) -> float:

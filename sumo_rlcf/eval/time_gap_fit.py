@@ -34,11 +34,11 @@ driver of desired speed v_des. ``"shifted"`` (the shipped map): slowed, where v_
 at or below the following regime's 0.9 v_des (speeds times min(1, 0.9 v_des / max)), and repeated shifted up by
 each of ``MAP_LEADER_SHIFTS_MPS`` that keeps it there: never faster accelerations than measured-like leaders, speeds
 up to the regime's limit, and no leader the driver cannot keep up with (whose catch-up gaps would count as
-following). ``"scaled"`` (the first styled model's map, README fifth round): speeds times v_des / 15, which also
+following). ``"scaled"`` (the first styled model's map): speeds times v_des / 15, which also
 multiplies the accelerations, 2.3 times at v_des 35, leaders harsher than measured ones at any speed. Per
 follower-speed band the policies keep the same time gap behind the shifted leaders as behind the NGSIM leaders
-(``training/experiments/map_leaders_by_speed.py``), and not behind the scaled ones at high v_des (README, sixth
-round)."""
+(``training/experiments/map_leaders_by_speed.py``), and not behind the scaled ones at high v_des
+(docs/research-log.md)."""
 
 
 MAP_LEADER_SHIFTS_MPS = (0.0, 5.0, 10.0)

@@ -10,7 +10,7 @@ the T it is fed:
 1. ``eval.time_gap_fit.fit_time_gap_map`` drives the model *without* the map behind smooth synthetic leaders
    (``core.leader.smooth_leaders``, met as ``MAP_LEADERS`` says: shifted up in speed at their own accelerations, or
    scaled by v_des / 15 as in the styled gate; a seed of its own, so neither the training gate's leaders nor the
-   measured NGSIM leaders of the issue-5 check are used) for every node of a grid T input x g_min x v_des, and records the mean
+   measured NGSIM leaders of ``styled_check`` are used) for every node of a grid T input x g_min x v_des, and records the mean
    following time gap ``(g - g_min) / v`` (``eval.metrics.following_time_gap``'s regime: v > 5 m/s, leader slower than
    0.9 v_des).
 2. ``policy_time_gap`` inverts it: per driver, the kept-time-gap curve over the T inputs is interpolated

@@ -32,7 +32,7 @@ from sumo_rlcf.util.outputs import Legacy, OutputDir, OutputError
 
 DEFAULT_OUT = Path("runs/sweeps")
 BENCHMARK_TARGET = 1.8
-"""Speed-up of 2 workers over 1 the issue asks for."""
+"""Speed-up of 2 workers over 1 that ``--benchmark`` checks for."""
 BENCHMARK_COMMAND = "sweep --benchmark"
 BENCHMARK_LEGACY = Legacy("benchmark.json", ("benchmark.json", "[0-9]*"))
 """A benchmark folder from before the marker: ``benchmark.json`` beside the numbered passes, nothing else."""

@@ -1,9 +1,9 @@
 """What a styled model's T 0.6, g_min 1 drivers keep when its car-following policy is fed other inputs.
 
-``python training/experiments/styled_fed_inputs.py [--model M] [--leaders scaled|shifted] [--data DIR]`` (README,
-fifth round: the first styled policy, ``--model`` a file packed from its step-480 k checkpoint, with
-the map's leaders of then, ``--leaders scaled``, the default): for the drivers T 0.6 s, g_min 1 m at v_des
-10, 20 and 35 m/s (the three misses of the issue-5 time-gap target), the mean following time gap (g - g_min) / v
+``python training/experiments/styled_fed_inputs.py [--model M] [--leaders scaled|shifted] [--data DIR]`` (for the
+first styled policy, ``--model`` a file packed from its step-480 k checkpoint, with the first map's leaders,
+``--leaders scaled``, the default): for the drivers T 0.6 s, g_min 1 m at v_des
+10, 20 and 35 m/s (the three misses of the styled model's time-gap target), the mean following time gap (g - g_min) / v
 behind the 48 NGSIM lead cars (``styled_check``'s measurement) and behind the time-gap map's smooth leaders
 (``eval.time_gap_fit.fit_time_gap_map``'s, met as ``--leaders`` says), with the follow policy fed
 v_des 20 and 25 m/s and T inputs from 0.6 s down to 0.25 s, below the range it was trained on. Reads
@@ -28,7 +28,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--leaders", choices=["scaled", "shifted"], default="scaled",
                     help="how the map's smooth leaders meet the drivers (time_gap_map.MAP_LEADERS; default scaled, as "
-                         "the fifth round measured)")
+                         "the first styled model's map)")
     args, model, ngsim = styled_model_and_ngsim(ap, argv)
     cases = [(v, vf, t) for v in (10.0, 20.0, 35.0) for vf in (20.0, 25.0) for t in T_INPUTS]
     n = len(cases)
