@@ -124,12 +124,12 @@ def check(package: Path) -> list[str]:
             if not (same_subpackage or dst_rank < src_rank):
                 problems.append(f"{where}:{lineno}: {src_layer or 'command'} layer imports "
                                 f"{name}.{target or '(root)'} of the {dst_layer or ('model API' if not target else 'command')} layer")
-    problems += [f"import cycle: {' -> '.join(f'{name}.{m}' for m in c)}" for c in cycles(graph)]
+    problems += [f"import cycle: {' -> '.join(f'{name}.{m}' if m else name for m in c)}" for c in cycles(graph)]
     return problems
 
 
 def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
-    """The strongly connected components of more than one module (Tarjan), each as a closed path."""
+    """The strongly connected components of more than one module (Tarjan), each as one cycle through it."""
     index, low, stack, on, out, n = {}, {}, [], set(), [], [0]
 
     def visit(v):
@@ -152,12 +152,30 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
                 if w == v:
                     break
             if len(comp) > 1:
-                out.append(sorted(comp) + [sorted(comp)[0]])
+                out.append(_closed_path(graph, set(comp)))
 
     for v in sorted(graph):
         if v not in index:
             visit(v)
     return out
+
+
+def _closed_path(graph: dict[str, set[str]], comp: set[str]) -> list[str]:
+    """One import cycle through the first module of a strongly connected component (breadth first)."""
+    start = min(comp)
+    prev, queue = {}, [start]
+    while queue:
+        v = queue.pop(0)
+        for w in sorted(graph.get(v, ())):
+            if w == start:
+                path = [v]
+                while path[-1] != start:
+                    path.append(prev[path[-1]])
+                return [start, *reversed(path[:-1]), start] if len(path) > 1 else [start, v, start]
+            if w in comp and w not in prev:
+                prev[w] = v
+                queue.append(w)
+    return sorted(comp)
 
 
 def test_package_keeps_its_layers():
