@@ -1,4 +1,5 @@
-"""Leader speed profiles: the paper's truncated Ornstein-Uhlenbeck process (eq. AR1).
+"""Leader speed profiles: the paper's truncated Ornstein-Uhlenbeck process (eq. AR1), and the deterministic leaders
+of the checks (the section 5.1 leader, smooth synthetic leaders like measured ones).
 
 ``dv = theta (mu - v) dt + sigma dW``, Euler-Maruyama with ``dW ~ N(0, dt)``;
 the whole profile is generated first and then clipped to ``[v_min, v_max]``.

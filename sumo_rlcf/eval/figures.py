@@ -1,4 +1,5 @@
-"""Validation figures (matplotlib imported lazily via ``sumo_rlcf.util.plotting``; Agg backend)."""
+"""The figures of the evaluation and of training: the section 5.1 scenario, the learning curve, the validation
+experiments, the styled check (matplotlib imported lazily through ``sumo_rlcf.util.plotting``; Agg backend)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Library side of the ``train`` and ``pack`` commands: gates wired to policies, runs written to disk."""
+"""The gates wired to training: the checkpoint gate of a run, re-choosing a run's checkpoint under the free policy
+it will ship with, the gate of a packed model, and a training run written to disk."""
 
 from __future__ import annotations
 
