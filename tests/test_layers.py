@@ -44,14 +44,12 @@ def module_name(path: Path, package: Path) -> str:
     return ".".join(parts)
 
 
-def layer_of(mod: str, modules: set[str]) -> str:
-    """The layer of a module named relative to the package (``""``: the package itself)."""
-    head = mod.split(".")[0]
+def layer_of(mod: str) -> str:
+    """The layer of a module named relative to the package (``""``: a command at the top)."""
     if mod in PLACED:
         return PLACED[mod]
-    if "." in mod or (head in LAYERS and mod in modules and head != mod) or head in LAYERS and head:
-        return head if head in LAYERS else ""
-    return ""
+    head = mod.split(".")[0]
+    return head if head in LAYERS else ""
 
 
 def imports(path: Path, package_name: str, mod: str, modules: set[str]):
@@ -100,7 +98,7 @@ def check(package: Path) -> list[str]:
     problems, graph = [], {m: set() for m in modules}
     for mod, path in files.items():
         where = f"{name}.{mod}" if mod else name
-        src_layer = layer_of(mod, modules) if mod else None
+        src_layer = layer_of(mod) if mod else None
         for lineno, target, in_function, commented in imports(path, name, mod, modules):
             if in_function and not commented and mod not in UNCOMMENTED_OK:
                 problems.append(f"{where}:{lineno}: import inside a function without a comment saying why")
@@ -114,11 +112,11 @@ def check(package: Path) -> list[str]:
                 continue
             graph[mod].add(target)
             if src_layer is None:  # the package's __init__: the model API
-                if target and LAYERS[layer_of(target, modules)] > ROOT_RANK:
+                if target and LAYERS[layer_of(target)] > ROOT_RANK:
                     problems.append(f"{where}:{lineno}: the package root imports {name}.{target} above the model")
                 continue
-            dst_rank = ROOT_RANK if target == "" else LAYERS[layer_of(target, modules)]
-            dst_layer = "" if target == "" else layer_of(target, modules)
+            dst_rank = ROOT_RANK if target == "" else LAYERS[layer_of(target)]
+            dst_layer = "" if target == "" else layer_of(target)
             src_rank = LAYERS[src_layer]
             same_subpackage = src_layer == dst_layer and src_layer != "" and target != ""
             if not (same_subpackage or dst_rank < src_rank):
