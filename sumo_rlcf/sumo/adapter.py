@@ -30,9 +30,9 @@ from __future__ import annotations
 
 import contextlib
 import shutil
+from itertools import repeat
 from collections.abc import Sequence
 from dataclasses import dataclass
-from itertools import repeat
 from pathlib import Path
 from typing import Self
 
