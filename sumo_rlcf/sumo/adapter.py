@@ -128,6 +128,7 @@ class Simulation:
         self._next_cache: dict[str, str] = {}
         self._foes_cache: dict[str, tuple[str, ...]] = {}
         self._shape_cache: dict[str, tuple[tuple[float, float], ...]] = {}
+        self._parallel_cache: dict[str, tuple[str, ...]] = {}
         self._origin_of: dict[str, tuple[str, int]] | None = None
         self._step = self._t.simulationStep
 
@@ -305,6 +306,16 @@ class Simulation:
             links = self._t.lane.getLinks(lane)
             nxt = self._next_cache[lane] = (links[0][4] or links[0][0]) if links else ""  # via an internal junction
         return nxt
+
+    def parallel_lanes(self, lane: str) -> tuple[str, ...]:
+        """The other lanes of a lane's edge (``edge.getLaneNumber``), read once: a vehicle on one of them may
+        change onto this lane, inside a junction too."""
+        got = self._parallel_cache.get(lane)
+        if got is None:
+            edge, _, index = lane.rpartition("_")
+            n = self._t.edge.getLaneNumber(edge)
+            got = self._parallel_cache[lane] = tuple(f"{edge}_{i}" for i in range(n) if str(i) != index)
+        return got
 
     def lane_shape(self, lane: str) -> tuple[tuple[float, float], ...]:
         """A lane's centre line (``lane.getShape``), m, read once."""

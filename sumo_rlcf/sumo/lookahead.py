@@ -410,14 +410,17 @@ class Lookahead:
             return [ob.stop_leader(at)]
 
         yielding = state in ob.YIELD_STATES
+        phase_over = False
         if yielding and to_end < 0.0 and d.move_via:
             origin = sim.via_origin(d.move_via)
-            if origin is not None and sim.link_state(*origin) in ob.RED_STATES | ob.YELLOW_STATES:
-                yielding = False  # its phase is over: it clears the junction, which the others must let it do
+            # its phase is over: it clears the junction, which the movements turning green must let it do; the
+            # ones of its own phase still passing on yellow keep their priority
+            phase_over = origin is not None and sim.link_state(*origin) in ob.RED_STATES | ob.YELLOW_STATES
         # a yielding vehicle goes only if it clears the whole junction before a foe with priority arrives,
         # accelerating at half its a_max (the policy starts gently), so the decision does not flip once taken
         t_clear = ob.time_to_cover(ahead + total + d.length_m, v, 0.5 * d.a_max, d.v_cap_mps)
         seen_foes = set(chain)
+        best: list = []
         for c_lane, off in zip(chain, offsets):
             for f in sim.internal_foes(c_lane):
                 if f in seen_foes:
@@ -432,19 +435,31 @@ class Lookahead:
                     continue  # already past this crossing
                 t_in = ob.time_to_cover(ahead + c_mine - half, v, d.a_max, d.v_cap_mps)
                 t_out = ob.time_to_cover(ahead + c_mine + half + d.length_m, v, d.a_max, d.v_cap_mps)
-                for w, w_pos, w_v in self._on_lane(f):
+                # vehicles beside the foe lane too: SUMO's lane-change model may move one onto it inside the junction
+                beside = [x for p in sim.parallel_lanes(f) for x in self._on_lane(p)] if f.startswith(":") else []
+                waits = sim.lane_next(f).startswith(":")  # an internal junction ends the lane: its waiting point
+                for w, w_pos, w_v in self._on_lane(f) + beside:
                     w_len = self._length(w)
                     if w_pos - w_len > c_foe + half:
                         continue  # passed the crossing
-                    if w_pos < c_foe - half and w_v < 0.5:
-                        continue  # waiting short of the crossing (one already moving in the junction goes first)
-                    w_in = max(c_foe - half - w_pos, 0.0) / max(w_v, 0.1)
+                    if w_pos < c_foe - half and w_v < 0.5 and (waits or inside):
+                        # at a waiting point short of the crossing, or, for a vehicle itself in the junction, any
+                        # standing one: only one already moving goes first, so two standing never wait for each other
+                        continue
+                    if inside:
+                        w_in = max(c_foe - half - w_pos, 0.0) / max(w_v, 0.1)
+                    else:  # its earliest arrival: one in the junction may start or speed up at any moment
+                        w_in = ob.time_to_cover(c_foe - half - w_pos, w_v, ob.FOE_ACCEL_MPS2, ob.FOE_TOP_SPEED_MPS)
                     w_out = (c_foe + half + w_len - w_pos) / max(w_v, 0.1)
                     if w_in < t_out + ob.CONFLICT_GAP_S and t_in < w_out + ob.CONFLICT_GAP_S:
                         # in the junction already: stop short of this crossing, as SUMO's drivers brake for one
                         got = stop(max(ahead + c_mine - half - 0.5, 0.0) if inside else wait_at)
+                        if got and not inside:
+                            return got  # every outside wait is at the stop line
+                        if got and (not best or got[0][0] < best[0][0]):
+                            best = got  # inside, the nearest of the blocked crossings
                         if got:
-                            return got
+                            break
                 if not yielding:
                     continue
                 origin = sim.via_origin(f)
@@ -453,8 +468,8 @@ class Lookahead:
                 f_state = self._state_cache.get(origin)
                 if f_state is None:
                     f_state = self._state_cache[origin] = sim.link_state(*origin)
-                if f_state in ob.YIELD_STATES:
-                    continue  # it yields too
+                if f_state in ob.YIELD_STATES or (phase_over and f_state in ob.PASS_STATES):
+                    continue  # it yields too, or its green waits for the vehicle to clear the junction
                 in_len = sim.lane_info(origin[0])[0]
                 for w, w_pos, w_v in self._on_lane(origin[0]):
                     to_line = in_len - w_pos
@@ -462,9 +477,9 @@ class Lookahead:
                         continue  # standing, or able to stop for its yellow or red
                     if (to_line + c_foe - half) / w_v < t_clear + ob.CONFLICT_GAP_S:
                         got = stop(wait_at)
-                        if got:
-                            return got
-        return []
+                        if got:  # the waiting point, unless a blocked crossing comes first
+                            return got if not best or got[0][0] < best[0][0] else best
+        return best
 
     def _length(self, w: str) -> float:
         if w not in self._lengths:

@@ -101,6 +101,10 @@ def min_over_constraints(n: int, base_accel: np.ndarray, rows: np.ndarray, extra
 CONFLICT_GAP_S = 1.0
 """Time a yielding vehicle keeps between clearing a conflict area and a priority foe's arrival there (SUMO's
 junction model asks for about as much)."""
+FOE_ACCEL_MPS2 = 2.6
+"""A vehicle inside a junction may accelerate this hard toward a crossing (SUMO's default passenger car accel)."""
+FOE_TOP_SPEED_MPS = 15.0
+"""...up to this speed (a junction's turns and its crossings are driven slower)."""
 CONFLICT_MARGIN_M = 1.0
 """A vehicle waiting for a foe stops this far before the conflict area."""
 COMMIT_DECEL_MPS2 = 4.5
