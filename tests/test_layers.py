@@ -32,7 +32,7 @@ ONLY_IN = {"torch": ("training.td3",), "libsumo": ("sumo.",), "traci": ("sumo.",
 """Third-party modules that only these modules (a prefix ending in ``.`` names a subpackage) may import."""
 
 
-UNCOMMENTED_OK = {"sumo.adapter", "sumo.batch", "sumo.runner"}
+UNCOMMENTED_OK: set[str] = set()
 """Modules whose imports inside functions are not yet hoisted or explained: the SUMO plugin's control loop, under
 rework of its own (the layer and cycle rules hold for them all the same)."""
 

@@ -54,7 +54,7 @@ def sumo_binary(name: str = "sumo") -> str:
     Looks in ``sumo.SUMO_HOME/bin`` (package ``eclipse-sumo``) first, then on PATH.
     """
     try:
-        import sumo  # the eclipse-sumo package, not this subpackage
+        import sumo  # the eclipse-sumo package (not this subpackage), asked only for its binaries' folder
 
         candidate = Path(sumo.SUMO_HOME) / "bin" / name
         if candidate.is_file():
@@ -70,10 +70,10 @@ def sumo_binary(name: str = "sumo") -> str:
 def _api(gui: bool):
     """The TraCI API module (libsumo, or traci for sumo-gui) and the exceptions it raises."""
     if gui:
-        import traci
+        import traci  # only for sumo-gui: the pure-Python client is slower and not needed otherwise
 
         return traci, (traci.TraCIException, traci.FatalTraCIError)
-    import libsumo
+    import libsumo  # loaded with the first simulation, so the modules above it import without SUMO's library
 
     return libsumo, (libsumo.TraCIException, libsumo.FatalTraCIError)
 

@@ -16,11 +16,15 @@ import json
 import math
 import multiprocessing
 import os
+import threading
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager, suppress
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from tqdm import tqdm
+
+from sumo_rlcf.core.data import load_canonical
 from sumo_rlcf.sumo import plots
 from sumo_rlcf.sumo.adapter import SumoError
 from sumo_rlcf.sumo.runner import Prepared, RunOptions, prepare, simulate
@@ -153,10 +157,6 @@ def _worker_init() -> None:
     """A simulation process: Ctrl-C is the parent's to handle (``workers.worker_signals``), and tqdm's lock is a
     thread lock, so a worker ended by an interrupt leaves no multiprocessing semaphore behind (the resource
     tracker would warn about each)."""
-    import threading
-
-    from tqdm import tqdm
-
     worker_signals()
     tqdm.set_lock(threading.RLock())
 
@@ -212,8 +212,6 @@ def measured_followers(metrics: dict) -> list[dict]:
 
     Follower k of the recording is drawn beside the k-th selected vehicle.
     """
-    from sumo_rlcf.core.data import load_canonical
-
     for m in metrics["vehicles"].values():
         path = m.get("profile_file")
         if m["role"] != "profile" or not path:
@@ -360,12 +358,8 @@ def _task_dir(tmp: Path, mode: str) -> Path:
 def _progress(it, total: int, show: bool):
     if not show:
         return it
-    from tqdm import tqdm
-
     return tqdm(it, total=total, unit="run", desc="simulations", disable=None)
 
 
 def _replace(options: RunOptions, **kw) -> RunOptions:
-    from dataclasses import replace
-
     return replace(options, **kw)

@@ -16,8 +16,8 @@ departure, to an IDM copy of their vType carrying the model's parameters
 
 from __future__ import annotations
 
-import csv
 import os
+import sys
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import TextIO
 
 import numpy as np
+from tqdm import tqdm
 
 from sumo_rlcf.core.dynamics import DT_S
 from sumo_rlcf.core.safety import time_to_collision
@@ -46,6 +47,7 @@ from sumo_rlcf.sumo.control import (
 from sumo_rlcf.sumo.control import select as select_vehicles
 from sumo_rlcf.sumo.lookahead import Driver, Lookahead
 from sumo_rlcf.sumo.metrics import LoopCounter, VehicleStats, section_flows, tripinfo_figures
+from sumo_rlcf.sumo.recording import SERIES_VEHICLES, Recorder, Vehicle, fleet_figures, share_figures, vehicle_figures
 from sumo_rlcf.sumo.profiles import DEFAULT_OU_DURATION_S, CsvProfile, Profile, ProfileError, parse_profile
 from sumo_rlcf.sumo.scenario import PROFILE_KEY, Scenario, ScenarioError, load_scenario
 
@@ -53,21 +55,6 @@ LOOKAHEAD_M = 200.0
 """Leader search distance, m (the model's g_max)."""
 LATE_WARNINGS = 3
 """Late insertions warned about one by one; the rest are counted in one line (in city demand they are routine)."""
-SERIES_VEHICLES = 8
-"""Vehicles (the first to depart) whose full time series are kept for the plots."""
-TRAJECTORY_COLUMNS = [
-    "time",
-    "vehicle",
-    "vtype",
-    "controlled",
-    "lane",
-    "pos",
-    "speed",
-    "accel",
-    "gap",
-    "leader",
-    "leader_speed",
-]
 MODES = ("rl", "idm")
 
 
@@ -177,27 +164,6 @@ def sumo_args(sc: Scenario, options: RunOptions, extra_additional: list[Path] = 
     return args
 
 
-@dataclass
-class _Vehicle:
-    slot: int
-    vtype: str
-    policy: str | None
-    """The RL policy selected for it (in an IDM run: the one it stands in for)."""
-    profile: np.ndarray | None
-    """Remaining scripted speeds, m/s every step from departure; ``None`` once done."""
-    start_step: int
-    min_gap_m: float
-    role: str
-    """``'rl'``, ``'idm'`` or ``'profile'`` (scripted by ``rlcf.speed_profile``, also after its end)."""
-    depart_s: float
-    arrival_s: float | None = None
-    profile_end_s: float | None = None
-    profile_file: str | None = None
-    """The CSV a scripted vehicle replays (``None`` for OU profiles)."""
-    style: dict[str, float] | None = None
-    """Driver style for a style-conditioned policy (``None`` otherwise)."""
-
-
 class Controller:
     """The control loop of one run: call :meth:`run` once."""
 
@@ -217,7 +183,7 @@ class Controller:
         self.sc = prep.scenario
         self.dt = DT_S
         self.stats = VehicleStats(self.dt)
-        self.vehicles: dict[str, _Vehicle] = {}
+        self.vehicles: dict[str, Vehicle] = {}
         self._active: list[str] = []
         self._ids: list[str] = []
         self._index: dict[str, int] = {}
@@ -225,13 +191,9 @@ class Controller:
         """Speeds read last step, m/s, aligned with ``_ids`` (NaN: not read then)."""
         self._dirty = True
         self._profiles: dict[str, Profile] = {}
-        self._vtype_of: dict[str, str] = {}
-        self._min_gap_of: dict[str, float] = {}
         self.end_s = options.end_s if options.end_s is not None else self.sc.end_s
         self.begin_s = sim.time_s()
         self.warnings: list[str] = []
-        self.collision_events: list[dict] = []
-        self._colliding: set[tuple[str, str]] = set()
         self.teleports = 0
         self._late: list[tuple[str, float]] = []
         self.steps = 0
@@ -242,21 +204,12 @@ class Controller:
         self.loops = {d: LoopCounter(self.begin_s) for d in sim.loops() if d in declared}
         self._loop_where = {d: (sim.loop_lane(d), sim.loop_position_m(d)) for d in self.loops}
         self._loop_edge = {d: sim.lane_edge(lane) for d, (lane, _) in self._loop_where.items()}
-        self._series: list[tuple] = []
-        # (time s, mean speed m/s, std of speed m/s, vehicles) over all vehicles, at the trajectory samples
-        self._spread: list[tuple[float, float, float, int]] = []
-        self._traj = csv.writer(trajectory_file) if trajectory_file else None
-        if self._traj:
-            self._traj.writerow(TRAJECTORY_COLUMNS)
-        period = options.trajectory_period_s
-        self._traj_every = max(1, round(period / self.dt)) if period > 0 else 0
+        self.rec = Recorder(sim, self.dt, LOOKAHEAD_M, trajectory_file, options.trajectory_period_s)
         self._progress_file = progress_file
         self._last: tuple = ()
 
     # -- the loop --------------------------------------------------------------------------------------------
     def run(self) -> None:
-        from tqdm import tqdm
-
         n_steps = round((self.end_s - self.begin_s) / self.dt) if self.end_s is not None else None
         show = None if self.opt.progress else True  # tqdm: None = only on a terminal
         with tqdm(
@@ -274,12 +227,12 @@ class Controller:
                 k += 1
                 t = self.sim.time_s()
                 self._life_cycle(k, t)
-                self._count_collisions(t)
+                self.rec.collisions(t)
                 self._control(k, t)
                 for d, counter in self.loops.items():
                     counter.update(t, self.sim.loop_vehicles(d))
-                if self._traj and k % self._traj_every == 0:
-                    self._record(t)
+                if self.rec.due(k):
+                    self.rec.trajectories(t, self._last, self._ids, self._index, self.vehicles)
                 bar.update()
                 if self.sim.expected_vehicles() == 0:
                     break
@@ -290,8 +243,7 @@ class Controller:
     def _life_cycle(self, k: int, t: float) -> None:
         sim = self.sim
         for vid in sim.arrived():
-            self._vtype_of.pop(vid, None)
-            self._min_gap_of.pop(vid, None)
+            self.rec.arrived(vid)
             if vid in self.vehicles:
                 self.vehicles[vid].arrival_s = t
                 if vid in self._active:
@@ -316,7 +268,7 @@ class Controller:
     def _depart(self, vid: str, k: int, t: float) -> None:
         sim = self.sim
         vtype = sim.vehicle_type(vid)
-        self._vtype_of[vid] = vtype
+        self.rec.departed(vid, vtype)
         policy = self.prep.selection.policy_for(vid, vtype)
         if policy is not None and self.opt.rl_share_pct is not None:
             self.share_candidates += 1
@@ -350,7 +302,7 @@ class Controller:
                     "carFollowModel (SUMO's insertion check)"
                 )
         role = "profile" if speeds is not None else self.mode
-        self.vehicles[vid] = _Vehicle(self.stats.new_slot(), vtype, policy, speeds, k, sim.min_gap_m(vid), role, t, style=style)
+        self.vehicles[vid] = Vehicle(self.stats.new_slot(), vtype, policy, speeds, k, sim.min_gap_m(vid), role, t, style=style)
         if policy is not None and speeds is None:  # its mean following time gap, with the RL driver's g_min and v_des
             p = self.models[policy].params
             driver = {"g_min": p.g_min, "v_des": p.v_des, "T": p.T, "b_comf": p.b_comf, "a_max": p.a_max, **(style or {})}
@@ -480,7 +432,7 @@ class Controller:
         self.stats.update(self._slots, v, a, gap, ttc, vl)
         if self._series_idx.size:
             s = self._series_idx
-            self._series.append((t, self._slots[s], v[s], a[s], gap[s]))
+            self.rec.samples.append((t, self._slots[s], v[s], a[s], gap[s]))
         self._last = (v, a, leaders, gap, vl, self._driven.copy())
 
     def _leader_speeds(self, leaders: list[str], v: np.ndarray) -> np.ndarray:
@@ -500,92 +452,6 @@ class Controller:
         if not (self.mode == "rl" and x.policy is not None):
             self.sim.release(vid)
 
-    def _count_collisions(self, t: float) -> None:
-        now = self.sim.collisions()
-        pairs = set()
-        for c in now:
-            pair = (c.collider, c.victim)
-            pairs.add(pair)
-            if pair not in self._colliding:
-                self.collision_events.append(
-                    {
-                        "time": round(t, 3),
-                        "collider": c.collider,
-                        "victim": c.victim,
-                        "type": c.type,
-                        "lane": c.lane,
-                        "pos": round(c.pos_m, 3),
-                    }
-                )
-        self._colliding = pairs
-
-    # -- trajectories.csv -------------------------------------------------------------------------------------------
-    def _record(self, t: float) -> None:
-        sim = self.sim
-        rows = []
-        tt = f"{t:.2f}"
-        speed_of: dict[str, float] = {}
-        if self._last:
-            v, a, leaders, gap, vl, driven = self._last
-            ids = self._ids
-            lanes = sim.lanes(ids)
-            pos = sim.lane_positions_m(ids)
-            speed_of.update(zip(ids, v.tolist()))
-            for i, vid in enumerate(ids):
-                rows.append(
-                    (
-                        tt,
-                        vid,
-                        self.vehicles[vid].vtype,
-                        int(driven[i]),
-                        lanes[i],
-                        pos[i],
-                        v[i],
-                        a[i],
-                        gap[i],
-                        leaders[i],
-                        vl[i],
-                    )
-                )
-        observed = self._index if self._last else {}
-        others = [x for x in sim.running() if x not in observed]
-        if others:
-            for vid in others:
-                if vid not in self._min_gap_of:
-                    self._min_gap_of[vid] = sim.min_gap_m(vid)
-                    self._vtype_of.setdefault(vid, sim.vehicle_type(vid))
-            ov = sim.speeds_mps(others)
-            oa = sim.accelerations_mps2(others)
-            ol, og = sim.leaders(others, np.array([self._min_gap_of[x] for x in others]), LOOKAHEAD_M)
-            olanes = sim.lanes(others)
-            opos = sim.lane_positions_m(others)
-            speed_of.update(zip(others, ov.tolist()))
-            missing = [lead for lead in ol if lead and lead not in speed_of]
-            if missing:
-                speed_of.update(zip(missing, sim.speeds_mps(missing).tolist()))
-            for i, vid in enumerate(others):
-                lv = speed_of[ol[i]] if ol[i] else np.nan
-                rows.append((tt, vid, self._vtype_of[vid], 0, olanes[i], opos[i], ov[i], oa[i], og[i], ol[i], lv))
-        if rows:
-            speeds = np.array([r[6] for r in rows])
-            self._spread.append((t, float(speeds.mean()), float(speeds.std()), len(rows)))
-        self._traj.writerows(
-            (
-                r[0],
-                r[1],
-                r[2],
-                r[3],
-                r[4],
-                f"{r[5]:.3f}",
-                f"{r[6]:.4f}",
-                f"{r[7]:.4f}",
-                f"{r[8]:.3f}" if np.isfinite(r[8]) else "",
-                r[9],
-                f"{r[10]:.4f}" if r[9] else "",
-            )
-            for r in rows
-        )
-
     # -- results --------------------------------------------------------------------------------------------------
     def metrics(self, wall_s: float) -> dict:
         """Everything ``metrics.json`` holds (SI units; ``None`` where a figure does not exist)."""
@@ -594,29 +460,7 @@ class Controller:
                 f"{len(self._late) - LATE_WARNINGS} more vehicles were inserted late (up to "
                 f"{max(d for _, d in self._late):.1f} s): SUMO's insertion check found no safe gap at their departure"
             )
-        per_vehicle = {}
-        for vid, x in self.vehicles.items():
-            per_vehicle[vid] = {
-                "vtype": x.vtype,
-                "role": x.role,
-                "policy": x.policy,
-                **({"style": x.style} if x.style else {}),
-                "depart": round(x.depart_s, 3),
-                "arrival": None if x.arrival_s is None else round(x.arrival_s, 3),
-                "profile_end": None if x.profile_end_s is None else round(x.profile_end_s, 3),
-                "profile_file": x.profile_file,
-                **self.stats.summary(x.slot),
-            }
-        # safety and comfort figures are about the selected vehicles (RL, or their IDM stand-ins), not scripted leaders
-        followers = {k: m for k, m in per_vehicle.items() if m["policy"] is not None and m["steps"]}
-        gaps = [(m["min_gap"], k) for k, m in followers.items() if m["min_gap"] is not None]
-        ttcs = [(m["min_ttc"], k) for k, m in followers.items() if m["min_ttc"] is not None]
-        steps = sum(m["steps"] for m in followers.values())
-        mean_speed = sum(m["mean_speed"] * m["steps"] for m in followers.values()) / steps if steps else None
-        stds = [m["accel_std"] for m in followers.values()]
-        spread = np.array([s[2] for s in self._spread]) if self._spread else np.zeros(0)
-        times = np.array([s[0] for s in self._spread]) if self._spread else np.zeros(0)
-        last = times >= (times[-1] - 60.0) if times.size else np.zeros(0, dtype=bool)
+        per_vehicle = vehicle_figures(self.vehicles, self.stats)
         return {
             "scenario": str(self.sc.path),
             "mode": self.mode,
@@ -626,34 +470,15 @@ class Controller:
             "end": round(self.end_time_s, 3),
             "steps": self.steps,
             "wall_s": round(wall_s, 3),
-            "collisions": len(self.collision_events),
-            "collision_events": self.collision_events[:1000],
+            "collisions": len(self.rec.collision_events),
+            "collision_events": self.rec.collision_events[:1000],
             "teleports": self.teleports,
             **self.look.figures(),
             "arrived": sum(1 for m in per_vehicle.values() if m["policy"] is not None and m["arrival"] is not None),
             "controlled_vehicles": sum(1 for m in per_vehicle.values() if m["policy"] is not None),
-            "rl_share": None
-            if self.opt.rl_share_pct is None
-            else {
-                "target_pct": self.opt.rl_share_pct,
-                "candidates": self.share_candidates,
-                "realized_pct": 100.0 * sum(1 for m in per_vehicle.values() if m["policy"] is not None)
-                / self.share_candidates
-                if self.share_candidates
-                else None,
-            },
+            "rl_share": share_figures(per_vehicle, self.opt.rl_share_pct, self.share_candidates),
             "scale": self.opt.scale,
-            "min_gap": min(gaps)[0] if gaps else None,
-            "min_gap_vehicle": min(gaps)[1] if gaps else None,
-            "min_ttc": min(ttcs)[0] if ttcs else None,
-            "min_ttc_vehicle": min(ttcs)[1] if ttcs else None,
-            "mean_speed": mean_speed,
-            "mean_accel_std": float(np.mean(stds)) if stds else None,
-            "max_peak_jerk": max((m["peak_jerk"] for m in followers.values()), default=None),
-            "speed_spread": {
-                "mean_last_60s": float(spread[last].mean()) if spread.size else None,
-                "max": float(spread.max()) if spread.size else None,
-            },
+            **fleet_figures(per_vehicle, self.rec.spread),
             "detectors": {
                 d: {"lane": self._loop_where[d][0], "pos": self._loop_where[d][1], **c.summary(self.end_time_s)}
                 for d, c in self.loops.items()
@@ -664,25 +489,8 @@ class Controller:
         }
 
     def series(self) -> dict:
-        """Time series for the plots: the first :data:`SERIES_VEHICLES` vehicles, and the speed spread."""
-        out: dict = {"order": [vid for vid, x in sorted(self.vehicles.items(), key=lambda kv: kv[1].slot)]}
-        per: dict[int, list] = {}
-        for t, slots, v, a, g in self._series:
-            for j, s in enumerate(slots.tolist()):
-                per.setdefault(s, []).append((t, v[j], a[j], g[j]))
-        by_slot = {x.slot: (vid, x) for vid, x in self.vehicles.items()}
-        out["vehicles"] = {
-            by_slot[s][0]: {
-                "role": by_slot[s][1].role,
-                **dict(zip(("time", "speed", "accel", "gap"), map(np.array, zip(*rows)))),
-            }
-            for s, rows in sorted(per.items())
-        }
-        if self._spread:
-            t, mean, std, n = map(np.array, zip(*self._spread))
-            out["spread"] = {"time": t, "mean": mean, "std": std, "n": n}
-        out["flows"] = section_flows(self.loops, self._loop_edge, self.begin_s, self.end_time_s) if self.loops else {}
-        return out
+        """Time series for the plots (:meth:`Recorder.series`)."""
+        return self.rec.series(self.vehicles, self.loops, self._loop_edge, self.begin_s, self.end_time_s)
 
 
 @contextmanager
@@ -691,8 +499,6 @@ def _sumo_output_to(log_path: Path | None):
     if log_path is None:
         yield None
         return
-    import sys
-
     sys.stdout.flush()
     sys.stderr.flush()
     saved_out, saved_err = os.dup(1), os.dup(2)
