@@ -2,7 +2,7 @@
 
 ``python -m sumo_rlcf.scenarios`` rewrites the shipped scenarios 1, 2, 4, 5 and 6
 (route files, configs, the section 5.1 leader profile) and the city scenarios
-8-11 (``sumo_rlcf.city_scenarios``: networks built by netconvert, drawn trips,
+8-11 (``sumo_rlcf.sumo.city``: networks built by netconvert, drawn trips,
 bus stops, loops); the files are plain SUMO XML, committed, and may be edited
 by hand afterwards. ``python -m sumo_rlcf.scenarios city [NAME ...]`` rewrites
 only the city scenarios (all, or the folders named).
@@ -22,7 +22,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sumo_rlcf.city_scenarios import CITY
+from sumo_rlcf.sumo.city import CITY
 from sumo_rlcf.sumo.generate import DATA, DEFAULT_SOURCE, SCENARIOS, SHIPPED, real_leader, write
 
 

@@ -10,7 +10,7 @@ import xml.etree.ElementTree as ET
 import pytest
 from sumo_helpers import REPO
 
-from sumo_rlcf import city_scenarios
+from sumo_rlcf.sumo import city as city_scenarios
 from sumo_rlcf.sumo.adapter import sumo_binary
 from sumo_rlcf.sumo.control import select
 from sumo_rlcf.sumo.scenario import load_scenario

@@ -24,9 +24,8 @@ ground floor and import nothing of each other."""
 ROOT_RANK = LAYERS["model"]
 """``sumo_rlcf`` itself re-exports the model API (``load_model``, ``Model``) and ``__version__``."""
 
-PLACED = {"city_scenarios": "sumo"}
-"""Top-level modules that belong to a layer though their file sits at the top: the city scenarios' writer (it
-runs netconvert through ``sumo.adapter`` and is imported by ``sumo_rlcf.scenarios``)."""
+PLACED: dict[str, str] = {}
+"""Top-level modules that belong to a layer though their file sits at the top (none now)."""
 
 ONLY_IN = {"torch": ("training.td3",), "libsumo": ("sumo.",), "traci": ("sumo.",), "sumo": ("sumo.",)}
 """Third-party modules that only these modules (a prefix ending in ``.`` names a subpackage) may import."""
