@@ -221,6 +221,12 @@ class Simulation:
         """``vehicle.getSpeed`` of each vehicle, m/s."""
         return np.fromiter(map(self._get_speed, vehs), dtype=float, count=len(vehs))
 
+    def speeds_without_traci_mps(self, vehs: Sequence[str]) -> np.ndarray:
+        """``vehicle.getSpeedWithoutTraCI``: the speed SUMO's own models (car following, lane changing) chose for
+        each vehicle in the last step, before the set speed replaced it, m/s."""
+        get = self._t.vehicle.getSpeedWithoutTraCI
+        return np.fromiter(map(get, vehs), dtype=float, count=len(vehs))
+
     def accelerations_mps2(self, vehs: Sequence[str]) -> np.ndarray:
         """``vehicle.getAcceleration`` of each vehicle: realized over the last step, m/s^2."""
         return np.fromiter(map(self._get_accel, vehs), dtype=float, count=len(vehs))

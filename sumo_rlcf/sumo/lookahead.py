@@ -59,6 +59,8 @@ class Driver:
     lower limits ahead, at the last scan."""
     junction_standing_s: float = 0.0
     max_junction_standing_s: float = 0.0
+    must_change: bool = False
+    """Its lane does not lead on along the route (at the last scan): SUMO's lane-change model must move it."""
 
     @property
     def attention_m(self) -> float:
@@ -75,6 +77,7 @@ class _Binding:
     limit: np.ndarray
     b_comf: np.ndarray
     inside: np.ndarray
+    must_change: np.ndarray
 
 
 def _edge(lane: str) -> str:
@@ -140,6 +143,7 @@ class Lookahead:
                 np.where(known, arr("next_check_s", np.inf), np.inf),
                 arr("limit_now_mps", np.inf), arr("b_comf", 1.0),
                 np.array([d is not None and d.lane.startswith(":") for d in ds], dtype=bool),
+                np.array([d is not None and d.must_change for d in ds], dtype=bool),
             )  # fmt: skip
         return b
 
@@ -159,6 +163,7 @@ class Lookahead:
             d, i = b.drivers[j], idx[j]
             self._scan_one(t, ids[j], d, j, float(speed[i]), float(gap[i]), float(leader_speed[i]), rows, gaps, speeds, sim)
             b.next_check[j], b.limit[j], b.inside[j] = d.next_check_s, d.limit_now_mps, d.lane.startswith(":")
+            b.must_change[j] = d.must_change
         if not obey:
             return np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
         return np.array(rows, dtype=int), np.array(gaps), np.array(speeds)
@@ -166,7 +171,13 @@ class Lookahead:
     def speed_caps(self, ids: list[str], speed: np.ndarray) -> np.ndarray:
         """The highest speed each vehicle may be set to next (:func:`obstacles.speed_cap`; ``inf``: no limit)."""
         b = self._binding(ids)
-        return ob.speed_cap(speed, b.limit, b.b_comf, self.dt_s)
+        cap = ob.speed_cap(speed, b.limit, b.b_comf, self.dt_s)
+        change = np.flatnonzero(b.must_change)
+        if change.size:
+            # SUMO's lane-change model slows a vehicle that must change lanes to fit into a gap beside it: its
+            # speed without the set one (its own models' choice) is one more cap while the change is due
+            cap[change] = np.minimum(cap[change], self.sim.speeds_without_traci_mps([ids[j] for j in change.tolist()]))
+        return cap
 
     def _scan_one(self, t, vid, d: Driver, j, v, gap, vl, rows, gaps, speeds, sim) -> None:
         lane = sim.lanes([vid])[0]
@@ -185,6 +196,7 @@ class Lookahead:
         else:
             d.junction_standing_s = 0.0
         d.edge, d.lane = edge, lane
+        d.must_change = False
         if not inside:
             d.origin = lane
         pos = float(sim.lane_positions_m([vid])[0])
@@ -222,6 +234,7 @@ class Lookahead:
                 dist += via_len + next_len
             if not inside and self._lane_leaves_route(d, lane, edge):
                 found.append(ob.stop_leader(to_end))  # the lane does not go on along the route: change lanes first
+                d.must_change = True
         if inside or to_end <= v * v / (2.0 * d.b_comf) + JUNCTION_WATCH_M:
             # SUMO's foe pairs decide before the junction; inside it, the crossings of its own path do (below), which
             # know the waiting points of internal junctions (pairs there had two vehicles wait for each other)
