@@ -115,6 +115,7 @@ def test_stop_leader_is_a_standing_obstacle_never_behind_the_vehicle():
     np.testing.assert_array_equal(v, [0.0, 0.0, 0.0])
     g, v = ob.stop_leader(7.0)
     assert float(g) == 7.0 and float(v) == 0.0
+    assert ob.stop_leader(-3.0) == (0.0, 0.0)
 
 
 def test_each_vehicle_takes_the_minimum_over_its_leader_and_its_constraints():

@@ -39,7 +39,7 @@ LEGACY = Legacy(
     "metrics.json",
     ("metrics.json", "trajectories.csv", "comparison.json", "sumo.log", "*.png", "idm", "idm/metrics.json",
      "idm/trajectories.csv", "idm/sumo.log", "idm/idm_vtypes.add.xml", "idm/*.png"),
-)  # fmt: skip
+)
 """A run's folder from before the marker: ``metrics.json`` and nothing but the files a run writes."""
 SPREAD_MIN_VEHICLES = 10
 """From this many vehicles on the road, the speed spread across them is worth a plot."""
@@ -140,7 +140,7 @@ def check_outputs(paths: list[Path], out: Path | None) -> tuple[list[OutputDir],
     summary = None
     if len(paths) > 1:
         summary = OutputFile((out if out is not None else DEFAULT_OUT) / "summary.json", COMMAND, _is_summary,
-                             what="the summary.json of an earlier run of several scenarios")  # fmt: skip
+                             what="the summary.json of an earlier run of several scenarios")
     return dirs, summary
 
 
@@ -285,7 +285,7 @@ def run_scenarios(
     for p in preps:
         if options.end_s is not None and options.end_s <= p.scenario.begin_s:
             raise ScenarioError(f"--end {options.end_s:g} s is not after {p.scenario.path.name}'s begin, "
-                                f"{p.scenario.begin_s:g} s")  # fmt: skip
+                                f"{p.scenario.begin_s:g} s")
     modes = ["rl", "idm"] if compare_idm else ["rl"]
     tasks = [(i, m) for i in range(len(preps)) for m in modes]
     reports = [ScenarioReport(p.scenario.name, o.path, warnings=list(p.warnings)) for p, o in zip(preps, outs)]
@@ -299,7 +299,7 @@ def run_scenarios(
         else:
             ctx = multiprocessing.get_context("spawn")
             with single_threaded_blas(), ProcessPoolExecutor(min(jobs, len(tasks)), ctx, max_tasks_per_child=1,
-                                                             initializer=_worker_init) as pool:  # fmt: skip
+                                                             initializer=_worker_init) as pool:
                 futs = {pool.submit(_worker, preps[i], m, str(_task_dir(tmps[i], m)), opts): (i, m) for i, m in tasks}
                 try:
                     done = ((*futs[f], f.result()) for f in _progress(as_completed(futs), len(futs), jobs > 1))

@@ -102,6 +102,7 @@ class Lookahead:
     _bound: dict[int, _Binding] = field(default_factory=dict)
     _cache_t: float = -1.0
     _conflicts: dict = field(default_factory=dict)
+    _movements: dict = field(default_factory=dict)
     _now: float = 0.0
     _lane_cache: dict = field(default_factory=dict)
     _state_cache: dict = field(default_factory=dict)
@@ -144,11 +145,11 @@ class Lookahead:
                 arr("limit_now_mps", np.inf), arr("b_comf", 1.0),
                 np.array([d is not None and d.lane.startswith(":") for d in ds], dtype=bool),
                 np.array([d is not None and d.must_change for d in ds], dtype=bool),
-            )  # fmt: skip
+            )
         return b
 
     def scan(self, t: float, ids: list[str], idx: np.ndarray, speed: np.ndarray, gap: np.ndarray,
-             leader_speed: np.ndarray, obey: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+             leader_speed: np.ndarray, obey: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Obstacles of the vehicles ``ids`` (rows ``idx`` of the step's arrays): ``(rows, gap m, speed m/s)``,
         one entry per obstacle, ``rows`` indexing ``ids``. ``obey=False`` (an IDM run) only counts."""
         self._now = t
@@ -289,7 +290,7 @@ class Lookahead:
         return dist / max(0.5 * (v + min(v, v_turn)), 0.1) > left
 
     def _route_links(self, vid: str, d: Driver, lane: str, edge: str, inside: bool, budget: float, v: float,
-                     dist: float) -> list[tuple]:  # fmt: skip
+                     dist: float) -> list[tuple]:
         """The links ahead along the route, nearest first, in ``getNextLinks``' format, as far as ``budget`` m
         past the first: from the lanes' own links (cached for the step). ``getNextLinks`` lists every link to
         the route's end (2 ms a call on a ring route that goes round 20 times), so it is asked only for the
@@ -403,12 +404,7 @@ class Lookahead:
         junction (a waiting point) follows it, at that lane's end. One that cannot stop at 4.5 m/s^2 goes on."""
         sim = self.sim
         self._step_cache(self._now)
-        chain, offsets, total, nxt = [], [], 0.0, lane
-        while nxt.startswith(":") and len(chain) < 4:
-            chain.append(nxt)
-            offsets.append(total)
-            total += sim.lane_info(nxt)[0]
-            nxt = sim.lane_next(nxt)
+        total, crossings = self._movement(lane)
         inside = to_end < 0.0
         if inside:
             wait_at = sim.lane_info(lane)[0] - pos if sim.lane_next(lane).startswith(":") else None
@@ -431,9 +427,79 @@ class Lookahead:
             phase_over = origin is not None and sim.link_state(*origin) in ob.RED_STATES | ob.YELLOW_STATES
         # a yielding vehicle goes only if it clears the whole junction before a foe with priority arrives,
         # accelerating at half its a_max (the policy starts gently), so the decision does not flip once taken
-        t_clear = ob.time_to_cover(ahead + total + d.length_m, v, 0.5 * d.a_max, d.v_cap_mps)
-        seen_foes = set(chain)
+        t_clear = None
         best: list = []
+        on_lane = self._on_lane
+        for f, c_mine, c_foe, half, beside_lanes, waits, origin in crossings:
+            if ahead + c_mine + half < 0.0:
+                continue  # already past this crossing
+            # vehicles beside the foe lane too: SUMO's lane-change model may move one onto it inside the junction
+            foes = on_lane(f)
+            for p in beside_lanes:
+                foes = foes + on_lane(p)
+            t_in = t_out = None  # this vehicle's times at the crossing, computed for the first foe that needs them
+            for w, w_pos, w_v in foes:
+                w_len = self._length(w)
+                if w_pos - w_len > c_foe + half:
+                    continue  # passed the crossing
+                if w_pos < c_foe - half and w_v < 0.5 and (waits or inside):
+                    # at a waiting point short of the crossing, or, for a vehicle itself in the junction, any
+                    # standing one: only one already moving goes first, so two standing never wait for each other
+                    continue
+                if inside:
+                    w_in = max(c_foe - half - w_pos, 0.0) / max(w_v, 0.1)
+                else:  # its earliest arrival: one in the junction may start or speed up at any moment
+                    w_in = ob.time_to_cover(c_foe - half - w_pos, w_v, ob.FOE_ACCEL_MPS2, ob.FOE_TOP_SPEED_MPS)
+                w_out = (c_foe + half + w_len - w_pos) / max(w_v, 0.1)
+                if t_in is None:
+                    t_in = ob.time_to_cover(ahead + c_mine - half, v, d.a_max, d.v_cap_mps)
+                    t_out = ob.time_to_cover(ahead + c_mine + half + d.length_m, v, d.a_max, d.v_cap_mps)
+                if w_in < t_out + ob.CONFLICT_GAP_S and t_in < w_out + ob.CONFLICT_GAP_S:
+                    # in the junction already: stop short of this crossing, as SUMO's drivers brake for one
+                    got = stop(max(ahead + c_mine - half - 0.5, 0.0) if inside else wait_at)
+                    if got and not inside:
+                        return got  # every outside wait is at the stop line
+                    if got and (not best or got[0][0] < best[0][0]):
+                        best = got  # inside, the nearest of the blocked crossings
+                    if got:
+                        break
+            if not yielding or origin is None or origin[0] == d.origin:
+                continue  # a movement from the vehicle's own lane: the vehicle itself, or its leaders (followed)
+            f_state = self._state_cache.get(origin)
+            if f_state is None:
+                f_state = self._state_cache[origin] = sim.link_state(*origin)
+            if f_state in ob.YIELD_STATES or (phase_over and f_state in ob.PASS_STATES):
+                continue  # it yields too, or its green waits for the vehicle to clear the junction
+            in_len = sim.lane_info(origin[0])[0]
+            for w, w_pos, w_v in on_lane(origin[0]):
+                to_line = in_len - w_pos
+                if w_v < 0.5 or (f_state not in ob.PASS_STATES and w_v * w_v < 2.0 * ob.COMMIT_DECEL_MPS2 * to_line):
+                    continue  # standing, or able to stop for its yellow or red
+                if t_clear is None:
+                    t_clear = ob.time_to_cover(ahead + total + d.length_m, v, 0.5 * d.a_max, d.v_cap_mps)
+                if (to_line + c_foe - half) / w_v < t_clear + ob.CONFLICT_GAP_S:
+                    got = stop(wait_at)
+                    if got:  # the waiting point, unless a blocked crossing comes first
+                        return got if not best or got[0][0] < best[0][0] else best
+        return best
+
+    def _movement(self, lane: str) -> tuple[float, list[tuple]]:
+        """The junction movement going on from internal lane ``lane``: its length through the junction and its
+        crossings ``(foe lane, distance along the movement, distance along the foe lane, half length, the lanes
+        beside the foe lane, whether the foe lane ends at a waiting point, the foe's origin link)``, in SUMO's
+        conflict-table order, each foe lane once; built once per lane from the network."""
+        got = self._movements.get(lane)
+        if got is not None:
+            return got
+        sim = self.sim
+        chain, offsets, total, nxt = [], [], 0.0, lane
+        while nxt.startswith(":") and len(chain) < 4:
+            chain.append(nxt)
+            offsets.append(total)
+            total += sim.lane_info(nxt)[0]
+            nxt = sim.lane_next(nxt)
+        seen_foes = set(chain)
+        crossings = []
         for c_lane, off in zip(chain, offsets):
             for f in sim.internal_foes(c_lane):
                 if f in seen_foes:
@@ -442,57 +508,12 @@ class Lookahead:
                 if cp is None:
                     continue  # not on this part of the movement (it may cross a later one)
                 seen_foes.add(f)
-                c_mine, c_foe = off + cp[0], cp[1]
                 half = max(ob.CONFLICT_HALF_WIDTH_M, cp[2])
-                if ahead + c_mine + half < 0.0:
-                    continue  # already past this crossing
-                t_in = ob.time_to_cover(ahead + c_mine - half, v, d.a_max, d.v_cap_mps)
-                t_out = ob.time_to_cover(ahead + c_mine + half + d.length_m, v, d.a_max, d.v_cap_mps)
-                # vehicles beside the foe lane too: SUMO's lane-change model may move one onto it inside the junction
-                beside = [x for p in sim.parallel_lanes(f) for x in self._on_lane(p)] if f.startswith(":") else []
+                beside = sim.parallel_lanes(f) if f.startswith(":") else ()
                 waits = sim.lane_next(f).startswith(":")  # an internal junction ends the lane: its waiting point
-                for w, w_pos, w_v in self._on_lane(f) + beside:
-                    w_len = self._length(w)
-                    if w_pos - w_len > c_foe + half:
-                        continue  # passed the crossing
-                    if w_pos < c_foe - half and w_v < 0.5 and (waits or inside):
-                        # at a waiting point short of the crossing, or, for a vehicle itself in the junction, any
-                        # standing one: only one already moving goes first, so two standing never wait for each other
-                        continue
-                    if inside:
-                        w_in = max(c_foe - half - w_pos, 0.0) / max(w_v, 0.1)
-                    else:  # its earliest arrival: one in the junction may start or speed up at any moment
-                        w_in = ob.time_to_cover(c_foe - half - w_pos, w_v, ob.FOE_ACCEL_MPS2, ob.FOE_TOP_SPEED_MPS)
-                    w_out = (c_foe + half + w_len - w_pos) / max(w_v, 0.1)
-                    if w_in < t_out + ob.CONFLICT_GAP_S and t_in < w_out + ob.CONFLICT_GAP_S:
-                        # in the junction already: stop short of this crossing, as SUMO's drivers brake for one
-                        got = stop(max(ahead + c_mine - half - 0.5, 0.0) if inside else wait_at)
-                        if got and not inside:
-                            return got  # every outside wait is at the stop line
-                        if got and (not best or got[0][0] < best[0][0]):
-                            best = got  # inside, the nearest of the blocked crossings
-                        if got:
-                            break
-                if not yielding:
-                    continue
-                origin = sim.via_origin(f)
-                if origin is None or origin[0] == d.origin:
-                    continue  # a movement from the vehicle's own lane: the vehicle itself, or its leaders (followed)
-                f_state = self._state_cache.get(origin)
-                if f_state is None:
-                    f_state = self._state_cache[origin] = sim.link_state(*origin)
-                if f_state in ob.YIELD_STATES or (phase_over and f_state in ob.PASS_STATES):
-                    continue  # it yields too, or its green waits for the vehicle to clear the junction
-                in_len = sim.lane_info(origin[0])[0]
-                for w, w_pos, w_v in self._on_lane(origin[0]):
-                    to_line = in_len - w_pos
-                    if w_v < 0.5 or (f_state not in ob.PASS_STATES and w_v * w_v < 2.0 * ob.COMMIT_DECEL_MPS2 * to_line):
-                        continue  # standing, or able to stop for its yellow or red
-                    if (to_line + c_foe - half) / w_v < t_clear + ob.CONFLICT_GAP_S:
-                        got = stop(wait_at)
-                        if got:  # the waiting point, unless a blocked crossing comes first
-                            return got if not best or got[0][0] < best[0][0] else best
-        return best
+                crossings.append((f, off + cp[0], cp[1], half, beside, waits, sim.via_origin(f)))
+        got = self._movements[lane] = (total, crossings)
+        return got
 
     def _length(self, w: str) -> float:
         if w not in self._lengths:

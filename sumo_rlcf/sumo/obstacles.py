@@ -43,7 +43,7 @@ QUEUE_SPEED_MPS = 2.0
 
 
 def link_stops(state: str, is_open: bool, dist_m: float, speed_mps: float, b_comf: float,
-               passing_yellow: bool = False, visibility_m: float = FOE_VISIBILITY_M) -> bool:  # fmt: skip
+               passing_yellow: bool = False, visibility_m: float = FOE_VISIBILITY_M) -> bool:
     """Whether the stop line of a link ahead is a standing obstacle now.
 
     Red: always. Yellow: if the vehicle can still stop before the line braking at ``b_comf`` (and did not already
@@ -60,7 +60,7 @@ def link_stops(state: str, is_open: bool, dist_m: float, speed_mps: float, b_com
 
 
 def queue_blocks(leader_gap_m: float, leader_speed_mps: float, link_dist_m: float, junction_m: float,
-                 length_m: float, g_min_m: float) -> bool:  # fmt: skip
+                 length_m: float, g_min_m: float) -> bool:
     """Whether a slow leader beyond the junction leaves too little room behind it for the vehicle to clear the
     junction: then the stop line is the obstacle, so no vehicle stops inside a junction and blocks it."""
     if not np.isfinite(leader_gap_m) or leader_gap_m <= link_dist_m:
@@ -85,6 +85,8 @@ def speed_cap(speed_mps: np.ndarray, limit_mps: np.ndarray, b_comf, dt_s: float)
 
 def stop_leader(dist_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A standing obstacle ``dist_m`` ahead (a stop line, a stop position, a lane's end): gap and speed 0."""
+    if type(dist_m) is float:  # the controller's one-vehicle case, without NumPy's per-call cost
+        return (dist_m if dist_m > 0.0 else 0.0), 0.0
     d = np.asarray(dist_m, dtype=float)
     return np.maximum(d, 0.0), np.zeros_like(d)
 
@@ -125,7 +127,7 @@ def time_to_cover(dist_m: float, speed_mps: float, a_max: float, v_cap_mps: floa
 
 def conflict_stop(ego_dist_m: float, ego_exit_m: float, foe_dist_m: float, foe_exit_m: float, foe_speed_mps: float,
                   ego_must_yield: bool, speed_mps: float, length_m: float, a_max: float, v_cap_mps: float,
-                  foe_length_m: float = 5.0) -> float | None:  # fmt: skip
+                  foe_length_m: float = 5.0) -> float | None:
     """Where the vehicle must stop for one junction foe (m ahead, before the conflict area), or ``None``.
 
     A foe inside the conflict area blocks it for everyone. A foe the vehicle must yield to (SUMO's answer)

@@ -59,7 +59,7 @@ class Recorder:
     """Trajectory rows, the plotted vehicles' series, the speed spread and the collisions of one run."""
 
     def __init__(self, sim: Simulation, dt_s: float, lookahead_m: float, trajectory_file: TextIO | None,
-                 period_s: float) -> None:  # fmt: skip
+                 period_s: float) -> None:
         self.sim, self.lookahead_m = sim, lookahead_m
         self.collision_events: list[dict] = []
         self._colliding: set[tuple[str, str]] = set()
@@ -105,7 +105,7 @@ class Recorder:
         self._colliding = pairs
 
     def trajectories(self, t: float, last: tuple, ids: list[str], index: dict[str, int],
-                     vehicles: dict[str, Vehicle]) -> None:  # fmt: skip
+                     vehicles: dict[str, Vehicle]) -> None:
         """Rows of every running vehicle: the observed ones from the step's readings ``last`` (speed, accel,
         leaders, gap, leader speed, driven), the others read from SUMO."""
         sim = self.sim
@@ -161,7 +161,7 @@ class Recorder:
         )
 
     def series(self, vehicles: dict[str, Vehicle], loops: dict[str, LoopCounter], loop_edge: dict[str, str],
-               begin_s: float, end_s: float) -> dict:  # fmt: skip
+               begin_s: float, end_s: float) -> dict:
         """Time series for the plots: the first :data:`SERIES_VEHICLES` vehicles, the speed spread, the flows."""
         out: dict = {"order": [vid for vid, x in sorted(vehicles.items(), key=lambda kv: kv[1].slot)]}
         per: dict[int, list] = {}

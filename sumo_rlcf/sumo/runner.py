@@ -310,7 +310,7 @@ class Controller:
             self.look.add(vid, Driver(length_m=sim.length_m(vid), g_min_m=driver["g_min"], T_s=driver["T"],
                                       b_comf=driver["b_comf"], a_max=driver["a_max"], v_cap_mps=driver["v_des"],
                                       speed_factor=sim.speed_factor(vid), route=sim.route_edges(vid),
-                                      has_stops=sim.next_stop(vid) is not None))  # fmt: skip
+                                      has_stops=sim.next_stop(vid) is not None))
         prof = self._profiles.get(spec) if spec else None
         if isinstance(prof, CsvProfile):
             self.vehicles[vid].profile_file = str(prof.path)
