@@ -41,6 +41,10 @@ TARGET_SCENARIO = 1.5
 CIRCUMFERENCE_M = 24000.0
 
 
+RING_END_S = 60.0
+"""Simulated seconds of the ring benchmark."""
+
+
 def write_scenario(folder: Path, n: int = N_VEHICLES, policy: str = "default", end_s: float = 60.0) -> Path:
     """The benchmark scenario: ``n`` vehicles evenly spaced at 10 m/s on the 24 km ring."""
     files = ring(
@@ -79,9 +83,15 @@ def _plugin(cfg: str, end_s: float, mode: str, policy: str | None) -> dict:
     return {"wall_s": m["wall_s"], "vehicles": len(m["vehicles"]), "steps": m["steps"], "collisions": m["collisions"]}
 
 
-def benchmark(n: int = N_VEHICLES, end_s: float = 60.0, policy: str | None = None, scenario: Path | None = None) -> dict:
-    """Run the three variants, one fresh process each, one after the other."""
+def benchmark(n: int = N_VEHICLES, end_s: float | None = None, policy: str | None = None,
+              scenario: Path | None = None) -> dict:
+    """Run the three variants, one fresh process each, one after the other. ``end_s``: simulated seconds
+    (``None``: 60 on the ring, a scenario's own end time)."""
     ctx = multiprocessing.get_context("spawn")
+    if end_s is None:
+        end_s = RING_END_S if scenario is None else load_scenario(scenario).end_s
+        if end_s is None:
+            raise ValueError(f"{scenario}: the scenario sets no end time: give --end")
     out: dict = {"vehicles": n, "sim_s": end_s, "policy": policy or "default"}
     if scenario is not None:
         out.update(scenario=str(scenario), vehicles=None)
@@ -106,7 +116,8 @@ def benchmark(n: int = N_VEHICLES, end_s: float = 60.0, policy: str | None = Non
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.sumo.benchmark", description=__doc__.split("\n")[0])
     ap.add_argument("--vehicles", type=int, default=N_VEHICLES)
-    ap.add_argument("--end", type=float, default=60.0, help="simulated seconds (default 60)")
+    ap.add_argument("--end", type=float, default=None,
+                    help=f"simulated seconds (default {RING_END_S:.0f} on the ring, a scenario's own end time)")
     ap.add_argument("--policy", help="model (default: the shipped default)")
     ap.add_argument("--scenario", type=Path, metavar="X.sumocfg",
                     help="benchmark this scenario (its own selection and end time, --end caps it) instead of the ring")
