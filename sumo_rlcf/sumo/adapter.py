@@ -246,7 +246,26 @@ class Simulation:
         maybe_none = np.flatnonzero(gaps == -1.0)  # SUMO's 'no leader'; an overlap can give -1 too
         gaps += min_gaps_m
         gaps[[i for i in maybe_none.tolist() if not ids[i]]] = np.inf
+        for i in np.flatnonzero(np.asarray(raw) == 0.0).tolist():
+            # SUMO reports 0 for a leader closer than the ego's minGap whose back is still on the ego's lane while
+            # its front is on the next one (entering a junction): measured along the route instead
+            gap = self._gap_along_route(vehs[i], ids[i])
+            if gap is not None:
+                gaps[i] = gap
         return list(ids), gaps
+
+    def _gap_along_route(self, veh: str, leader: str) -> float | None:
+        """Bumper-to-bumper gap (m, negative: overlap) from the ego's front to the leader's back, from the
+        driving distance to the leader's front (``vehicle.getDrivingDistance``); ``None`` if SUMO has none."""
+        v = self._t.vehicle
+        lane = v.getLaneID(leader)
+        if not lane:
+            return None
+        edge, _, index = lane.rpartition("_")
+        dist = v.getDrivingDistance(veh, edge, v.getLanePosition(leader), int(index))
+        if dist < -1e6:  # SUMO's invalid value: not on the ego's route
+            return None
+        return dist - self.length_m(leader)
 
     def lanes(self, vehs: Sequence[str]) -> list[str]:
         """``vehicle.getLaneID`` of each vehicle."""
