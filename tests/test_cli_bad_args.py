@@ -182,6 +182,8 @@ def test_the_messages_say_what_is_wrong(world, monkeypatch, capsys):
     ["sumo_rlcf.calibrate", "--data", "{data}", "--out", "afile.txt"],
     ["sumo_rlcf.pack", "--free", "default", "--follow", "{model}", "--name", "x", "--out", "afile.txt"],
     ["sumo_rlcf.sweep", "{sweep}", "--workers", "0"],
+    ["sumo_rlcf.sumo.benchmark", "--scenario", "nope.sumocfg"],
+    ["sumo_rlcf.sumo.benchmark", "--end", "-5"],
 ])
 def test_as_a_program(world, argv):
     before = listing(world["W"])

@@ -19,19 +19,20 @@ scenario says.
 
 from __future__ import annotations
 
-import argparse
 import json
 import multiprocessing
+import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from sumo_rlcf.sumo.adapter import Simulation
+from sumo_rlcf.sumo.adapter import Simulation, SumoError
 from sumo_rlcf.sumo.batch import single_threaded_blas
 from sumo_rlcf.sumo.generate import ring, sumocfg
 from sumo_rlcf.sumo.runner import RunOptions, prepare, simulate, sumo_args
-from sumo_rlcf.sumo.scenario import load_scenario
+from sumo_rlcf.sumo.scenario import ScenarioError, load_scenario
+from sumo_rlcf.util import cli
 
 N_VEHICLES = 1000
 TARGET_RING = 1.3
@@ -45,7 +46,7 @@ RING_END_S = 60.0
 """Simulated seconds of the ring benchmark."""
 
 
-def write_scenario(folder: Path, n: int = N_VEHICLES, policy: str = "default", end_s: float = 60.0) -> Path:
+def write_scenario(folder: Path, n: int = N_VEHICLES, policy: str = "default", end_s: float = RING_END_S) -> Path:
     """The benchmark scenario: ``n`` vehicles evenly spaced at 10 m/s on the 24 km ring."""
     files = ring(
         n=n, circumference_m=CIRCUMFERENCE_M, shift_m=0.0, end_s=end_s, policy=policy, net="ring_1000", repeat=20
@@ -88,10 +89,11 @@ def benchmark(n: int = N_VEHICLES, end_s: float | None = None, policy: str | Non
     """Run the three variants, one fresh process each, one after the other. ``end_s``: simulated seconds
     (``None``: 60 on the ring, a scenario's own end time)."""
     ctx = multiprocessing.get_context("spawn")
+    own_end = load_scenario(scenario).end_s if scenario is not None else RING_END_S  # a bad scenario fails here
     if end_s is None:
-        end_s = RING_END_S if scenario is None else load_scenario(scenario).end_s
+        end_s = own_end
         if end_s is None:
-            raise ValueError(f"{scenario}: the scenario sets no end time: give --end")
+            raise ScenarioError(f"{scenario}: the scenario sets no end time: give --end")
     out: dict = {"vehicles": n, "sim_s": end_s, "policy": policy or "default"}
     if scenario is not None:
         out.update(scenario=str(scenario), vehicles=None)
@@ -113,23 +115,28 @@ def benchmark(n: int = N_VEHICLES, end_s: float | None = None, policy: str | Non
     return out
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m sumo_rlcf.sumo.benchmark", description=__doc__.split("\n")[0])
-    ap.add_argument("--vehicles", type=int, default=N_VEHICLES)
-    ap.add_argument("--end", type=float, default=None,
+@cli.entry
+def main(argv: list[str] | None = None) -> int:
+    ap = cli.Parser(prog="python -m sumo_rlcf.sumo.benchmark", description=__doc__.split("\n")[0])
+    ap.add_argument("--vehicles", type=cli.integer(ge=1), default=N_VEHICLES)
+    ap.add_argument("--end", type=cli.number(gt=0, what="a simulation time in seconds"), default=None,
                     help=f"simulated seconds (default {RING_END_S:.0f} on the ring, a scenario's own end time)")
     ap.add_argument("--policy", help="model (default: the shipped default)")
     ap.add_argument("--scenario", type=Path, metavar="X.sumocfg",
                     help="benchmark this scenario (its own selection and end time, --end caps it) instead of the ring")
     args = ap.parse_args(argv)
-    res = benchmark(args.vehicles, args.end, args.policy, args.scenario)
+    try:
+        res = benchmark(args.vehicles, args.end, args.policy, args.scenario)
+    except (ScenarioError, SumoError) as exc:
+        return cli.error(str(exc))
     print(json.dumps(res, indent=1))
     target = TARGET_SCENARIO if args.scenario is not None else TARGET_RING
     print(
         f"RL / IDM wall time: {res['ratio_rl_to_idm']:.2f} (target <= {target}), "
         f"RL / IDM observed: {res['ratio_rl_to_idm_observed']:.2f}"
     )
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
