@@ -393,15 +393,18 @@ class Lookahead:
         (``to_end``: distance to its start, negative inside), if a crossing vehicle is in the way, from SUMO's
         conflict table (``lane.getInternalFoes``), the lanes' shapes and the link states:
 
-        * a vehicle in a crossing path inside the junction, at or moving toward the crossing point, that the
-          vehicle would meet there (their times at the crossing overlap, with 1 s to spare): a vehicle in the
-          junction goes first, as in SUMO; one standing short of the crossing point waits and is ignored;
+        * a vehicle in a crossing path inside the junction (or beside it on the same internal edge, which SUMO's
+          lane-change model may move onto it), at or moving toward the crossing point, that the vehicle would
+          meet there (their times at the crossing overlap, with 1 s to spare): a vehicle in the junction goes
+          first, as in SUMO. One standing short of the crossing at a waiting point is ignored; one standing
+          elsewhere is ignored by vehicles inside the junction and may start at any moment for those outside.
+          Outside, the vehicle waits at the stop line; inside, short of the nearest such crossing;
         * on a link that must yield (``g``, ``m``, ``s``, ...), a vehicle approaching a crossing link that does
           not yield (green, or yellow or red too close to stop at 4.5 m/s^2) that reaches the crossing before
-          this one has cleared it.
+          this one has cleared it; once its own phase has ended, only those still passing on yellow. The
+          vehicle waits at the stop line, or at the waiting point ending its first internal lane.
 
-        The vehicle waits at the stop line; inside the junction only on its first internal lane when an internal
-        junction (a waiting point) follows it, at that lane's end. One that cannot stop at 4.5 m/s^2 goes on."""
+        One that cannot stop at 4.5 m/s^2 goes on."""
         sim = self.sim
         self._step_cache(self._now)
         total, crossings = self._movement(lane)
