@@ -49,8 +49,9 @@ def main(argv: list[str] | None = None) -> int:
                     "differential evolution's best (default 3)")
     ap.add_argument("--free-policy", type=Path, help="reuse this free policy (trained with the same parameters) instead of training one")
     ap.add_argument("--seed", type=cli.integer(ge=0, le=SEED_MAX, what="a seed"), help="override the training configs' seeds")
-    ap.add_argument("--fast", action="store_true", help="train with the benchmark's trainer settings (48 environments, "
-                    "fewer updates on larger batches; minutes instead of tens of minutes)")
+    ap.add_argument("--fast", action="store_true", help="train with the benchmark's trainer settings (training/"
+                    "benchmark_follow.toml, benchmark_free.toml: a population of agents, rest starts; minutes instead "
+                    "of tens of minutes)")
     ap.add_argument("--smooth-frac", type=cli.number(ge=0, le=1, what="a share"), metavar="F", help="share of the training leaders lagged by 2 s "
                     "(default: the config's 0.5; 1 = no raw OU profile)")
     args = ap.parse_args(argv)

@@ -92,3 +92,20 @@ def test_gymnasium_vector_env_autoresets():
         ends += int((term | trunc).sum())
     assert ends >= 6  # two 500-step episodes per env at least
     assert obs.shape == (3, 4) and np.isfinite(obs).all()
+
+
+def test_rest_starts_put_the_follower_at_rest_behind_a_leader_that_stands_then_drives():
+    from sumo_rlcf.training.env import standing_first
+
+    prof = np.array([[0.0, 1.0, 2.0, 3.0], [0.0, 5.0, 6.0, 7.0]])
+    np.testing.assert_array_equal(standing_first(prof, np.array([0, 2])), [[0, 1, 2, 3], [0, 0, 0, 5]])
+    env = FollowEnv(2000, config=EnvConfig(init_gap_m=5.0, init_gap_max_m=250.0, rest_start_frac=0.3), seed=1)
+    rest = env.v == 0.0
+    assert 0.25 < rest.mean() < 0.35
+    assert np.all(env.leader_v[rest, 0] == 0.0)
+    # each standing leader holds for a while, then drives: some still stand at the end, most have left
+    stood = (env.leader_v[rest] == 0.0).sum(axis=1)
+    assert stood.min() >= 1 and (stood > 250).mean() > 0.3 and (env.leader_v[rest, -1] > 0).mean() > 0.5
+    # without the option the episodes are the paper's, draw for draw
+    plain, same = FollowEnv(50, seed=3), FollowEnv(50, config=EnvConfig(rest_start_frac=0.0), seed=3)
+    np.testing.assert_array_equal(plain.leader_v, same.leader_v)

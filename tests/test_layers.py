@@ -27,7 +27,7 @@ ROOT_RANK = LAYERS["model"]
 PLACED: dict[str, str] = {}
 """Top-level modules that belong to a layer though their file sits at the top (none now)."""
 
-ONLY_IN = {"torch": ("training.td3",), "libsumo": ("sumo.",), "traci": ("sumo.",), "sumo": ("sumo.",)}
+ONLY_IN = {"torch": ("training.td3",), "stable_baselines3": ("training.peer",), "libsumo": ("sumo.",), "traci": ("sumo.",), "sumo": ("sumo.",)}
 """Third-party modules that only these modules (a prefix ending in ``.`` names a subpackage) may import."""
 
 

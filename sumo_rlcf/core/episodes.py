@@ -37,6 +37,10 @@ class EnvConfig:
     speed) with arbitrary, often harder braking, which the min then applies."""
     init_accel_max: float = 0.0
     """Upper bound of the initial acceleration, m/s^2."""
+    rest_start_frac: float = 0.0
+    """Car following only: the share of episodes that start with the follower at rest behind a leader standing for
+    ``U[0, episode]`` before its speed process starts from 0 (0 = none, the paper). A queue start and the approach to
+    a standing leader from rest (the gate's section 5.1 scenario) are otherwise rare in training."""
     collision_penalty: float = -50.0
     """Reward of the step on which a collision (gap <= 0) ends the episode.
 

@@ -99,11 +99,13 @@ def evaluate_gate(
     limits: GateLimits = GateLimits(),
     seed: int = 12345,
     check_free: bool = True,
+    with_advisories: bool = True,
 ) -> GateResult:
     """Run the synthetic part of the gate (OU collisions, section 5.1 scenario, time gap behind OU leaders).
 
     ``check_free`` includes the v_des check of the fast-leader phase, which only
-    an arbitrated model (with a free-driving policy) can pass.
+    an arbitrated model (with a free-driving policy) can pass. ``with_advisories=False`` skips the advisories (about
+    two thirds of the gate's time): the checks, ``passed`` and their figures are the same, ``advisories`` is empty.
     """
     figures: dict[str, float] = {}
     checks: dict[str, bool] = {}
@@ -129,6 +131,14 @@ def evaluate_gate(
     checks["emergency_stop"] = figures["external_min_gap_m"] > 0 and figures["emergency_peak_decel"] <= limits.emergency_decel_max
     if check_free:
         checks["v_des_when_leader_fast"] = figures["fast_leader_speed_err"] <= limits.v_des_tol_mps
+
+    if not with_advisories:  # the time gap alone: the first follower of the chain below, which only it depends on
+        lv_s = smooth_leaders(params.dt, seed + 1)
+        tg_tr = run_platoon(accel_fn, LeaderSet.synthetic("smooth", lv_s), params, 1, warmup_s=0.0).followers[0]
+        figures["smooth_time_gap_s"], _ = following_time_gap(tg_tr, lv_s, params)
+        checks["time_gap"] = time_gap_within(figures["smooth_time_gap_s"], params.T, limits.time_gap_rel_tol)
+        checks["time_gap_no_collision"] = not tg_tr.collided.any()
+        return GateResult(all(checks.values()), checks, figures, asdict(limits), {})
 
     # from rest behind a standing leader (queues, a ring started from rest): close up to g_min, never stall
     g0 = np.array(STANDSTILL_START_GAPS_M)

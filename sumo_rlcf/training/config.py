@@ -87,7 +87,10 @@ class TrainConfig:
     total_steps: int = 400_000
     """Environment steps (summed over vectorised envs)."""
     n_envs: int = 8
-    """Vectorised environments stepped together."""
+    """Vectorised environments stepped together (per member of a population)."""
+    population: int = 1
+    """Agents trained at once as one batched network, each with its own initial weights, environments, noise and
+    replay slice (``training.td3.PopulationTD3``); the gate judges every member's checkpoints. 1: one agent."""
     learning_starts: int = 5_000
     """Random-action steps before learning."""
     updates_per_step: float = 1.0
@@ -142,7 +145,7 @@ class TrainConfig:
             raise ValueError(f"algo.exploration must be 'ou' or 'gaussian', got {self.algo.exploration!r}")
         if self.style and self.algo.reward_features:
             raise ValueError("algo.reward_features is not supported with [style] conditioning")
-        for name in ("total_steps", "n_envs", "eval_every", "eval_episodes"):
+        for name in ("total_steps", "n_envs", "eval_every", "eval_episodes", "population"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.keep not in ("best", "last"):

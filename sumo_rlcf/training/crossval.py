@@ -21,20 +21,26 @@ from sumo_rlcf.training.gates import run_training
 from sumo_rlcf.training.pack import pack
 from sumo_rlcf.util.outputs import Legacy, OutputDir
 
-FAST_TRAINER = {"free": "styled_free.toml", "follow": "benchmark_follow.toml"}
+FAST_TRAINER = {"free": "benchmark_free.toml", "follow": "benchmark_follow.toml"}
 """``--fast``: the configs in ``training/`` whose trainer settings (``FAST_KEYS``) replace the default configs'."""
 
 
-FAST_KEYS = ("n_envs", "updates_per_step")
+FAST_KEYS = ("n_envs", "updates_per_step", "population")
 
 
-FAST_ALGO_KEYS = ("batch_size", "batched_critics", "fused_adam")
+FAST_ALGO_KEYS = ("batch_size", "batched_critics", "fused_adam", "critic_hidden")
+
+
+FAST_ENV_KEYS = ("rest_start_frac",)
 
 
 def fast_trainer_settings(kind: str) -> dict:
-    """The trainer settings ``--fast`` takes for a ``kind`` policy, read from its config in ``FAST_TRAINER``."""
+    """The trainer settings ``--fast`` takes for a ``kind`` policy, read from its config in ``FAST_TRAINER`` (the keys
+    above that it sets)."""
     src = tomllib.loads((TRAINING_DIR / FAST_TRAINER[kind]).read_text())
-    return {**{k: src[k] for k in FAST_KEYS}, "algo": {k: src["algo"][k] for k in FAST_ALGO_KEYS}}
+    return {**{k: src[k] for k in FAST_KEYS if k in src},
+            "algo": {k: src["algo"][k] for k in FAST_ALGO_KEYS if k in src.get("algo", {})},
+            "env": {k: src["env"][k] for k in FAST_ENV_KEYS if k in src.get("env", {})}}
 
 
 def training_configs(cal_params, leader_speed: np.ndarray, steps_follow: int | None, steps_free: int | None, free_path: Path,
@@ -52,8 +58,9 @@ def training_configs(cal_params, leader_speed: np.ndarray, steps_follow: int | N
         data = tomllib.loads((TRAINING_DIR / f"default_{kind}.toml").read_text())
         if fast:
             over = fast_trainer_settings(kind)
-            data.update({k: over[k] for k in FAST_KEYS})
+            data.update({k: over[k] for k in FAST_KEYS if k in over})
             data["algo"] = {**data.get("algo", {}), **over["algo"]}
+            data["env"] = {**data.get("env", {}), **over["env"]}
         data["reward"] = {**data.get("reward", {}), **reward}
         data["reward"]["T_lim"] = max(15.0, 2.0 * reward["T"])
         data["leader"] = {**data.get("leader", {}), **leader}

@@ -55,6 +55,13 @@ def _rows(value, idx: np.ndarray):
     return value if np.ndim(value) == 0 else np.asarray(value)[idx]
 
 
+def standing_first(profiles: np.ndarray, hold_steps: np.ndarray) -> np.ndarray:
+    """Speed profiles ``(n, T+1)`` that start at 0, delayed by ``hold_steps`` each: the leader stands that long,
+    then drives its profile from the start."""
+    t = np.arange(profiles.shape[1])[None, :] - np.asarray(hold_steps)[:, None]
+    return np.where(t < 0, 0.0, np.take_along_axis(profiles, np.maximum(t, 0), axis=1))
+
+
 class FollowEnv:
     """A follower behind an Ornstein-Uhlenbeck leader, ``n_envs`` at once."""
 
@@ -107,9 +114,15 @@ class FollowEnv:
             v_des = _rows(p.v_des, idx)
             self.v[idx] = self.rng.uniform(0.0, v_des, k)
             vl0 = self.rng.uniform(0.0, v_des, k)
-            prof = self._leader_profiles(idx, vl0)
-            self.leader_v[idx] = prof
             c = self.config
+            rest = self.rng.random(k) < c.rest_start_frac if c.rest_start_frac > 0 else None
+            if rest is not None:
+                self.v[idx[rest]] = 0.0
+                vl0[rest] = 0.0
+            prof = self._leader_profiles(idx, vl0)
+            if rest is not None:
+                prof[rest] = standing_first(prof[rest], self.rng.integers(0, c.episode_steps + 1, int(rest.sum())))
+            self.leader_v[idx] = prof
             gap0 = (
                 self.rng.uniform(c.init_gap_m, c.init_gap_max_m, k)
                 if c.init_gap_max_m > c.init_gap_m

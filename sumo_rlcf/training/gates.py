@@ -33,7 +33,16 @@ def make_gate(cfg: TrainConfig, free: Policy | None = None):
     if cfg.kind == "free":
         return lambda pol: evaluate_free_gate(lambda v, a: pol.accel(free_observation(v, a, pol.params)), cfg.reward)
     limits = GateLimits(n_episodes=cfg.eval_episodes)
+    if cfg.population > 1:
+        return lambda pol: staged_gate(arbitrated(free, pol), cfg.reward, limits, free is not None)
     return lambda pol: evaluate_gate(arbitrated(free, pol), cfg.reward, limits, check_free=free is not None)
+
+
+def staged_gate(accel_fn, params, limits: GateLimits, check_free: bool) -> GateResult:
+    """The gate's checks first, the advisories only for a checkpoint that passes them: a population's many
+    checkpoints are judged at a third of the cost, and every passing one has its complete gate record."""
+    g = evaluate_gate(accel_fn, params, limits, check_free=check_free, with_advisories=False)
+    return evaluate_gate(accel_fn, params, limits, check_free=check_free) if g.passed else g
 
 
 def run_training(cfg: TrainConfig, out: Path, progress: bool = True):

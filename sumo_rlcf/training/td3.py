@@ -19,6 +19,7 @@ exactly the paper's while learning never stalls.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import multiprocessing as mp
 import os
@@ -163,6 +164,23 @@ def reward_features(kind: str, params: RewardParams):
     return feats
 
 
+def stacked_layers(nets: list[list[nn.Linear]]) -> tuple[nn.ParameterList, nn.ParameterList]:
+    """The layers of equally shaped networks stacked: one ``(n, out, in)`` weight and ``(n, out)`` bias per layer."""
+    depth = range(len(nets[0]))
+    return (nn.ParameterList(nn.Parameter(torch.stack([net[k].weight.detach() for net in nets])) for k in depth),
+            nn.ParameterList(nn.Parameter(torch.stack([net[k].bias.detach() for net in nets])) for k in depth))
+
+
+def stacked_forward(h: torch.Tensor, weights, biases) -> torch.Tensor:
+    """Stacked networks on stacked inputs ``(n, batch, in)``: one batched product per layer, ReLU between."""
+    last = len(weights) - 1
+    for k, (w, b) in enumerate(zip(weights, biases)):
+        h = torch.baddbmm(b[:, None, :], h, w.transpose(1, 2))
+        if k < last:
+            h = torch.relu(h)
+    return h
+
+
 class Critics(nn.Module):
     """``n`` Q networks on (observation, realized scaled action[, reward features]).
 
@@ -179,8 +197,7 @@ class Critics(nn.Module):
         self.features, self.n, self.batched = features, n, batched
         extra = features.n if features is not None else 0
         nets = [[m for m in mlp([obs_dim + 1 + extra, *hidden, 1]) if isinstance(m, nn.Linear)] for _ in range(n)]
-        self.weights = nn.ParameterList(nn.Parameter(torch.stack([net[k].weight.detach() for net in nets])) for k in range(len(nets[0])))
-        self.biases = nn.ParameterList(nn.Parameter(torch.stack([net[k].bias.detach() for net in nets])) for k in range(len(nets[0])))
+        self.weights, self.biases = stacked_layers(nets)
 
     def inputs(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         parts = [obs, act]
@@ -206,8 +223,7 @@ class Critics(nn.Module):
         x = self.inputs(obs, act)
         if not self.batched:
             return [self.single(x, i) for i in range(self.n)]
-        h = self._layers(x.expand(self.n, *x.shape), lambda h, w, b: torch.baddbmm(b[:, None, :], h, w.transpose(1, 2)))
-        return list(h.unbind(0))
+        return list(stacked_forward(x.expand(self.n, *x.shape), self.weights, self.biases).unbind(0))
 
 
 def polyak_update(params, target_params, tau: float) -> None:
@@ -229,7 +245,8 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return self.size if self.full else self.ptr
 
-    def add(self, obs, act, rew, nobs, disc) -> None:
+    def add(self, obs, act, rew, nobs, disc, envs=None) -> None:
+        """Append rows (``envs``, the environments they came from, matters to ``PopulationBuffer`` only)."""
         n = obs.shape[0]
         if n == 0:
             return
@@ -271,7 +288,8 @@ class NStepCollector:
         full = (self.len == self.n) & ~done
         if full.any():
             ret = self.rew[full] @ self.powers
-            self.buf.add(self.obs[full, 0], self.act[full, 0], ret, nobs[full], np.full(full.sum(), self.gamma**self.n))
+            self.buf.add(self.obs[full, 0], self.act[full, 0], ret, nobs[full], np.full(full.sum(), self.gamma**self.n),
+                         np.flatnonzero(full))
             self.obs[full, :-1] = self.obs[full, 1:]
             self.act[full, :-1] = self.act[full, 1:]
             self.rew[full, :-1] = self.rew[full, 1:]
@@ -282,7 +300,8 @@ class NStepCollector:
                 steps = m - j
                 ret = self.rew[e, j:m] @ self.powers[:steps]
                 disc = 0.0 if term[e] else self.gamma**steps
-                self.buf.add(self.obs[e, j : j + 1], self.act[e, j : j + 1], np.array([ret]), nobs[e : e + 1], np.array([disc]))
+                self.buf.add(self.obs[e, j : j + 1], self.act[e, j : j + 1], np.array([ret]), nobs[e : e + 1], np.array([disc]),
+                             np.array([e]))
             self.len[e] = 0
 
 
@@ -324,9 +343,14 @@ class TrainResult:
     """Every evaluated actor, so the choice can be redone with another gate (``training.gates.reselect``)."""
     agent_states: dict[int, dict] = field(default_factory=dict)
     """``TD3.state`` at each checkpoint's step, so a run can be continued from any of them (``init_agent``)."""
+    first_pass_policy: Policy | None = None
+    """The first checkpoint that passed the gate (of whichever member passed first)."""
+    first_pass_gate: dict | None = None
     steps: int = 0
+    """Environment steps of one member (of the one agent without a population)."""
     wall_s: float = 0.0
     env_steps_per_s: float = 0.0
+    """Environment steps per second, all members together."""
 
 
 class TD3:
@@ -468,6 +492,13 @@ class TD3:
         with torch.no_grad():
             return self.actor(torch.from_numpy(obs.astype(np.float32)))[:, 0].double().numpy()
 
+    def buffer(self) -> ReplayBuffer:
+        return ReplayBuffer(self.cfg.algo.buffer_size, self.obs_dim, self.gen)
+
+    def policies(self, steps: int) -> list[Policy]:
+        """The actor as a policy (a list: a population has one per member)."""
+        return [self.actor.to_policy(self.cfg.kind, self.policy_meta(steps))]
+
     def policy_meta(self, steps: int) -> dict:
         cfg = self.cfg
         style = {"style": cfg.style.to_dict()} if cfg.style else {}
@@ -484,13 +515,179 @@ class TD3:
         }
 
 
+# A population of TD3 agents trained as one batched network (``TrainConfig.population`` members).
+#
+# On networks this small an update is bound by operator dispatch, not by
+# arithmetic: K agents whose layers are stacked into ``(K, out, in)`` tensors
+# and evaluated with one batched product per layer cost little more than one.
+# Each member has its own initial weights, its own environments (rows
+# ``m * n_envs`` to ``(m + 1) * n_envs - 1`` of one vectorised environment),
+# its own exploration noise and its own replay slice; nothing is shared
+# between members but the operator calls. The losses are summed over members,
+# so each member's gradients are exactly its own, and Adam and the soft target
+# update are element-wise, so each member learns as it would alone. The gate
+# then judges every member's checkpoints, and a run fails only if all fail.
+
+
+class StackedActor(nn.Module):
+    """``members`` actors of equal sizes: input ``(members, batch, obs)``, output ``u`` ``(members, batch, 1)``."""
+
+    floor = Actor.floor
+    realized = Actor.realized
+
+    def __init__(self, members: int, obs_dim: int, hidden: list[int], a_min: float, a_max: float) -> None:
+        super().__init__()
+        nets = [[m for m in mlp([obs_dim, *hidden, 1]) if isinstance(m, nn.Linear)] for _ in range(members)]
+        self.weights, self.biases = stacked_layers(nets)
+        self.register_buffer("kink", torch.tensor(a_max / -a_min, dtype=torch.float32))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(stacked_forward(obs, self.weights, self.biases))
+
+    def to_policy(self, member: int, kind: str, meta: dict) -> Policy:
+        weights = [(w[member].detach().double().numpy().copy(), b[member].detach().double().numpy().copy())
+                   for w, b in zip(self.weights, self.biases)]
+        return Policy(kind, weights, meta)
+
+
+class PopulationBuffer:
+    """One circular replay slice per member in a ``(members, size, row)`` tensor, rows as ``td3.ReplayBuffer``'s.
+
+    A transition goes to the member whose environment produced it (``envs // n_envs``); each member samples its
+    own slice only."""
+
+    def __init__(self, members: int, n_envs: int, size: int, obs_dim: int, generator: torch.Generator) -> None:
+        self.members, self.n_envs, self.size, self.d = members, n_envs, size, obs_dim
+        self.data = torch.zeros(members, size, 2 * obs_dim + 3)
+        self.ptr = np.zeros(members, dtype=int)
+        self.count = np.zeros(members, dtype=int)
+        self.gen = generator
+        self.rows = torch.arange(members)[:, None]
+
+    def __len__(self) -> int:
+        """Transitions of the member with the fewest (a member's slice is never sampled empty)."""
+        return int(self.count.min())
+
+    def add(self, obs, act, rew, nobs, disc, envs) -> None:
+        if obs.shape[0] == 0:
+            return
+        rows = np.concatenate([obs, act[:, None], rew[:, None], nobs, disc[:, None]], axis=1).astype(np.float32)
+        member = np.asarray(envs) // self.n_envs
+        for m in np.unique(member):
+            sel = member == m
+            n = int(sel.sum())
+            idx = torch.from_numpy((self.ptr[m] + np.arange(n)) % self.size)
+            self.data[m, idx] = torch.from_numpy(rows[sel])
+            self.ptr[m] = (self.ptr[m] + n) % self.size
+            self.count[m] = min(self.count[m] + n, self.size)
+
+    def sample(self, batch: int):
+        """``(obs, act, ret, next obs, discount)``, each ``(members, batch, columns)``."""
+        counts = torch.from_numpy(self.count).to(torch.float32)[:, None]
+        idx = (torch.rand(self.members, batch, generator=self.gen) * counts).long()
+        rows = self.data[self.rows, idx]
+        d = self.d
+        return (rows[..., :d], rows[..., d : d + 1], rows[..., d + 1 : d + 2], rows[..., d + 2 : 2 * d + 2],
+                rows[..., 2 * d + 2 :])
+
+
+class PopulationTD3(TD3):
+    """``cfg.population`` TD3 agents in stacked networks; the same update as ``TD3.update`` per member."""
+
+    def __init__(self, cfg: TrainConfig) -> None:
+        unsupported = [k for k in ("init_policy", "init_agent", "anchor_policy") if getattr(cfg, k)]
+        if unsupported:
+            raise ValueError(f"population {cfg.population} does not support {', '.join(unsupported)} (a population "
+                             "starts from random weights)")
+        if cfg.actor_warmup_steps:
+            raise ValueError("population training does not support actor_warmup_steps")
+        self.cfg = cfg
+        a = cfg.algo
+        self.members = k = cfg.population
+        torch.manual_seed(cfg.seed)
+        self.obs_dim = ENVS[cfg.kind].obs_dim + cfg.style.n_inputs
+        self.actor = StackedActor(k, self.obs_dim, a.actor_hidden, cfg.reward.a_min, cfg.reward.a_max)
+        feats = reward_features(cfg.kind, cfg.reward) if a.reward_features else None
+        self.critic = Critics(self.obs_dim, a.critic_hidden, k * a.n_critics, feats, batched=True)
+        self.actor_t = copy.deepcopy(self.actor)
+        self.critic_t = copy.deepcopy(self.critic)
+        kernel = {"fused": True} if a.fused_adam else {"foreach": True}
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=a.actor_lr, **kernel)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=a.critic_lr, **kernel)
+        for net in (self.actor_t, self.critic_t):
+            net.requires_grad_(False)
+        self.gen = torch.Generator().manual_seed(cfg.seed)
+        self.n_updates = 0
+        self.anchor = None
+        self.actor_frozen = False
+
+    def buffer(self) -> PopulationBuffer:
+        return PopulationBuffer(self.members, self.cfg.n_envs, self.cfg.algo.buffer_size, self.obs_dim, self.gen)
+
+    def _q(self, critic: Critics, obs: torch.Tensor, act: torch.Tensor, first: bool = False) -> torch.Tensor:
+        """Every member's critics on its own rows: ``(members, n_critics, batch, 1)``; ``first``: critic 0 of
+        each member only, ``(members, batch, 1)``."""
+        k, b = obs.shape[:2]
+        x = critic.inputs(obs.reshape(k * b, -1), act.reshape(k * b, 1)).view(k, b, -1)
+        nc = self.cfg.algo.n_critics
+        if first:
+            return stacked_forward(x, [w.view(k, nc, *w.shape[1:])[:, 0] for w in critic.weights],
+                                   [c.view(k, nc, -1)[:, 0] for c in critic.biases])
+        x = x[:, None].expand(k, nc, b, x.shape[-1]).reshape(k * nc, b, x.shape[-1])
+        return stacked_forward(x, critic.weights, critic.biases).view(k, nc, b, 1)
+
+    def update(self, buf: PopulationBuffer) -> None:
+        a = self.cfg.algo
+        obs, act, rew, nobs, disc = buf.sample(a.batch_size)
+        k, b = obs.shape[:2]
+        with torch.no_grad():
+            nfloor, nkink = self.cuts(nobs.reshape(k * b, -1), self.actor_t)
+            nact = self.actor_t(nobs).reshape(k * b, 1)
+            if a.target_noise > 0:
+                eps = torch.randn(nact.shape, generator=self.gen) * a.target_noise
+                nact = nact + eps.clamp(-a.target_noise_clip, a.target_noise_clip)
+            nact = torch.maximum(torch.minimum(nact, nkink), nfloor).view(k, b, 1)
+            y = rew + disc * self._q(self.critic_t, nobs, nact).min(dim=1).values
+        loss = ((self._q(self.critic, obs, act) - y[:, None]) ** 2).mean(dim=(2, 3)).sum()
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.critic_opt.step()
+        self.n_updates += 1
+        if self.n_updates % a.policy_delay == 0:
+            u = self.actor(obs).reshape(k * b, 1)
+            floor, kink = self.cuts(obs.reshape(k * b, -1), self.actor)
+            q = self._q(self.critic, obs, self.actor.realized(u, floor, kink).view(k, b, 1), first=True)
+            sat = (u - kink).clamp(min=0.0) + (floor - u).clamp(min=0.0)
+            actor_loss = (-q.mean(dim=(1, 2)) + a.saturation_penalty * (sat**2).view(k, b).mean(dim=1)).sum()
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor_opt.step()
+            polyak_update(self.actor.parameters(), self.actor_t.parameters(), a.tau)
+            polyak_update(self.critic.parameters(), self.critic_t.parameters(), a.tau)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Actions of all environments, rows in member order (``obs`` ``(members * n_envs, obs)``)."""
+        x = torch.from_numpy(obs.astype(np.float32)).view(self.members, -1, obs.shape[1])
+        with torch.no_grad():
+            return self.actor(x).reshape(-1).double().numpy()
+
+    def policies(self, steps: int) -> list[Policy]:
+        """Each member's actor as a policy, its member index and the population size in the metadata."""
+        return [self.actor.to_policy(m, self.cfg.kind, {**self.policy_meta(steps), "population_member": m})
+                for m in range(self.members)]
+
+    def state(self) -> None:
+        """No continuable state: a population's members cannot yet be continued one by one (``init_agent``)."""
+        return None
+
+
 def decay_progress(step: int, cfg: TrainConfig) -> float:
     """0 until ``decay_start * total_steps``, then linearly up to 1 at ``total_steps``."""
     start = cfg.algo.decay_start * cfg.total_steps
     return float(np.clip((step - start) / max(cfg.total_steps - start, 1.0), 0.0, 1.0))
 
 
-class _Gate:
+class GateRunner:
     """Evaluates checkpoints with ``gate_fn``, in a forked worker process when ``background`` (so training goes
     on on one core while the gate runs on another), else in line. Results come back in submission order."""
 
@@ -500,19 +697,19 @@ class _Gate:
         self.gate_fn, self.pool, self.pending = gate_fn, None, []
         if background:
             if "fork" in mp.get_all_start_methods():
-                self.pool = ProcessPoolExecutor(1, mp.get_context("fork"), initializer=_Gate._install, initargs=(gate_fn,))
+                self.pool = ProcessPoolExecutor(1, mp.get_context("fork"), initializer=GateRunner._install, initargs=(gate_fn,))
 
     @staticmethod
     def _install(gate_fn) -> None:
         worker_signals()
-        _Gate._fn = staticmethod(gate_fn)
+        GateRunner._fn = staticmethod(gate_fn)
 
     @staticmethod
     def _run(policy):
-        return _Gate._fn(policy)
+        return GateRunner._fn(policy)
 
     def submit(self, step: int, policy: Policy) -> None:
-        fut = self.pool.submit(_Gate._run, policy) if self.pool is not None else self.gate_fn(policy)
+        fut = self.pool.submit(GateRunner._run, policy) if self.pool is not None else self.gate_fn(policy)
         self.pending.append((step, policy, fut))
 
     def ready(self, wait: bool = False):
@@ -548,20 +745,21 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
     """
     torch.set_num_threads(1)
     limit_blas_threads(1)
-    agent = TD3(cfg)
+    agent = PopulationTD3(cfg) if cfg.population > 1 else TD3(cfg)
     rng = np.random.default_rng(cfg.seed)
-    env = make_env(cfg, seed=int(rng.integers(2**31)))
+    n_rows = cfg.n_envs * cfg.population  # each member steps its own cfg.n_envs environments
+    env = make_env(dataclasses.replace(cfg, n_envs=n_rows), seed=int(rng.integers(2**31)))
     a = cfg.algo
     noise_rng = np.random.default_rng(int(rng.integers(2**31)))
     noise = (
-        OUNoise(cfg.n_envs, a.ou_theta, a.ou_sigma, cfg.reward.dt, noise_rng)
+        OUNoise(n_rows, a.ou_theta, a.ou_sigma, cfg.reward.dt, noise_rng)
         if a.exploration == "ou"
-        else GaussianNoise(cfg.n_envs, a.gauss_sigma, noise_rng)
+        else GaussianNoise(n_rows, a.gauss_sigma, noise_rng)
     )
-    buf = ReplayBuffer(a.buffer_size, agent.obs_dim, agent.gen)
-    collector = NStepCollector(cfg.n_envs, a.n_step, agent.obs_dim, a.gamma, buf)
+    buf = agent.buffer()
+    collector = NStepCollector(n_rows, a.n_step, agent.obs_dim, a.gamma, buf)
     obs = env.reset()
-    ep_ret = np.zeros(cfg.n_envs)
+    ep_ret = np.zeros(n_rows)
     result = TrainResult(None, None, None, None)
     best_key = None
     passes_since = None
@@ -572,7 +770,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
     step, next_eval, update_credit = 0, cfg.eval_every, 0.0
     if background_gate is None:
         background_gate = (os.cpu_count() or 1) >= 2
-    gate = _Gate(gate_fn, background_gate)
+    gate = GateRunner(gate_fn, background_gate)
 
     last_gate = None
 
@@ -584,6 +782,8 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
             last_gate = g.to_dict()
             wall = time.perf_counter() - t0
             rec = {"step": at, "wall_s": wall, "passed": g.passed, **{f"check_{k}": v for k, v in g.checks.items()}, **g.figures}
+            if "population_member" in policy.meta:
+                rec["member"] = policy.meta["population_member"]
             result.evals.append(rec)
             key = g.key()
             if best_key is None or key > best_key:
@@ -591,6 +791,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
                 result.best, result.best_gate = policy, g.to_dict()
             if g.passed and result.first_pass_step is None:
                 result.first_pass_step, result.first_pass_wall_s = at, wall
+                result.first_pass_policy, result.first_pass_gate = policy, g.to_dict()
                 passes_since = 0
             elif passes_since is not None:
                 passes_since += 1
@@ -604,7 +805,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
 
     while step < cfg.total_steps:
         if step < cfg.learning_starts:
-            u = env.rng.uniform(-1.0, 1.0, cfg.n_envs)
+            u = env.rng.uniform(-1.0, 1.0, n_rows)
         else:
             # noise on the *realized* action: outside [floor, kink] it would have no effect
             floor = np.maximum(-env.v / (cfg.reward.dt * -cfg.reward.a_min), -1.0)
@@ -637,8 +838,10 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
                 update_credit -= 1.0
         if step >= next_eval:
             next_eval += cfg.eval_every
-            gate.submit(step, agent.actor.to_policy(cfg.kind, agent.policy_meta(step)))
-            result.agent_states[step] = agent.state()
+            for policy in agent.policies(step):
+                gate.submit(step, policy)
+            if cfg.population == 1:
+                result.agent_states[step] = agent.state()
         if gate.pending and record(gate.ready(wait=step >= cfg.total_steps)):
             break  # evaluations still running are dropped: training stopped before their checkpoints mattered
     gate.close()
@@ -648,7 +851,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
         bar.close()
     result.steps = step
     result.wall_s = time.perf_counter() - t0
-    result.env_steps_per_s = step / result.wall_s
+    result.env_steps_per_s = step * cfg.population / result.wall_s
     return result
 
 
@@ -661,7 +864,8 @@ def save_run(result: TrainResult, out: Path) -> None:
         result.best.meta["gate"] = result.best_gate
         result.best.save(out / "policy.safetensors")
     for step, pol in result.checkpoints:
-        pol.save(out / "checkpoints" / f"step_{step:08d}.safetensors")
+        member = pol.meta.get("population_member")
+        pol.save(out / "checkpoints" / (f"step_{step:08d}" + ("" if member is None else f"_m{member}") + ".safetensors"))
         if step in result.agent_states:
             torch.save(result.agent_states[step], out / "checkpoints" / f"step_{step:08d}{AGENT_SUFFIX}")
     (out / "train_log.json").write_text(

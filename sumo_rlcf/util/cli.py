@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import functools
 import math
+import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -135,3 +136,19 @@ def kept(path: str | Path | None) -> str:
         return "nothing written"
     p = Path(path)
     return f"{p} kept as it was" if p.exists() else f"nothing written to {p}"
+
+
+def parse_seeds(text: str, top: int = 2**32 - 1) -> list[int]:
+    """``"1-10"``, ``"1,3,5"``, ``"7"`` or a mix (``"1-3,8"``) to a list of distinct seeds, in the order given."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        m = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", part)
+        if not m:
+            raise ValueError(f"--seeds {text!r}: expected seeds like 1-10, 1,3,5 or 7")
+        lo, hi = int(m[1]), int(m[2] or m[1])
+        if hi < lo:
+            raise ValueError(f"--seeds {text!r}: the range {lo}-{hi} runs backwards")
+        if hi > top:
+            raise ValueError(f"--seeds {text!r}: seeds go up to {top}")
+        seeds.extend(s for s in range(lo, hi + 1) if s not in seeds)
+    return seeds

@@ -1,0 +1,170 @@
+"""Population training: K agents in stacked networks learn exactly as K separate ones would, each from its own
+data; the benchmark over seeds; the staged gate."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from sumo_rlcf.training.config import AlgoConfig, TrainConfig, load_config
+from sumo_rlcf.training.gates import make_gate
+from sumo_rlcf.training.td3 import TD3, PopulationBuffer, PopulationTD3, save_run, train
+
+
+def _cfg(population=3, **kw) -> TrainConfig:
+    return TrainConfig(kind="follow", seed=5, population=population, n_envs=4,
+                       algo=AlgoConfig(batch_size=16, critic_hidden=[16, 16], **kw))
+
+
+def _fill(agent, rows_per_env: int = 40, seed: int = 0) -> None:
+    rng = np.random.default_rng(seed)
+    buf = agent.buffer()
+    n = agent.cfg.n_envs * agent.cfg.population
+    for _ in range(rows_per_env):
+        obs, nobs = rng.random((n, 4)), rng.random((n, 4))
+        buf.add(obs, rng.uniform(-1, 1, n), rng.normal(size=n), nobs, np.full(n, 0.9), np.arange(n))
+    return buf
+
+
+def test_the_buffer_gives_each_member_only_its_own_environments_rows():
+    buf = PopulationBuffer(3, 2, 10, 4, torch.Generator().manual_seed(0))
+    obs = np.arange(6, dtype=float)[:, None].repeat(4, axis=1)  # row i marked with env i
+    buf.add(obs, np.zeros(6), np.zeros(6), obs, np.ones(6), np.arange(6))
+    buf.add(obs[[5]], np.zeros(1), np.zeros(1), obs[[5]], np.ones(1), np.array([5]))
+    assert buf.count.tolist() == [2, 2, 3] and len(buf) == 2
+    o = buf.sample(200)[0]
+    for m in range(3):
+        assert set(o[m, :, 0].tolist()) == {2.0 * m, 2.0 * m + 1}
+
+
+def test_member_critics_are_each_members_own_networks():
+    agent = PopulationTD3(_cfg())
+    k, nc = 3, 2
+    obs, act = torch.rand(k, 8, 4), torch.rand(k, 8, 1) * 2 - 1
+    q = agent._q(agent.critic, obs, act)
+    first = agent._q(agent.critic, obs, act, first=True)
+    for m in range(k):
+        for c in range(nc):
+            i = m * nc + c
+            x = torch.cat([obs[m], act[m]], dim=1)
+            for j, (w, b) in enumerate(zip(agent.critic.weights, agent.critic.biases)):
+                x = torch.nn.functional.linear(x, w[i], b[i])
+                x = torch.relu(x) if j < len(agent.critic.weights) - 1 else x
+            torch.testing.assert_close(q[m, c], x)
+        torch.testing.assert_close(first[m], q[m, 0])
+
+
+def test_a_member_learns_from_its_own_data_alone():
+    """Changing member 1's replay data changes member 1's update and nothing of members 0 and 2."""
+    after = []
+    for data_seed in (0, 1):
+        agent = PopulationTD3(_cfg())
+        buf = _fill(agent, seed=0)
+        if data_seed:
+            buf.data[1] = torch.rand_like(buf.data[1])
+        for _ in range(4):
+            agent.update(buf)
+        after.append([p.detach().clone() for p in (*agent.actor.parameters(), *agent.critic.parameters())])
+    for p0, p1 in zip(*after):
+        rows = p0.shape[0]
+        per = rows // 3  # actor layers stack 3 members, critic layers 3 x 2 critics
+        same = [torch.equal(p0[m * per:(m + 1) * per], p1[m * per:(m + 1) * per]) for m in range(3)]
+        assert same == [True, False, True]
+
+
+def test_population_members_start_different_and_one_member_matches_a_lone_agent_update():
+    """Each member is a TD3 agent: with member 0's weights and the same minibatch, a lone agent's critic loss
+    gradient is member 0's share of the population's."""
+    agent = PopulationTD3(_cfg())
+    w = agent.actor.weights[0]
+    assert not torch.equal(w[0], w[1])
+    lone = TD3(TrainConfig(kind="follow", n_envs=4, algo=AlgoConfig(batch_size=16, critic_hidden=[16, 16],
+                                                                  batched_critics=True)))
+    with torch.no_grad():
+        for lw, pw in zip(lone.critic.weights, agent.critic.weights):
+            lw.copy_(pw[:2])
+        for lb, pb in zip(lone.critic.biases, agent.critic.biases):
+            lb.copy_(pb[:2])
+    obs, act, y = torch.rand(3, 16, 4), torch.rand(3, 16, 1), torch.rand(3, 16, 1)
+    loss = ((agent._q(agent.critic, obs, act) - y[:, None]) ** 2).mean(dim=(2, 3)).sum()
+    loss.backward()
+    lone_loss = sum(((q - y[0]) ** 2).mean() for q in lone.critic(obs[0], act[0]))
+    lone_loss.backward()
+    for lw, pw in zip(lone.critic.weights, agent.critic.weights):
+        torch.testing.assert_close(lw.grad, pw.grad[:2])
+
+
+def test_population_training_is_reproducible_and_saves_every_members_checkpoints(tmp_path):
+    cfg = TrainConfig(kind="free", seed=3, population=2, total_steps=1200, n_envs=4, learning_starts=400,
+                      eval_every=600, algo=AlgoConfig(actor_hidden=[8], critic_hidden=[16, 16], batch_size=32))
+    runs = [train(cfg, make_gate(cfg), progress=False, log=None, background_gate=False) for _ in range(2)]
+    for (_, p), (_, q) in zip(runs[0].checkpoints, runs[1].checkpoints):
+        for (wa, _), (wb, _) in zip(p.weights, q.weights):
+            np.testing.assert_array_equal(wa, wb)
+    res = runs[0]
+    assert [(e["step"], e["member"]) for e in res.evals] == [(600, 0), (600, 1), (1200, 0), (1200, 1)]
+    assert res.steps == 1200 and res.env_steps_per_s > 0
+    save_run(res, tmp_path)
+    names = sorted(p.name for p in (tmp_path / "checkpoints").iterdir())
+    assert names == [f"step_{s:08d}_m{m}.safetensors" for s in (600, 1200) for m in (0, 1)]
+    assert json.loads((tmp_path / "train_log.json").read_text())["evals"][1]["member"] == 1
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("population", 0, "population must be positive"),
+    ("init_policy", "default", "does not support init_policy"),
+])
+def test_population_settings_that_cannot_work_are_refused(key, value, message):
+    with pytest.raises(ValueError, match=message):
+        cfg = TrainConfig(kind="follow", **{"population": 2, key: value})
+        PopulationTD3(cfg)
+
+
+def test_the_staged_gate_decides_as_the_full_one_and_completes_a_passing_record():
+    from sumo_rlcf.eval.gate import GateLimits, evaluate_gate
+    from sumo_rlcf.model.registry import load_model
+    from sumo_rlcf.training.gates import arbitrated
+
+    m = load_model("default")
+    limits = GateLimits(n_episodes=50)
+    fn = arbitrated(m.free, m.follow)
+    short = evaluate_gate(fn, m.params, limits, with_advisories=False)
+    full = evaluate_gate(fn, m.params, limits)
+    assert short.checks == full.checks and short.advisories == {} and full.advisories
+    assert all(full.figures[k] == v for k, v in short.figures.items())
+    cfg = load_config("training/benchmark_follow.toml", population=2, eval_episodes=50)
+    g = make_gate(cfg, m.free)(m.follow)
+    assert g.passed and g.advisories == full.advisories
+
+
+def test_benchmark_seeds_are_parsed_and_bad_ones_named(capsys):
+    from sumo_rlcf.benchmark import main, summarize
+    from sumo_rlcf.util.cli import parse_seeds
+
+    assert parse_seeds("1-3,7,2") == [1, 2, 3, 7]
+    for bad, says in (("3-1", "runs backwards"), ("a", "expected seeds like"), ("1-", "expected seeds like")):
+        assert main(["--seeds", bad]) == 2
+        assert says in capsys.readouterr().err
+    assert main(["--seeds", "1", "--seed", "1"]) == 2
+    runs = [{"passed": True, "first_pass_wall_s": w} for w in (30.0, 50.0)] + [{"passed": False, "first_pass_wall_s": None}]
+    assert summarize(runs) == {"seeds": 3, "passed": 2, "median_first_pass_wall_s": 50.0, "worst_first_pass_wall_s": None}
+
+
+def test_benchmark_writes_a_loadable_model_per_passing_seed(tmp_path, capsys):
+    """A free-policy benchmark (its gate passes within a few thousand steps): benchmark.json and the model file."""
+    from sumo_rlcf.benchmark import main
+    from sumo_rlcf.model.registry import load_model
+
+    cfg = tmp_path / "free.toml"
+    cfg.write_text('kind = "free"\nseed = 1\ntotal_steps = 30000\nn_envs = 8\npopulation = 2\nlearning_starts = 1000\n'
+                   'updates_per_step = 2.0\neval_every = 2000\n[algo]\nactor_hidden = [16]\nbatch_size = 128\n'
+                   'n_step = 3\n')
+    out = tmp_path / "bench"
+    rc = main(["--config", str(cfg), "--seeds", "1", "--out", str(out), "--no-progress"])
+    report = json.loads((out / "benchmark.json").read_text())
+    run = report["runs"][0]
+    assert rc == (0 if run["passed"] else 1) and report["seeds"] == 1
+    if run["passed"]:
+        model = load_model(run["policy"])
+        assert model.meta["gate"]["passed"] and model.free.meta["population_member"] == run["first_pass_member"]
