@@ -118,3 +118,21 @@ def test_stress_emergency_advisory_and_checkpoint_order():
     safe = GateResult(True, {"c": True}, {"score": 1.0}, advisories={"stress_emergency": True, "steady_following": False, "x": False})
     comfy = GateResult(True, {"c": True}, {"score": 9.0}, advisories={"stress_emergency": False, "steady_following": True, "x": True})
     assert safe.key() > comfy.key()
+
+
+def test_the_gate_scales_to_the_driver_and_names_a_check_it_cannot_pass():
+    from dataclasses import replace
+
+    from sumo_rlcf.core.reward import RewardParams
+    from sumo_rlcf.eval.gate import GateLimits, driver_limits, infeasible_checks
+
+    table3 = RewardParams()
+    assert driver_limits(table3) == GateLimits() and infeasible_checks(table3, GateLimits()) == {}
+    # the OpenACC platoon3 driver: b_comf 0.66 m/s^2 cannot stop behind a leader braking at -9 within 3 b_comf
+    gentle = replace(table3, b_comf=0.66, a_max=1.04, g_min=3.0, T=1.1)
+    lim = driver_limits(gentle)
+    assert lim.approach_decel_max == 2.5 * 0.33 and lim.emergency_decel_max == 6.0 * 0.33
+    why = infeasible_checks(gentle, lim)
+    assert list(why) == ["emergency_stop"] and "needs at least 2.98 m/s^2" in why["emergency_stop"]
+    # the same driver keeping a 3 s time gap can
+    assert infeasible_checks(replace(gentle, T=3.0), lim) == {}

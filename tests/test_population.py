@@ -151,20 +151,43 @@ def test_benchmark_seeds_are_parsed_and_bad_ones_named(capsys):
     assert summarize(runs) == {"seeds": 3, "passed": 2, "median_first_pass_wall_s": 50.0, "worst_first_pass_wall_s": None}
 
 
-def test_benchmark_writes_a_loadable_model_per_passing_seed(tmp_path, capsys):
-    """A free-policy benchmark (its gate passes within a few thousand steps): benchmark.json and the model file."""
-    from sumo_rlcf.benchmark import main
+def test_benchmark_writes_benchmark_json_and_a_loadable_model_of_the_first_pass(tmp_path, monkeypatch, capsys):
+    """Two seeds of a tiny free-policy population under a stand-in gate that member 1 passes from step 1000 on:
+    each seed's first pass, its member, and a model file ``load_model`` reads."""
+    from sumo_rlcf import benchmark
+    from sumo_rlcf.eval.gate import GateResult
     from sumo_rlcf.model.registry import load_model
 
+    def gate(cfg, free=None):
+        def judge(pol):
+            ok = pol.meta["population_member"] == 1 and pol.meta["steps"] >= 1000
+            return GateResult(ok, {"stand_in": ok}, {"score": float(pol.meta["steps"])})
+        return judge
+
+    monkeypatch.setattr(benchmark, "make_gate", gate)
     cfg = tmp_path / "free.toml"
-    cfg.write_text('kind = "free"\nseed = 1\ntotal_steps = 30000\nn_envs = 8\npopulation = 2\nlearning_starts = 1000\n'
-                   'updates_per_step = 2.0\neval_every = 2000\n[algo]\nactor_hidden = [16]\nbatch_size = 128\n'
-                   'n_step = 3\n')
+    cfg.write_text('kind = "free"\nseed = 1\ntotal_steps = 3000\nn_envs = 4\npopulation = 2\nlearning_starts = 200\n'
+                   'eval_every = 500\n[algo]\nactor_hidden = [8]\ncritic_hidden = [8, 8]\nbatch_size = 16\n')
     out = tmp_path / "bench"
-    rc = main(["--config", str(cfg), "--seeds", "1", "--out", str(out), "--no-progress"])
+    assert benchmark.main(["--config", str(cfg), "--seeds", "4-5", "--out", str(out), "--no-progress"]) == 0
     report = json.loads((out / "benchmark.json").read_text())
-    run = report["runs"][0]
-    assert rc == (0 if run["passed"] else 1) and report["seeds"] == 1
-    if run["passed"]:
+    assert (report["seeds"], report["passed"], report["population"]) == (2, 2, 2)
+    for run, seed in zip(report["runs"], (4, 5)):
+        assert (run["seed"], run["passed"], run["first_pass_step"], run["first_pass_member"]) == (seed, True, 1000, 1)
         model = load_model(run["policy"])
-        assert model.meta["gate"]["passed"] and model.free.meta["population_member"] == run["first_pass_member"]
+        assert model.free.meta["population_member"] == 1 and model.meta["gate"]["passed"]
+        assert (out / f"seed_{seed}" / "train_log.json").is_file()
+    assert report["worst_first_pass_wall_s"] >= report["median_first_pass_wall_s"] > 0
+    assert "passed 2 of 2" in capsys.readouterr().out
+
+
+def test_the_peer_comparison_names_what_is_missing(monkeypatch, capsys):
+    import importlib.util
+
+    from sumo_rlcf import peer_benchmark
+
+    assert peer_benchmark.main(["--seeds", "2-1"]) == 2
+    assert "runs backwards" in capsys.readouterr().err
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name: None)
+    assert peer_benchmark.main(["--seeds", "1"]) == 2
+    assert 'pip install -e ".[peer]"' in capsys.readouterr().err

@@ -273,11 +273,12 @@ def test_crossval_training_configs_cover_the_data_speed_range():
     assert cfgs["follow"].free_policy == "free.safetensors" and cfgs["follow"].total_steps == 2000
     assert cfgs["follow"].n_envs == 8 and not cfgs["follow"].algo.batched_critics and cfgs["follow"].leader.smooth_frac == 0.5
     fast = crossval_training.training_configs(cal, lv, 2000, 1000, "free.safetensors", fast=True, smooth_frac=1.0)
-    for kind, per_step in (("free", 12.0), ("follow", 4.0)):
+    for kind, (n_envs, critic, gamma) in (("free", (8, [32, 32], 0.95)), ("follow", (12, [32, 32], 0.97))):
         c = fast[kind]
-        assert (c.n_envs, c.updates_per_step, c.algo.batch_size, c.algo.batched_critics, c.algo.fused_adam) == (48, per_step, 1024, True, True)
+        assert (c.n_envs, c.updates_per_step, c.population, c.algo.batch_size, c.algo.fused_adam) == (n_envs, 1.0, 4, 256, True)
+        assert (c.algo.critic_hidden, c.algo.gamma) == (critic, gamma)
         assert c.reward.b_comf == 1.5 and c.total_steps == (1000 if kind == "free" else 2000)
-    assert fast["follow"].leader.smooth_frac == 1.0
+    assert fast["follow"].leader.smooth_frac == 1.0 and fast["follow"].env.rest_start_frac == 0.2
     assert crossval.main(["--data", __file__, "--smooth-frac", "2"]) == 2
 
 

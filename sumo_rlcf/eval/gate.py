@@ -26,7 +26,7 @@ numpy model, on a policy during training, or on anything else.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -62,6 +62,33 @@ class GateLimits:
     gain_freqs_hz: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5)
 
 
+EMERGENCY_SPEED_MPS, EMERGENCY_LEADER_DECEL_MPS2 = 12.0, 9.0
+"""The emergency phase of the section 5.1 leader (``core.leader.external_leader_profile``): from 12 m/s to a stop
+at -9 m/s^2."""
+
+
+def driver_limits(params: RewardParams, base: GateLimits = GateLimits()) -> GateLimits:
+    """The gate's limits scaled to a driver: the approach and emergency deceleration limits in proportion to its
+    b_comf (the defaults, 2.5 and 6 m/s^2, are 1.25 and 3 times Table 3's b_comf of 2 m/s^2, so Table 3's driver
+    keeps them). g_min, T and v_des enter the checks through ``params`` already."""
+    k = float(params.b_comf) / RewardParams().b_comf
+    return replace(base, approach_decel_max=base.approach_decel_max * k, emergency_decel_max=base.emergency_decel_max * k)
+
+
+def infeasible_checks(params: RewardParams, limits: GateLimits) -> dict[str, str]:
+    """The checks no driver of ``params`` can pass within ``limits``, with the reason: the emergency stop, where
+    even from its equilibrium gap ``g_min + T v`` the deceleration needed to stop behind the leader exceeds the
+    emergency limit."""
+    v, b = EMERGENCY_SPEED_MPS, EMERGENCY_LEADER_DECEL_MPS2
+    gap = float(params.g_min) + float(params.T) * v
+    need = v**2 / (2.0 * (gap + v**2 / (2.0 * b)))
+    if need <= limits.emergency_decel_max:
+        return {}
+    return {"emergency_stop": f"stopping from {v:g} m/s behind a leader braking at -{b:g} m/s^2 from its equilibrium "
+                              f"gap of {gap:.1f} m needs at least {need:.2f} m/s^2, above the limit of "
+                              f"{limits.emergency_decel_max:.2f} m/s^2 for its b_comf of {float(params.b_comf):g}"}
+
+
 SAFETY_ADVISORIES = ("stress_emergency",)
 """Advisories that rank before the others when choosing a checkpoint: safety before comfort."""
 
@@ -75,6 +102,9 @@ class GateResult:
     limits: dict = field(default_factory=dict)
     advisories: dict[str, bool] = field(default_factory=dict)
     """Checks beyond the gate's, reported and preferred when choosing checkpoints."""
+    infeasible: dict[str, str] = field(default_factory=dict)
+    """Checks that no driver with these parameters can pass under these limits, each with the reason
+    (``infeasible_checks``); they still count as failed."""
 
     def key(self) -> tuple:
         """Ordering of checkpoints: passed, checks passed, safety advisories passed, other advisories passed, score."""
@@ -87,7 +117,8 @@ class GateResult:
         if self.advisories:
             marks += " | advisory: " + ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in self.advisories.items())
         figs = ", ".join(f"{k}={v:.3g}" for k, v in self.figures.items())
-        return f"gate {'PASSED' if self.passed else 'failed'}: {marks} | {figs}"
+        why = "".join(f" | {k} infeasible for this driver: {v}" for k, v in self.infeasible.items())
+        return f"gate {'PASSED' if self.passed else 'failed'}: {marks} | {figs}{why}"
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -138,7 +169,7 @@ def evaluate_gate(
         figures["smooth_time_gap_s"], _ = following_time_gap(tg_tr, lv_s, params)
         checks["time_gap"] = time_gap_within(figures["smooth_time_gap_s"], params.T, limits.time_gap_rel_tol)
         checks["time_gap_no_collision"] = not tg_tr.collided.any()
-        return GateResult(all(checks.values()), checks, figures, asdict(limits), {})
+        return GateResult(all(checks.values()), checks, figures, asdict(limits), {}, infeasible_checks(params, limits))
 
     # from rest behind a standing leader (queues, a ring started from rest): close up to g_min, never stall
     g0 = np.array(STANDSTILL_START_GAPS_M)
@@ -177,7 +208,7 @@ def evaluate_gate(
     res = evaluate_family(emergency_family(params), "model", accel_fn)
     figures["stress_emergency_avoidable_collisions"] = float(res.collisions_avoidable)
     advisories["stress_emergency"] = res.collisions_avoidable == 0
-    return GateResult(all(checks.values()), checks, figures, asdict(limits), advisories)
+    return GateResult(all(checks.values()), checks, figures, asdict(limits), advisories, infeasible_checks(params, limits))
 
 
 def string_gain(accel_fn: AccelFn, params: RewardParams, limits: GateLimits = GateLimits(), freqs_hz=None):

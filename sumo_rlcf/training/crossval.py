@@ -28,7 +28,7 @@ FAST_TRAINER = {"free": "benchmark_free.toml", "follow": "benchmark_follow.toml"
 FAST_KEYS = ("n_envs", "updates_per_step", "population")
 
 
-FAST_ALGO_KEYS = ("batch_size", "batched_critics", "fused_adam", "critic_hidden")
+FAST_ALGO_KEYS = ("batch_size", "batched_critics", "fused_adam", "critic_hidden", "gamma")
 
 
 FAST_ENV_KEYS = ("rest_start_frac",)

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from sumo_rlcf.core.observation import follow_observation, free_observation
-from sumo_rlcf.eval.gate import GateLimits, GateResult, evaluate_free_gate, evaluate_gate
+from sumo_rlcf.eval.gate import GateLimits, GateResult, driver_limits, evaluate_free_gate, evaluate_gate
 from sumo_rlcf.eval.styled_gate import styled_follow_gate, styled_free_gate
 from sumo_rlcf.model.policy import Model, Policy, arbitrate, load_policy
 from sumo_rlcf.model.registry import load_free_policy
@@ -32,7 +32,7 @@ def make_gate(cfg: TrainConfig, free: Policy | None = None):
         return make_styled_gate(cfg, free)
     if cfg.kind == "free":
         return lambda pol: evaluate_free_gate(lambda v, a: pol.accel(free_observation(v, a, pol.params)), cfg.reward)
-    limits = GateLimits(n_episodes=cfg.eval_episodes)
+    limits = driver_limits(cfg.reward, GateLimits(n_episodes=cfg.eval_episodes))
     if cfg.population > 1:
         return lambda pol: staged_gate(arbitrated(free, pol), cfg.reward, limits, free is not None)
     return lambda pol: evaluate_gate(arbitrated(free, pol), cfg.reward, limits, check_free=free is not None)
@@ -55,7 +55,7 @@ def run_training(cfg: TrainConfig, out: Path, progress: bool = True):
     return result
 
 
-def reselect(run_dir: str | Path, free: Policy, limits: GateLimits = GateLimits()) -> tuple[Policy, GateResult, int]:
+def reselect(run_dir: str | Path, free: Policy, limits: GateLimits | None = None) -> tuple[Policy, GateResult, int]:
     """Choose a follow run's best checkpoint again, gated with the given free policy.
 
     The follow policy trains without the free one; only the gate arbitrates
@@ -69,18 +69,21 @@ def reselect(run_dir: str | Path, free: Policy, limits: GateLimits = GateLimits(
     for f in files:
         pol = load_policy(f)
         if pol.style:
-            g = styled_follow_gate(pol, free, pol.params, limits.n_episodes)
+            g = styled_follow_gate(pol, free, pol.params, (limits or GateLimits()).n_episodes)
         else:
-            g = evaluate_gate(arbitrated(free, pol), pol.params, limits, check_free=True)
+            lim = driver_limits(pol.params) if limits is None else limits
+            g = evaluate_gate(arbitrated(free, pol), pol.params, lim, check_free=True)
         key = g.key()
         if best is None or key > best[0]:
             best = (key, pol, g, int(f.stem.split("_")[1]))
     return best[1], best[2], best[3]
 
 
-def model_gate(model: Model, limits: GateLimits = GateLimits()) -> GateResult:
-    """The synthetic gate on a full arbitrated model (a style-conditioned one: ``styled_follow_gate`` of the model as
-    it drives, its policy fed through its time-gap map and follow v_des band)."""
+def model_gate(model: Model, limits: GateLimits | None = None) -> GateResult:
+    """The synthetic gate on a full arbitrated model, its limits scaled to the model's driver (``driver_limits``) unless
+    given (a style-conditioned one: ``styled_follow_gate`` of the model as it drives, its policy fed through its
+    time-gap map and follow v_des band)."""
+    limits = driver_limits(model.params) if limits is None else limits
     if model.follow.style:
         return styled_follow_gate(model.follow, model.free, model.params, limits.n_episodes, fed=model.policy_inputs)
     return evaluate_gate(model.acceleration, model.params, limits, check_free=True)

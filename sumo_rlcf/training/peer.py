@@ -16,7 +16,7 @@ import numpy as np
 from sumo_rlcf.model.policy import Policy
 from sumo_rlcf.training import gym_env
 from sumo_rlcf.training.config import TrainConfig
-from sumo_rlcf.training.td3 import GateRunner
+from sumo_rlcf.training.td3 import GateRunner, one_thread
 
 ENV_ID = {"follow": "sumo_rlcf/Follow-v0", "free": "sumo_rlcf/Free-v0"}
 
@@ -37,6 +37,7 @@ def train_sb3(cfg: TrainConfig, gate_fn, wall_budget_s: float) -> dict:
     from stable_baselines3.common.noise import NormalActionNoise  # the optional extra, as above
 
     a = cfg.algo
+    one_thread()  # as this project's trainer: the gate runs on the second core
     gym_env.register()
     env = gym.make(ENV_ID[cfg.kind], params=cfg.reward, **({"ou": cfg.leader} if cfg.kind == "follow" else {}),
                    config=cfg.env)

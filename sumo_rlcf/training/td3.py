@@ -730,6 +730,12 @@ class GateRunner:
             self.pool.shutdown(wait=False, cancel_futures=True)
 
 
+def one_thread() -> None:
+    """Torch and BLAS on one thread: the second core is the background gate's."""
+    torch.set_num_threads(1)
+    limit_blas_threads(1)
+
+
 def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, background_gate: bool | None = None) -> TrainResult:
     """Train one policy; ``gate_fn(policy) -> GateResult`` is evaluated every ``eval_every`` steps.
 
@@ -743,8 +749,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
     back pickled: a ``gate_fn`` returning anything but a module-level class
     (``GateResult`` is one) needs ``background_gate=False``.
     """
-    torch.set_num_threads(1)
-    limit_blas_threads(1)
+    one_thread()
     agent = PopulationTD3(cfg) if cfg.population > 1 else TD3(cfg)
     rng = np.random.default_rng(cfg.seed)
     n_rows = cfg.n_envs * cfg.population  # each member steps its own cfg.n_envs environments
