@@ -205,6 +205,94 @@ def test_green_light_is_passed_without_slowing_down(rules, tmp_path, monkeypatch
     _expect(facts, rules, ("red_stops_the_next_car",))
 
 
+def _signalled_cross(folder: Path, green_from: tuple[str, ...]) -> None:
+    """The four-arm junction of :func:`_cross` under a signal, the west-east road the major one in the network's
+    static right of way, with one phase: green for the links from ``green_from``, red for the others."""
+    net = _cross(folder, "traffic_light", major_priority=3)
+    cons = [c for c in ET.parse(net).getroot().iter("connection") if c.get("tl") == "J"]
+    state = ["r"] * (1 + max(int(c.get("linkIndex")) for c in cons))
+    for c in cons:
+        if c.get("from") in green_from:
+            state[int(c.get("linkIndex"))] = "G"
+    tll = f'<tlLogic id="J" type="static" programID="0" offset="0"><phase duration="200" state="{"".join(state)}"/></tlLogic>'
+    pts = {"W": (-300, 0), "E": (300, 0), "S": (0, -300), "N": (0, 300)}
+    nodes = '<node id="J" x="0" y="0" type="traffic_light"/>'
+    nodes += "".join(f'<node id="{k}" x="{x}" y="{y}"/>' for k, (x, y) in pts.items())
+    edges = ""
+    for a, b in ("SJ", "JN", "NJ", "JS", "WJ", "JE", "EJ", "JW"):
+        prio = 3 if "W" in a + b or "E" in a + b else 1
+        edges += f'<edge id="{a}{b}" from="{a}" to="{b}" speed="13.89" priority="{prio}"/>'
+    _net(folder, nodes, edges, tll=tll)
+
+
+@RULES
+def test_green_light_does_not_yield_to_cross_traffic_facing_red(rules, tmp_path, monkeypatch):
+    """Green for the minor road (south to north), red for the major one: G crosses on green without stopping while
+    X, on the major road and due at the junction at the same moment, stops at its red. SUMO's junction foe pairs
+    rank X first (the network's static right of way); at a signal only the light counts."""
+    _signalled_cross(tmp_path, ("SJ", "NJ"))
+    routes = _rl() + '<route id="minor" edges="SJ JN"/><route id="major" edges="WJ JE"/>'
+    routes += '<vehicle id="G" type="rl" route="minor" depart="0" departPos="100" departSpeed="13.89"/>'
+    routes += '<vehicle id="X" type="rl" route="major" depart="0" departPos="100" departSpeed="13.89"/>'
+    run = _run(_scenario(tmp_path, routes, 40.0), 40.0, rules, monkeypatch)
+    g_v, g_lanes = run.col("G", "speed"), run.lanes("G")
+    x_lanes = run.lanes("X")
+    facts = {
+        "green_not_slowed": min(v for lane, v in zip(g_lanes, g_v) if lane == "SJ_0" or lane.startswith(":")) > 13.0,
+        "green_crosses": "JN_0" in g_lanes,
+        "red_stops": all(lane == "WJ_0" for lane in x_lanes),
+        "no_red_light_violation": run.metrics["red_light_violations"] == 0,
+        "no_collision": run.metrics["collisions"] == 0,
+    }
+    _expect(facts, rules, ("red_stops",))
+
+
+class _SiblingSim:
+    """Just what ``Lookahead._sibling_leaders`` asks of SUMO: lane ``in_0`` has two movements, straight through
+    ``:J_0_0`` and right through ``:J_1_0`` (both 20 m), and one vehicle F, 5 m long, on the right turn."""
+
+    def __init__(self, f_pos_m: float):
+        self.f_pos_m = f_pos_m
+
+    def lane_vias(self, lane):
+        return (":J_0_0", ":J_1_0")
+
+    def lane_vehicles(self, lane):
+        return ("F",) if lane == ":J_1_0" else ()
+
+    def length_m(self, veh):
+        return 5.0
+
+    def lane_positions_m(self, vehs):
+        return np.array([self.f_pos_m])
+
+    def speeds_mps(self, vehs):
+        return np.array([3.0])
+
+    def lane_info(self, lane):
+        return 20.0, 13.89
+
+    def lane_next(self, lane):
+        return "out_0"
+
+
+@pytest.mark.parametrize(
+    "ego_to_end_m, f_pos_m, leader_gap_m",
+    [(10.0, 7.0, 12.0), (-1.0, 7.0, 1.0), (-15.0, 7.0, None), (-6.0, 7.0, None)],
+    ids=["ego_before_the_line", "ego_just_inside", "ego_far_inside", "f_back_level_with_ego_front"],
+)
+def test_a_vehicle_turning_off_is_a_leader_only_ahead_of_the_ego(ego_to_end_m, f_pos_m, leader_gap_m):
+    """F has left the ego's lane for the right turn and its back (2 m into the junction) is still where the two
+    movements share the junction: a leader of the straight-on ego while it is ahead of the ego's front, never once
+    the ego has passed it (that had read as a negative gap and set off the emergency brake inside junctions)."""
+    look = Lookahead(_SiblingSim(f_pos_m), DT)
+    got = look._sibling_leaders("in_0", ":J_0_0", ego_to_end_m)
+    if leader_gap_m is None:
+        assert got == []
+    else:
+        assert got == [(pytest.approx(leader_gap_m), 3.0)]
+
+
 # -- unsignalised junctions --------------------------------------------------------------------------------------------
 @RULES
 def test_minor_road_waits_for_the_major_road_foe_then_goes(rules, tmp_path, monkeypatch):

@@ -46,6 +46,9 @@ class Driver:
     route_index: int = 0
     move_via: str = ""
     move_state: str = ""
+    move_yield_state: str = ""
+    """The yielding state (``g``, ``m``, ...) that movement last had before the vehicle entered it, '' if none: a
+    permissive turn caught by yellow at the line still yields to oncoming traffic passing on yellow."""
     """The first internal lane and the link state of the junction movement the vehicle is in or about to make."""
     origin: str = ""
     """The last lane outside a junction."""
@@ -239,16 +242,26 @@ class Lookahead:
         if inside or to_end <= v * v / (2.0 * d.b_comf) + JUNCTION_WATCH_M:
             # SUMO's foe pairs decide before the junction; inside it, the crossings of its own path do (below), which
             # know the waiting points of internal junctions (pairs there had two vehicles wait for each other)
-            for foe, e_dist, f_dist, e_exit, f_exit, _el, _fl, e_yield, _f_yield in ([] if inside or not self.foe_pairs else self._foes(t, vid, v, to_end)):
-                if f_dist > 0 and not e_yield:
+            # SUMO's pair answer is the junction's static right of way; at a signal a green link (G) yields to no
+            # approaching foe, only to one inside the conflict area, and a foe facing red will stop
+            ego_priority = bool(links) and links[0][5] in ob.PASS_STATES
+            for foe, e_dist, f_dist, e_exit, f_exit, _el, f_lane, e_yield, _f_yield in ([] if inside or not self.foe_pairs else self._foes(t, vid, v, to_end)):
+                if f_dist > 0 and (not e_yield or ego_priority or self._faces_red(f_lane)):
                     continue
                 f_speed = float(sim.speeds_mps([foe])[0]) if f_dist > 0 else 0.0
                 stop_at = ob.conflict_stop(e_dist, e_exit, f_dist, f_exit, f_speed, e_yield, v, d.length_m, d.a_max, d.v_cap_mps)
                 if stop_at is not None:
-                    # not yet in the junction: wait at the stop line, where a waiting vehicle blocks no other movement
-                    found.append(ob.stop_leader(stop_at if inside else min(stop_at, to_end)))
+                    # not yet in the junction: wait at the stop line, where a waiting vehicle blocks no other
+                    # movement, or, yielding to a foe that has not arrived yet, at the movement's waiting point
+                    permissive = bool(links) and links[0][5] == ob.PERMISSIVE_STATE and f_dist > 0 and e_yield
+                    wait = self._waiting_point(links[0][4], to_end) if permissive else to_end
+                    found.append(ob.stop_leader(stop_at if inside else min(stop_at, wait)))
             if not inside and links and links[0][4]:
+                if links[0][4] != d.move_via or links[0][5] in ob.PASS_STATES:
+                    d.move_yield_state = ""
                 d.move_via, d.move_state = links[0][4], links[0][5]
+                if d.move_state in ob.YIELD_STATES:
+                    d.move_yield_state = d.move_state
                 found += self._crossing_foes(d, links[0][4], links[0][5], to_end, v)
             elif inside and d.move_via:
                 found += self._crossing_foes(d, lane, d.move_state, -pos, v, pos)
@@ -275,6 +288,23 @@ class Lookahead:
             d.next_check_s = t + (to_end - attention) / max(d.v_cap_mps, v, 1.0)
         else:
             d.next_check_s = t
+
+    def _waiting_point(self, via: str, to_end: float) -> float:
+        """Distance to where a permissive turn waits for the movement starting with internal lane ``via``: the
+        end of that lane where an internal junction follows it (SUMO's waiting point), else the stop line."""
+        if via and self.sim.lane_next(via).startswith(":"):
+            return to_end + self.sim.lane_info(via)[0]
+        return to_end
+
+    def _faces_red(self, via: str) -> bool:
+        """Whether the link driving through internal lane ``via`` shows red or red-yellow now (cached for the step)."""
+        origin = self.sim.via_origin(via)
+        if origin is None:
+            return False
+        state = self._state_cache.get(origin)
+        if state is None:
+            state = self._state_cache[origin] = self.sim.link_state(*origin)
+        return state in ob.RED_STATES
 
     def _late_for_yellow(self, vid: str, dist: float, v: float, v_turn: float) -> bool:
         """A vehicle that cannot stop comfortably for a yellow still stops (up to 4.5 m/s^2) if it would not reach
@@ -414,6 +444,10 @@ class Lookahead:
             ahead = -pos  # the movement's start lies behind the vehicle
         else:
             wait_at, ahead = to_end, to_end
+        # a permissive turn at a signal (g) with an internal junction waits for oncoming traffic at its waiting
+        # point, as SUMO's drivers do: closer to the conflict, and through the junction when its phase ends
+        permissive = d.move_yield_state == ob.PERMISSIVE_STATE
+        yield_at = wait_at if inside or not permissive else self._waiting_point(lane, to_end)
 
         def stop(at: float | None) -> list:
             """The obstacle, unless the vehicle can no longer stop there at 4.5 m/s^2 (then it goes on)."""
@@ -421,8 +455,8 @@ class Lookahead:
                 return []
             return [ob.stop_leader(at)]
 
-        yielding = state in ob.YIELD_STATES
-        phase_over = False
+        yielding = state in ob.YIELD_STATES or bool(d.move_yield_state)
+        phase_over = yielding and state not in ob.YIELD_STATES  # before the line, its yield link turned yellow or red
         if yielding and to_end < 0.0 and d.move_via:
             origin = sim.via_origin(d.move_via)
             # its phase is over: it clears the junction, which the movements turning green must let it do; the
@@ -476,12 +510,13 @@ class Lookahead:
             in_len = sim.lane_info(origin[0])[0]
             for w, w_pos, w_v in on_lane(origin[0]):
                 to_line = in_len - w_pos
-                if w_v < 0.5 or (f_state not in ob.PASS_STATES and w_v * w_v < 2.0 * ob.COMMIT_DECEL_MPS2 * to_line):
-                    continue  # standing, or able to stop for its yellow or red
+                can_stop = self.yellow_decel if f_state in ob.YELLOW_STATES else ob.COMMIT_DECEL_MPS2
+                if w_v < 0.5 or (f_state not in ob.PASS_STATES and w_v * w_v < 2.0 * can_stop * to_line):
+                    continue  # standing, or able to stop for its yellow (as SUMO's yellow rule asks) or red
                 if t_clear is None:
                     t_clear = ob.time_to_cover(ahead + total + d.length_m, v, 0.5 * d.a_max, d.v_cap_mps)
                 if (to_line + c_foe - half) / w_v < t_clear + ob.CONFLICT_GAP_S:
-                    got = stop(wait_at)
+                    got = stop(yield_at)
                     if got:  # the waiting point, unless a blocked crossing comes first
                         return got if not best or got[0][0] < best[0][0] else best
         return best
@@ -524,7 +559,7 @@ class Lookahead:
         return self._lengths[w]
 
     def _sibling_leaders(self, lane: str, via: str, to_end: float) -> list[tuple[float, float]]:
-        """Vehicles that left this lane for another movement and whose back is still where the movements share
+        """Vehicles ahead of the ego that left this lane for another movement and whose back is still where the movements share
         the junction (or still on the lane), as leaders ``(gap m, speed m/s)``; ``to_end``: the ego's distance to
         the stop line (negative inside). SUMO counts them as no junction foe, and ``getLeader`` follows the
         ego's own movement only."""
@@ -539,7 +574,7 @@ class Lookahead:
                     if w not in self._lengths:
                         self._lengths[w] = sim.length_m(w)
                     back = offset + float(sim.lane_positions_m([w])[0]) - self._lengths[w]
-                    if back < ob.SHARED_START_M:
+                    if back < ob.SHARED_START_M and to_end + back > 0.0:  # ahead of the ego's front, not behind it
                         out.append((to_end + back, float(sim.speeds_mps([w])[0])))
                 offset += sim.lane_info(other)[0]
                 other = sim.lane_next(other)
