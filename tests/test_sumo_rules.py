@@ -295,11 +295,12 @@ def test_a_vehicle_turning_off_is_a_leader_only_ahead_of_the_ego(ego_to_end_m, f
 
 class _YellowSim:
     """Just what ``Lookahead._crossing_foes`` asks of SUMO for one left turn ``:J_L_0`` (8 m to its waiting point,
-    then ``:J_L2_0``) crossing the oncoming straight-on lane ``:J_S_0``, entered from ``SJ_0`` (100 m) by link 1,
-    whose state is ``foe_state``; on ``SJ_0`` drives O at ``foe_speed`` m/s, ``foe_to_line`` m before the line."""
+    then ``:J_L2_0``), entered from ``NJ_0``, crossing the oncoming straight-on lane ``:J_S_0``, entered from
+    ``SJ_0`` (100 m); every link shows ``state``; on ``SJ_0`` drives O at ``foe_speed`` m/s, ``foe_to_line`` m
+    before the line."""
 
-    def __init__(self, foe_state: str, foe_speed: float, foe_to_line: float):
-        self.foe_state, self.foe_speed, self.foe_to_line = foe_state, foe_speed, foe_to_line
+    def __init__(self, state: str, foe_speed: float, foe_to_line: float):
+        self.state, self.foe_speed, self.foe_to_line = state, foe_speed, foe_to_line
 
     def lane_info(self, lane):
         return {"SJ_0": 100.0, ":J_L_0": 8.0}.get(lane, 20.0), 13.89
@@ -319,34 +320,33 @@ class _YellowSim:
     def length_m(self, veh):
         return 5.0
 
+    def via_origin(self, via):
+        return ("NJ_0", 0)
+
     def link_state(self, lane, index):
-        return self.foe_state
+        return self.state
 
 
 @pytest.mark.parametrize(
-    "yielded_before, foe_state, foe_speed, foe_to_line, waits",
-    [
-        (True, "y", 12.0, 30.0, True),
-        (True, "y", 12.0, 50.0, False),
-        (False, "y", 12.0, 30.0, False),
-    ],
+    "yielded_before, foe_speed, foe_to_line, waits",
+    [(True, 12.0, 30.0, True), (True, 12.0, 50.0, False), (False, 12.0, 30.0, False)],
     ids=["oncoming_passes_on_yellow", "oncoming_can_stop", "protected_turn"],
 )
-def test_permissive_turn_caught_by_yellow_still_yields(yielded_before, foe_state, foe_speed, foe_to_line, waits):
-    """L, turning left on a permissive green (``g``), is 0.75 m before the line at 2.8 m/s when its light turns
-    yellow: too close to stop at b_comf, so it goes. The oncoming O, 30 m before its line at 12 m/s, cannot stop
-    for its yellow at the scenario's 2 m/s^2 either and passes: L must let it by, waiting at its waiting point
-    (it had crossed in front of O, a junction collision in the signalised grid). O 50 m away stops for its
-    yellow; a protected turn (``G`` before the yellow) has no oncoming traffic to yield to."""
+def test_permissive_turn_caught_by_yellow_still_yields(yielded_before, foe_speed, foe_to_line, waits):
+    """L, turning left on a permissive green (``g``), was too close to the line to stop when its light turned
+    yellow and has just entered the junction, at 2.8 m/s. The oncoming O, 30 m before its line at 12 m/s, cannot
+    stop for its yellow at the scenario's 2 m/s^2 either and passes: L must let it by at its waiting point (it had
+    crossed in front of O: ``y`` is no yield state; a junction collision in the signalised grid). O 50 m away
+    stops for its yellow; a protected turn (``G`` before the yellow) has no oncoming traffic to yield to."""
     from sumo_rlcf.sumo.lookahead import Driver
 
-    look = Lookahead(_YellowSim(foe_state, foe_speed, foe_to_line), DT, yellow_decel=2.0)
+    look = Lookahead(_YellowSim("y", foe_speed, foe_to_line), DT, yellow_decel=2.0)
     look._movements[":J_L_0"] = (20.0, [(":J_S_0", 12.0, 10.0, 2.0, (), False, ("SJ_0", 1))])
     d = Driver(5.0, 2.0, 1.0, 2.0, 2.0, 15.0, 1.0, ("NJ", "JE"), False)
     d.origin, d.move_via, d.move_state = "NJ_0", ":J_L_0", "y"
     d.move_yield_state = "g" if yielded_before else ""
-    got = look._crossing_foes(d, ":J_L_0", "y", 0.75, 2.8)
-    assert got == ([(pytest.approx(0.75 + 8.0), 0.0)] if waits else [])
+    got = look._crossing_foes(d, ":J_L_0", "y", -0.5, 2.8, pos=0.5)
+    assert got == ([(pytest.approx(8.0 - 0.5), 0.0)] if waits else [])
 
 
 # -- unsignalised junctions --------------------------------------------------------------------------------------------

@@ -251,11 +251,8 @@ class Lookahead:
                 f_speed = float(sim.speeds_mps([foe])[0]) if f_dist > 0 else 0.0
                 stop_at = ob.conflict_stop(e_dist, e_exit, f_dist, f_exit, f_speed, e_yield, v, d.length_m, d.a_max, d.v_cap_mps)
                 if stop_at is not None:
-                    # not yet in the junction: wait at the stop line, where a waiting vehicle blocks no other
-                    # movement, or, yielding to a foe that has not arrived yet, at the movement's waiting point
-                    permissive = bool(links) and links[0][5] == ob.PERMISSIVE_STATE and f_dist > 0 and e_yield
-                    wait = self._waiting_point(links[0][4], to_end) if permissive else to_end
-                    found.append(ob.stop_leader(stop_at if inside else min(stop_at, wait)))
+                    # not yet in the junction: wait at the stop line, where a waiting vehicle blocks no other movement
+                    found.append(ob.stop_leader(stop_at if inside else min(stop_at, to_end)))
             if not inside and links and links[0][4]:
                 if links[0][4] != d.move_via or links[0][5] in ob.PASS_STATES:
                     d.move_yield_state = ""
@@ -288,13 +285,6 @@ class Lookahead:
             d.next_check_s = t + (to_end - attention) / max(d.v_cap_mps, v, 1.0)
         else:
             d.next_check_s = t
-
-    def _waiting_point(self, via: str, to_end: float) -> float:
-        """Distance to where a permissive turn waits for the movement starting with internal lane ``via``: the
-        end of that lane where an internal junction follows it (SUMO's waiting point), else the stop line."""
-        if via and self.sim.lane_next(via).startswith(":"):
-            return to_end + self.sim.lane_info(via)[0]
-        return to_end
 
     def _faces_red(self, via: str) -> bool:
         """Whether the link driving through internal lane ``via`` shows red or red-yellow now (cached for the step)."""
@@ -444,10 +434,6 @@ class Lookahead:
             ahead = -pos  # the movement's start lies behind the vehicle
         else:
             wait_at, ahead = to_end, to_end
-        # a permissive turn at a signal (g) with an internal junction waits for oncoming traffic at its waiting
-        # point, as SUMO's drivers do: closer to the conflict, and through the junction when its phase ends
-        permissive = d.move_yield_state == ob.PERMISSIVE_STATE
-        yield_at = wait_at if inside or not permissive else self._waiting_point(lane, to_end)
 
         def stop(at: float | None) -> list:
             """The obstacle, unless the vehicle can no longer stop there at 4.5 m/s^2 (then it goes on)."""
@@ -516,7 +502,7 @@ class Lookahead:
                 if t_clear is None:
                     t_clear = ob.time_to_cover(ahead + total + d.length_m, v, 0.5 * d.a_max, d.v_cap_mps)
                 if (to_line + c_foe - half) / w_v < t_clear + ob.CONFLICT_GAP_S:
-                    got = stop(yield_at)
+                    got = stop(wait_at)
                     if got:  # the waiting point, unless a blocked crossing comes first
                         return got if not best or got[0][0] < best[0][0] else best
         return best

@@ -24,8 +24,6 @@ YELLOW_STATES = frozenset("yY")
 ``tls.yellow.min-decel`` if larger), as SUMO's drivers do."""
 YIELD_STATES = frozenset("gmsw=Zo")
 """Links where SUMO's right-of-way logic may make the vehicle wait (``isOpen`` says whether it may go now)."""
-PERMISSIVE_STATE = "g"
-"""A signal's green for a movement that yields to oncoming traffic (a permissive left turn)."""
 PASS_STATES = frozenset("GMO")
 """Links with priority: no stop."""
 DEAD_END = "-"
