@@ -349,6 +349,28 @@ def test_permissive_turn_caught_by_yellow_still_yields(yielded_before, foe_speed
     assert got == ([(pytest.approx(8.0 - 0.5), 0.0)] if waits else [])
 
 
+def test_no_lane_changes_inside_a_junction(tmp_path, monkeypatch):
+    """An RL car crossing a junction has SUMO's lane changes switched off from its first step on an internal lane
+    to its first step beyond, and its own lane-change mode back after it (cars changing lanes inside the signalised
+    grid's junctions had hit left turners standing across their new lane)."""
+    _cross(tmp_path, "priority")
+    routes = _rl() + '<route id="straight" edges="SJ JN"/>'
+    routes += '<vehicle id="E" type="rl" route="straight" depart="0" departPos="250" departSpeed="13"/>'
+    calls = []
+    original = Simulation.set_lane_change_mode
+
+    def record(self, veh, mode):
+        calls.append((veh, mode, self._t.vehicle.getLaneID(veh)))
+        original(self, veh, mode)
+
+    monkeypatch.setattr(Simulation, "set_lane_change_mode", record)
+    cfg = _scenario(tmp_path, routes, 20.0)
+    opts = RunOptions(end_s=20.0, progress=False)
+    simulate(prepare(cfg, opts), "rl", cfg.parent / "out", opts)
+    assert [(v, m) for v, m, _ in calls] == [("E", 0), ("E", 1621)]  # off, then SUMO's default mode again
+    assert calls[0][2].startswith(":") and calls[1][2] == "JN_0"
+
+
 # -- unsignalised junctions --------------------------------------------------------------------------------------------
 @RULES
 def test_minor_road_waits_for_the_major_road_foe_then_goes(rules, tmp_path, monkeypatch):

@@ -377,6 +377,14 @@ class Simulation:
         """Vehicles on a lane in the last step (``lane.getLastStepVehicleIDs``)."""
         return self._t.lane.getLastStepVehicleIDs(lane)
 
+    def lane_change_mode(self, veh: str) -> int:
+        """``vehicle.getLaneChangeMode``: the bits saying which lane changes SUMO's model may make for it."""
+        return self._t.vehicle.getLaneChangeMode(veh)
+
+    def set_lane_change_mode(self, veh: str, mode: int) -> None:
+        """``vehicle.setLaneChangeMode``."""
+        self._t.vehicle.setLaneChangeMode(veh, mode)
+
     def speed_factor(self, veh: str) -> float:
         """The vehicle's speed factor (``vehicle.getSpeedFactor``): it drives up to this times a lane's limit."""
         return self._t.vehicle.getSpeedFactor(veh)

@@ -24,6 +24,8 @@ STANDING_MPS = 0.1
 JUNCTION_WATCH_M = 30.0
 """Junction foes are looked at from the comfortable stopping distance plus this before the stop line, and as far
 beyond it (the junction itself)."""
+NO_LANE_CHANGES = 0
+"""SUMO's lane-change mode in which its model changes no lane by itself."""
 ATTENTION_EXTRA_S = 3.0
 """Attention distance beyond the comfortable stopping distance, in seconds at the vehicle's top speed."""
 
@@ -64,6 +66,8 @@ class Driver:
     max_junction_standing_s: float = 0.0
     must_change: bool = False
     """Its lane does not lead on along the route (at the last scan): SUMO's lane-change model must move it."""
+    lane_change_mode: int | None = None
+    """Its lane-change mode while it is held on its lane inside a junction (``None``: not held)."""
 
     @property
     def attention_m(self) -> float:
@@ -111,6 +115,7 @@ class Lookahead:
     _state_cache: dict = field(default_factory=dict)
     _switch_cache: dict = field(default_factory=dict)
     _links_cache: dict = field(default_factory=dict)
+    _obey: bool = True
     _mirror_t: float = -1.0
     _mirror_cur: dict[str, list[tuple]] = field(default_factory=dict)
     _mirror_prev: dict[str, list[tuple]] = field(default_factory=dict)
@@ -155,7 +160,7 @@ class Lookahead:
              leader_speed: np.ndarray, obey: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Obstacles of the vehicles ``ids`` (rows ``idx`` of the step's arrays): ``(rows, gap m, speed m/s)``,
         one entry per obstacle, ``rows`` indexing ``ids``. ``obey=False`` (an IDM run) only counts."""
-        self._now = t
+        self._now, self._obey = t, obey
         self._step_cache(t)
         b = self._binding(ids)
         due_mask = b.known & ((b.next_check <= t) | b.inside)
@@ -194,6 +199,15 @@ class Lookahead:
                 if len(self.violation_events) < 1000:
                     self.violation_events.append({"time": round(t, 3), "vehicle": vid, "from_lane": d.lane, "to_lane": lane})
         inside = lane.startswith(":")
+        if self._obey and inside != (d.lane_change_mode is not None):
+            # no lane changes inside junctions: a car changing lanes there hit RL left turners standing across the
+            # lane it moved to (SUMO's model judges the change by the speeds it plans, not the ones the plugin sets)
+            if inside:
+                d.lane_change_mode = sim.lane_change_mode(vid)
+                sim.set_lane_change_mode(vid, NO_LANE_CHANGES)
+            else:
+                sim.set_lane_change_mode(vid, d.lane_change_mode)
+                d.lane_change_mode = None
         if inside and v < STANDING_MPS:
             d.junction_standing_s += self.dt_s
             d.max_junction_standing_s = max(d.max_junction_standing_s, d.junction_standing_s)
