@@ -350,11 +350,20 @@ def test_permissive_turn_caught_by_yellow_still_yields(yielded_before, foe_speed
 
 
 def test_no_lane_changes_inside_a_junction(tmp_path, monkeypatch):
-    """An RL car crossing a junction has SUMO's lane changes switched off from its first step on an internal lane
-    to its first step beyond, and its own lane-change mode back after it (cars changing lanes inside the signalised
-    grid's junctions had hit left turners standing across their new lane)."""
-    _cross(tmp_path, "priority")
-    routes = _rl() + '<route id="straight" edges="SJ JN"/>'
+    """An RL car crossing a junction on a two-lane road has SUMO's lane changes switched off from its first step on
+    the junction's two-lane internal edge to its first step beyond, and its own lane-change mode back after it
+    (cars changing lanes inside the signalised grid's junctions had hit left turners standing across their new
+    lane); a one-lane road's junction, where no lane can be changed, costs no call."""
+    pts = {"W": (-300, 0), "E": (300, 0), "S": (0, -300), "N": (0, 300)}
+    nodes = '<node id="J" x="0" y="0" type="priority"/>'
+    nodes += "".join(f'<node id="{k}" x="{x}" y="{y}"/>' for k, (x, y) in pts.items())
+    edges = "".join(
+        f'<edge id="{a}{b}" from="{a}" to="{b}" speed="13.89" numLanes="{2 if a + b in ("SJ", "JN") else 1}"/>'
+        for a, b in ("SJ", "JN", "NJ", "JS", "WJ", "JE", "EJ", "JW")
+    )
+    _net(tmp_path, nodes, edges)
+    routes = _rl() + '<route id="straight" edges="SJ JN"/><route id="one_lane" edges="WJ JE"/>'
+    routes += '<vehicle id="O" type="rl" route="one_lane" depart="0" departPos="250" departSpeed="13"/>'
     routes += '<vehicle id="E" type="rl" route="straight" depart="0" departPos="250" departSpeed="13"/>'
     calls = []
     original = Simulation.set_lane_change_mode
@@ -368,7 +377,7 @@ def test_no_lane_changes_inside_a_junction(tmp_path, monkeypatch):
     opts = RunOptions(end_s=20.0, progress=False)
     simulate(prepare(cfg, opts), "rl", cfg.parent / "out", opts)
     assert [(v, m) for v, m, _ in calls] == [("E", 0), ("E", 1621)]  # off, then SUMO's default mode again
-    assert calls[0][2].startswith(":") and calls[1][2] == "JN_0"
+    assert calls[0][2].startswith(":") and calls[1][2].startswith("JN_")
 
 
 # -- unsignalised junctions --------------------------------------------------------------------------------------------

@@ -67,7 +67,7 @@ class Driver:
     must_change: bool = False
     """Its lane does not lead on along the route (at the last scan): SUMO's lane-change model must move it."""
     lane_change_mode: int | None = None
-    """Its lane-change mode while it is held on its lane inside a junction (``None``: not held)."""
+    """Its lane-change mode while it is held on its lane on a junction's multi-lane internal edge (``None``: not held)."""
 
     @property
     def attention_m(self) -> float:
@@ -199,10 +199,12 @@ class Lookahead:
                 if len(self.violation_events) < 1000:
                     self.violation_events.append({"time": round(t, 3), "vehicle": vid, "from_lane": d.lane, "to_lane": lane})
         inside = lane.startswith(":")
-        if self._obey and inside != (d.lane_change_mode is not None):
-            # no lane changes inside junctions: a car changing lanes there hit RL left turners standing across the
-            # lane it moved to (SUMO's model judges the change by the speeds it plans, not the ones the plugin sets)
-            if inside:
+        held = inside and bool(sim.parallel_lanes(lane))
+        if self._obey and held != (d.lane_change_mode is not None):
+            # no lane changes on a junction's multi-lane internal edges: a car changing lanes there hit RL left
+            # turners standing across the lane it moved to (SUMO's model judges the change by the speeds it plans,
+            # not the ones the plugin sets)
+            if held:
                 d.lane_change_mode = sim.lane_change_mode(vid)
                 sim.set_lane_change_mode(vid, NO_LANE_CHANGES)
             else:
