@@ -149,17 +149,21 @@ def _signal_net(folder: Path, phases: list[tuple[float, str]], approach_m: float
     return net, _lane_length(net, "in_0")
 
 
-def _cross(folder: Path, node_type: str, major_priority: int = 1) -> Path:
+def _cross(
+    folder: Path, node_type: str, major_priority: int = 1, tll: str = "", lanes: dict[str, int] | None = None
+) -> Path:
     """A four-arm junction ``J``: edges ``SJ JN`` (south to north), ``WJ JE`` (west to east), ``EJ JW``, ``NJ JS``;
-    the west-east road gets ``major_priority`` (above 1: a priority road)."""
+    the west-east road gets ``major_priority`` (above 1: a priority road); ``tll``: a signal program for ``J``;
+    ``lanes``: lane counts of some edges (the others have one)."""
     pts = {"W": (-300, 0), "E": (300, 0), "S": (0, -300), "N": (0, 300)}
     nodes = f'<node id="J" x="0" y="0" type="{node_type}"/>'
     nodes += "".join(f'<node id="{k}" x="{x}" y="{y}"/>' for k, (x, y) in pts.items())
     edges = ""
     for a, b in ("SJ", "JN", "NJ", "JS", "WJ", "JE", "EJ", "JW"):
         prio = major_priority if "W" in a + b or "E" in a + b else 1
-        edges += f'<edge id="{a}{b}" from="{a}" to="{b}" speed="13.89" priority="{prio}"/>'
-    return _net(folder, nodes, edges)
+        n = (lanes or {}).get(a + b, 1)
+        edges += f'<edge id="{a}{b}" from="{a}" to="{b}" speed="13.89" priority="{prio}" numLanes="{n}"/>'
+    return _net(folder, nodes, edges, tll=tll)
 
 
 # -- traffic lights --------------------------------------------------------------------------------------------------
@@ -214,15 +218,8 @@ def _signalled_cross(folder: Path, green_from: tuple[str, ...]) -> None:
     for c in cons:
         if c.get("from") in green_from:
             state[int(c.get("linkIndex"))] = "G"
-    tll = f'<tlLogic id="J" type="static" programID="0" offset="0"><phase duration="200" state="{"".join(state)}"/></tlLogic>'
-    pts = {"W": (-300, 0), "E": (300, 0), "S": (0, -300), "N": (0, 300)}
-    nodes = '<node id="J" x="0" y="0" type="traffic_light"/>'
-    nodes += "".join(f'<node id="{k}" x="{x}" y="{y}"/>' for k, (x, y) in pts.items())
-    edges = ""
-    for a, b in ("SJ", "JN", "NJ", "JS", "WJ", "JE", "EJ", "JW"):
-        prio = 3 if "W" in a + b or "E" in a + b else 1
-        edges += f'<edge id="{a}{b}" from="{a}" to="{b}" speed="13.89" priority="{prio}"/>'
-    _net(folder, nodes, edges, tll=tll)
+    phase = f'<phase duration="200" state="{"".join(state)}"/>'
+    _cross(folder, "traffic_light", 3, tll=f'<tlLogic id="J" type="static" programID="0" offset="0">{phase}</tlLogic>')
 
 
 @RULES
@@ -354,14 +351,7 @@ def test_no_lane_changes_inside_a_junction(tmp_path, monkeypatch):
     the junction's two-lane internal edge to its first step beyond, and its own lane-change mode back after it
     (cars changing lanes inside the signalised grid's junctions had hit left turners standing across their new
     lane); a one-lane road's junction, where no lane can be changed, costs no call."""
-    pts = {"W": (-300, 0), "E": (300, 0), "S": (0, -300), "N": (0, 300)}
-    nodes = '<node id="J" x="0" y="0" type="priority"/>'
-    nodes += "".join(f'<node id="{k}" x="{x}" y="{y}"/>' for k, (x, y) in pts.items())
-    edges = "".join(
-        f'<edge id="{a}{b}" from="{a}" to="{b}" speed="13.89" numLanes="{2 if a + b in ("SJ", "JN") else 1}"/>'
-        for a, b in ("SJ", "JN", "NJ", "JS", "WJ", "JE", "EJ", "JW")
-    )
-    _net(tmp_path, nodes, edges)
+    _cross(tmp_path, "priority", lanes={"SJ": 2, "JN": 2})
     routes = _rl() + '<route id="straight" edges="SJ JN"/><route id="one_lane" edges="WJ JE"/>'
     routes += '<vehicle id="O" type="rl" route="one_lane" depart="0" departPos="250" departSpeed="13"/>'
     routes += '<vehicle id="E" type="rl" route="straight" depart="0" departPos="250" departSpeed="13"/>'

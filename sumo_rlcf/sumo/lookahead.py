@@ -48,10 +48,10 @@ class Driver:
     route_index: int = 0
     move_via: str = ""
     move_state: str = ""
+    """The first internal lane and the link state of the junction movement the vehicle is in or about to make."""
     move_yield_state: str = ""
     """The yielding state (``g``, ``m``, ...) that movement last had before the vehicle entered it, '' if none: a
     permissive turn caught by yellow at the line still yields to oncoming traffic passing on yellow."""
-    """The first internal lane and the link state of the junction movement the vehicle is in or about to make."""
     origin: str = ""
     """The last lane outside a junction."""
     next_check_s: float = -np.inf
@@ -67,7 +67,8 @@ class Driver:
     must_change: bool = False
     """Its lane does not lead on along the route (at the last scan): SUMO's lane-change model must move it."""
     lane_change_mode: int | None = None
-    """Its lane-change mode while it is held on its lane on a junction's multi-lane internal edge (``None``: not held)."""
+    """Its lane-change mode while it is held on its lane on a junction's multi-lane internal edge (``None``: not
+    held)."""
 
     @property
     def attention_m(self) -> float:
@@ -199,8 +200,8 @@ class Lookahead:
                 if len(self.violation_events) < 1000:
                     self.violation_events.append({"time": round(t, 3), "vehicle": vid, "from_lane": d.lane, "to_lane": lane})
         inside = lane.startswith(":")
-        held = inside and bool(sim.parallel_lanes(lane))
-        if self._obey and held != (d.lane_change_mode is not None):
+        held = self._obey and inside and bool(sim.parallel_lanes(lane))
+        if held != (d.lane_change_mode is not None):
             # no lane changes on a junction's multi-lane internal edges: a car changing lanes there hit RL left
             # turners standing across the lane it moved to (SUMO's model judges the change by the speeds it plans,
             # not the ones the plugin sets)
@@ -302,15 +303,17 @@ class Lookahead:
         else:
             d.next_check_s = t
 
-    def _faces_red(self, via: str) -> bool:
-        """Whether the link driving through internal lane ``via`` shows red or red-yellow now (cached for the step)."""
-        origin = self.sim.via_origin(via)
-        if origin is None:
-            return False
+    def _link_state(self, origin: tuple[str, int]) -> str:
+        """The current state of a lane's link ``(lane, index)``, read once a step."""
         state = self._state_cache.get(origin)
         if state is None:
             state = self._state_cache[origin] = self.sim.link_state(*origin)
-        return state in ob.RED_STATES
+        return state
+
+    def _faces_red(self, via: str) -> bool:
+        """Whether the link driving through internal lane ``via`` shows red or red-yellow now."""
+        origin = self.sim.via_origin(via)
+        return origin is not None and self._link_state(origin) in ob.RED_STATES
 
     def _late_for_yellow(self, vid: str, dist: float, v: float, v_turn: float) -> bool:
         """A vehicle that cannot stop comfortably for a yellow still stops (up to 4.5 m/s^2) if it would not reach
@@ -504,9 +507,7 @@ class Lookahead:
                         break
             if not yielding or origin is None or origin[0] == d.origin:
                 continue  # a movement from the vehicle's own lane: the vehicle itself, or its leaders (followed)
-            f_state = self._state_cache.get(origin)
-            if f_state is None:
-                f_state = self._state_cache[origin] = sim.link_state(*origin)
+            f_state = self._link_state(origin)
             if f_state in ob.YIELD_STATES or (phase_over and f_state in ob.PASS_STATES):
                 continue  # it yields too, or its green waits for the vehicle to clear the junction
             in_len = sim.lane_info(origin[0])[0]
@@ -561,10 +562,10 @@ class Lookahead:
         return self._lengths[w]
 
     def _sibling_leaders(self, lane: str, via: str, to_end: float) -> list[tuple[float, float]]:
-        """Vehicles ahead of the ego that left this lane for another movement and whose back is still where the movements share
-        the junction (or still on the lane), as leaders ``(gap m, speed m/s)``; ``to_end``: the ego's distance to
-        the stop line (negative inside). SUMO counts them as no junction foe, and ``getLeader`` follows the
-        ego's own movement only."""
+        """Vehicles ahead of the ego that left this lane for another movement and whose back is still where the
+        movements share the junction (or still on the lane), as leaders ``(gap m, speed m/s)``; ``to_end``: the
+        ego's distance to the stop line (negative inside). SUMO counts them as no junction foe, and ``getLeader``
+        follows the ego's own movement only."""
         sim = self.sim
         out = []
         for other in sim.lane_vias(lane):
