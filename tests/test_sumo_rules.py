@@ -260,11 +260,11 @@ class _SiblingSim:
     def length_m(self, veh):
         return 5.0
 
-    def lane_positions_m(self, vehs):
-        return np.array([self.f_pos_m])
+    def lane_position_m(self, veh):
+        return self.f_pos_m
 
-    def speeds_mps(self, vehs):
-        return np.array([3.0])
+    def speed_mps(self, veh):
+        return 3.0
 
     def lane_info(self, lane):
         return 20.0, 13.89
@@ -308,11 +308,8 @@ class _YellowSim:
     def lane_vehicles(self, lane):
         return ("O",) if lane == "SJ_0" else ()
 
-    def lane_positions_m(self, vehs):
-        return np.array([100.0 - self.foe_to_line])
-
-    def speeds_mps(self, vehs):
-        return np.array([self.foe_speed])
+    def positions_and_speeds(self, vehs):
+        return [(w, 100.0 - self.foe_to_line, self.foe_speed) for w in vehs]
 
     def length_m(self, veh):
         return 5.0

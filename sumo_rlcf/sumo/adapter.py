@@ -216,6 +216,23 @@ class Simulation:
         """``vehicle.setSpeedMode``; :data:`SPEED_MODE_ALL_CHECKS_OFF` for full external control."""
         self._t.vehicle.setSpeedMode(veh, mode)
 
+    # -- one vehicle's state now (the lookahead's per-vehicle reads, without NumPy's per-call cost) ------------
+    def speed_mps(self, veh: str) -> float:
+        """``vehicle.getSpeed``, m/s."""
+        return self._get_speed(veh)
+
+    def lane(self, veh: str) -> str:
+        """``vehicle.getLaneID`` (``''`` while it is not on a lane)."""
+        return self._get_lane(veh)
+
+    def lane_position_m(self, veh: str) -> float:
+        """``vehicle.getLanePosition``: the front bumper's distance from the lane start, m."""
+        return self._get_lane_pos(veh)
+
+    def positions_and_speeds(self, vehs: Sequence[str]) -> list[tuple[str, float, float]]:
+        """``(vehicle, lane position m, speed m/s)`` of each vehicle, as plain floats."""
+        return list(zip(vehs, map(self._get_lane_pos, vehs), map(self._get_speed, vehs)))
+
     # -- batched state, every step ------------------------------------------------------------------------------
     def speeds_mps(self, vehs: Sequence[str]) -> np.ndarray:
         """``vehicle.getSpeed`` of each vehicle, m/s."""

@@ -116,6 +116,8 @@ class Lookahead:
     _state_cache: dict = field(default_factory=dict)
     _switch_cache: dict = field(default_factory=dict)
     _links_cache: dict = field(default_factory=dict)
+    _link_to: dict = field(default_factory=dict)
+    _crossing_cache: dict = field(default_factory=dict)
     _obey: bool = True
     _mirror_t: float = -1.0
     _mirror_cur: dict[str, list[tuple]] = field(default_factory=dict)
@@ -190,7 +192,7 @@ class Lookahead:
         return cap
 
     def _scan_one(self, t, vid, d: Driver, j, v, gap, vl, rows, gaps, speeds, sim) -> None:
-        lane = sim.lanes([vid])[0]
+        lane = sim.lane(vid)
         if not lane:
             return
         edge = _edge(lane)
@@ -220,7 +222,7 @@ class Lookahead:
         d.must_change = False
         if not inside:
             d.origin = lane
-        pos = float(sim.lane_positions_m([vid])[0])
+        pos = sim.lane_position_m(vid)
         length, limit = sim.lane_info(lane)
         d.limit_now_mps = limit * d.speed_factor
         to_end = length - pos
@@ -228,6 +230,16 @@ class Lookahead:
         found = []  # (gap, speed) of this vehicle's obstacles
         d.first_state = ""
         links: list[tuple] = []
+        if not self._obey:
+            # an IDM run only counts: the first link's state (for entries on red) is all it needs of the road ahead
+            if to_end <= attention or inside:
+                dist = to_end + (self._rest_of_junction(lane) if inside else 0.0)
+                links = self._route_links(vid, d, lane, edge, inside, -1.0, v, dist)
+                d.first_state = links[0][5] if links else ""
+            if d.has_stops and sim.next_stop(vid) is None:
+                d.has_stops = False
+            self._schedule(t, d, to_end, attention, inside, v)
+            return
         if to_end <= attention or inside:
             dist = to_end + (self._rest_of_junction(lane) if inside else 0.0)
             links = self._route_links(vid, d, lane, edge, inside, attention - dist, v, dist)
@@ -265,7 +277,7 @@ class Lookahead:
             for foe, e_dist, f_dist, e_exit, f_exit, _el, f_lane, e_yield, _f_yield in ([] if inside or not self.foe_pairs else self._foes(t, vid, v, to_end)):
                 if f_dist > 0 and (not e_yield or ego_priority or self._faces_red(f_lane)):
                     continue
-                f_speed = float(sim.speeds_mps([foe])[0]) if f_dist > 0 else 0.0
+                f_speed = sim.speed_mps(foe) if f_dist > 0 else 0.0
                 stop_at = ob.conflict_stop(e_dist, e_exit, f_dist, f_exit, f_speed, e_yield, v, d.length_m, d.a_max, d.v_cap_mps)
                 if stop_at is not None:
                     # not yet in the junction: wait at the stop line, where a waiting vehicle blocks no other movement
@@ -298,6 +310,12 @@ class Lookahead:
                         found.append(ob.stop_leader(dist + d.g_min_m + ob.STOP_OVERSHOOT_M))
         for g, s in found:
             rows.append(j), gaps.append(float(g)), speeds.append(float(s))
+        self._schedule(t, d, to_end, attention, inside, v)
+
+    @staticmethod
+    def _schedule(t: float, d: Driver, to_end: float, attention: float, inside: bool, v: float) -> None:
+        """When to scan the vehicle next: each step near its lane's end, in a junction or with stops to serve;
+        else once it could have come within its attention distance."""
         if to_end > attention and not inside and not d.has_stops:
             d.next_check_s = t + (to_end - attention) / max(d.v_cap_mps, v, 1.0)
         else:
@@ -354,9 +372,12 @@ class Lookahead:
             if links is None:
                 links = self._links_cache[cur] = sim.lane_links(cur)
             nxt = d.route[i + 1]
-            link = next((c for c in links if c[0].rpartition("_")[0] == nxt), None)
-            if link is None:
+            k = self._link_to.get((cur, nxt), -2)
+            if k == -2:  # which of the lane's links leads to the edge: fixed by the network, found once
+                k = self._link_to[(cur, nxt)] = next((n for n, c in enumerate(links) if _edge(c[0]) == nxt), -1)
+            if k < 0:
                 break  # this lane does not lead on: a lane change first (an obstacle at its end)
+            link = links[k]
             out.append(link)
             if len(out) > 1:
                 run += sim.lane_info(cur)[0]
@@ -410,14 +431,13 @@ class Lookahead:
             self._cache_t, self._lane_cache, self._state_cache = t, {}, {}
             self._switch_cache = {}
             self._links_cache = {}
+            self._crossing_cache = {}
 
     def _on_lane(self, lane: str) -> list[tuple[str, float, float]]:
         """``(vehicle, position m, speed m/s)`` of the vehicles on a lane this step (cached for the step)."""
         got = self._lane_cache.get(lane)
         if got is None:
-            sim = self.sim
-            ids = sim.lane_vehicles(lane)
-            got = self._lane_cache[lane] = list(zip(ids, sim.lane_positions_m(ids).tolist(), sim.speeds_mps(ids).tolist())) if ids else []
+            got = self._lane_cache[lane] = self.sim.positions_and_speeds(self.sim.lane_vehicles(lane))
         return got
 
     def _conflict(self, mine: str, foe: str) -> tuple[float, float] | None:
@@ -471,14 +491,17 @@ class Lookahead:
         # accelerating at half its a_max (the policy starts gently), so the decision does not flip once taken
         t_clear = None
         best: list = []
-        on_lane = self._on_lane
+        on_lane, crossing_cache = self._on_lane, self._crossing_cache
         for f, c_mine, c_foe, half, beside_lanes, waits, origin in crossings:
             if ahead + c_mine + half < 0.0:
                 continue  # already past this crossing
-            # vehicles beside the foe lane too: SUMO's lane-change model may move one onto it inside the junction
-            foes = on_lane(f)
-            for p in beside_lanes:
-                foes = foes + on_lane(p)
+            foes = crossing_cache.get(f)
+            if foes is None:
+                # vehicles beside the foe lane too: SUMO's lane-change model may move one onto it inside the junction
+                foes = on_lane(f)
+                for p in beside_lanes:
+                    foes = foes + on_lane(p)
+                crossing_cache[f] = foes
             t_in = t_out = None  # this vehicle's times at the crossing, computed for the first foe that needs them
             for w, w_pos, w_v in foes:
                 w_len = self._length(w)
@@ -576,9 +599,9 @@ class Lookahead:
                 for w in sim.lane_vehicles(other):
                     if w not in self._lengths:
                         self._lengths[w] = sim.length_m(w)
-                    back = offset + float(sim.lane_positions_m([w])[0]) - self._lengths[w]
+                    back = offset + sim.lane_position_m(w) - self._lengths[w]
                     if back < ob.SHARED_START_M and to_end + back > 0.0:  # ahead of the ego's front, not behind it
-                        out.append((to_end + back, float(sim.speeds_mps([w])[0])))
+                        out.append((to_end + back, sim.speed_mps(w)))
                 offset += sim.lane_info(other)[0]
                 other = sim.lane_next(other)
         return out

@@ -15,6 +15,8 @@ road, ``=`` right before left (equal rank), ``Z`` zipper, ``o`` blinking
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 RED_STATES = frozenset("ru")
@@ -74,7 +76,7 @@ def limit_cap(dist_m: float, speed_mps: float, limit_mps: float, b_comf: float, 
     ahead at or below the limit, braking at :data:`LIMIT_DECEL_FRACTION` of ``b_comf``: ``sqrt(v_lim^2 + 2 b
     (d - v dt))``, the distance less the one step it drives before the cap acts."""
     b = LIMIT_DECEL_FRACTION * b_comf
-    return float(np.sqrt(limit_mps * limit_mps + 2.0 * b * max(dist_m - speed_mps * dt_s, 0.0)))
+    return math.sqrt(limit_mps * limit_mps + 2.0 * b * max(dist_m - speed_mps * dt_s, 0.0))
 
 
 def speed_cap(speed_mps: np.ndarray, limit_mps: np.ndarray, b_comf, dt_s: float) -> np.ndarray:
@@ -121,7 +123,7 @@ def time_to_cover(dist_m: float, speed_mps: float, a_max: float, v_cap_mps: floa
     v_top = max(v_cap_mps, v, 0.1)
     d_acc = (v_top * v_top - v * v) / (2.0 * a)
     if dist_m <= d_acc:
-        return (np.sqrt(v * v + 2.0 * a * dist_m) - v) / a
+        return (math.sqrt(v * v + 2.0 * a * dist_m) - v) / a
     return (v_top - v) / a + (dist_m - d_acc) / v_top
 
 
