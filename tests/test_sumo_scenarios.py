@@ -125,3 +125,25 @@ def test_warns_about_step_length_and_euler(tmp_path, policy):
     )
     warnings = prepare(cfg, RunOptions()).warnings
     assert any("step-length 1.0 s" in w for w in warnings) and any("Euler" in w for w in warnings)
+
+
+def test_a_config_with_gui_only_options_runs_headless(tmp_path, policy):
+    """SUMO's headless binary refuses a config with ``<gui_only>`` options (``osg-view``: SUMO's own ``bs3d``
+    example): the run leaves them out, with a warning, and the config's relative inputs and outputs still resolve
+    against its own folder."""
+    cfg = write_scenario(tmp_path / "sc", f'<vType id="rl"><param key="rlcf.policy" value="{policy}"/></vType>'
+                         '<route id="r" edges="road"/><vehicle id="v" type="rl" route="r" depart="0"/>')
+    cfg.write_text(cfg.read_text().replace(
+        "</configuration>",
+        '  <output><fcd-output value="fcd.xml"/></output>\n'
+        '  <gui_only><gui-settings-file value="view.xml"/><osg-view value="true"/></gui_only>\n</configuration>',
+    ))
+    opts = RunOptions(end_s=2.0, trajectory_period_s=0.0)
+    prep = prepare(cfg, opts)
+    assert any("GUI-only options (gui-settings-file, osg-view)" in w for w in prep.warnings)
+    res = simulate(prep, "rl", tmp_path / "out", opts)
+    assert res["metrics"]["steps"] > 0
+    assert (tmp_path / "sc" / "fcd.xml").is_file()  # where the original config puts it
+    run_cfg = (tmp_path / "out" / "headless.sumocfg").read_text()
+    assert "<gui_only" not in run_cfg and "osg-view" not in run_cfg
+    assert f"\"{tmp_path / 'sc' / 'routes.rou.xml'}\"" in run_cfg  # absolute now

@@ -29,6 +29,7 @@ Semantics worth knowing (SUMO 1.28):
 from __future__ import annotations
 
 import contextlib
+import re
 import shutil
 from itertools import repeat
 from collections.abc import Sequence
@@ -65,6 +66,18 @@ def sumo_binary(name: str = "sumo") -> str:
     if found is None:
         raise SumoError(f"SUMO executable {name!r} not found: install the pip package eclipse-sumo (see README)")
     return found
+
+
+def sumo_file_options() -> frozenset[str]:
+    """SUMO's file-valued options (``fileOptionType`` in the config schema of the eclipse-sumo package)."""
+    try:
+        import sumo  # the eclipse-sumo package, asked only for its data folder
+
+        xsd = Path(sumo.SUMO_HOME) / "data" / "xsd" / "types" / "sumoConfigurationType.xsd"
+        text = xsd.read_text()
+    except (ImportError, OSError) as exc:
+        raise SumoError(f"SUMO's config schema not found ({exc}): install the pip package eclipse-sumo (see README)") from None
+    return frozenset(re.findall(r'<xsd:element name="([^"]+)" type="fileOptionType"', text))
 
 
 def _api(gui: bool):

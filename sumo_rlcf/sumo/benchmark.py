@@ -30,7 +30,7 @@ from pathlib import Path
 from sumo_rlcf.sumo.adapter import Simulation, SumoError
 from sumo_rlcf.sumo.batch import single_threaded_blas
 from sumo_rlcf.sumo.generate import ring, sumocfg
-from sumo_rlcf.sumo.runner import RunOptions, prepare, simulate, sumo_args
+from sumo_rlcf.sumo.runner import RunOptions, prepare, run_config, simulate, sumo_args
 from sumo_rlcf.sumo.scenario import ScenarioError, load_scenario
 from sumo_rlcf.util import cli
 
@@ -63,16 +63,20 @@ def _plain_sumo(cfg: str, end_s: float) -> dict:
     """SUMO alone: step until the end, touching nothing."""
 
     sc = load_scenario(cfg)
-    t0 = time.perf_counter()
-    with Simulation(sumo_args(sc, RunOptions(end_s=end_s))) as sim:
-        steps = round(end_s / 0.1)
-        seen: set[str] = set()
-        for _ in range(steps):
-            sim.step()
-            seen.update(sim.departed())
-            if sim.expected_vehicles() == 0:
-                break
-    return {"wall_s": time.perf_counter() - t0, "vehicles": len(seen), "steps": steps}
+    opts = RunOptions(end_s=end_s)
+    with tempfile.TemporaryDirectory() as tmp:
+        args = sumo_args(sc, opts, config=run_config(sc, opts, Path(tmp)))
+        t0 = time.perf_counter()
+        with Simulation(args) as sim:
+            steps = round(end_s / 0.1)
+            seen: set[str] = set()
+            for _ in range(steps):
+                sim.step()
+                seen.update(sim.departed())
+                if sim.expected_vehicles() == 0:
+                    break
+        wall = time.perf_counter() - t0
+    return {"wall_s": wall, "vehicles": len(seen), "steps": steps}
 
 
 def _plugin(cfg: str, end_s: float, mode: str, policy: str | None) -> dict:

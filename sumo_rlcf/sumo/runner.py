@@ -31,7 +31,7 @@ from tqdm import tqdm
 from sumo_rlcf.core.dynamics import DT_S
 from sumo_rlcf.core.safety import time_to_collision
 from sumo_rlcf.model.policy import Model
-from sumo_rlcf.sumo.adapter import SPEED_MODE_ALL_CHECKS_OFF, Simulation
+from sumo_rlcf.sumo.adapter import SPEED_MODE_ALL_CHECKS_OFF, Simulation, sumo_file_options
 from sumo_rlcf.sumo.control import (
     IDM_SUFFIX,
     Selection,
@@ -49,7 +49,7 @@ from sumo_rlcf.sumo.lookahead import Driver, Lookahead
 from sumo_rlcf.sumo.metrics import LoopCounter, VehicleStats, section_flows, tripinfo_figures
 from sumo_rlcf.sumo.recording import SERIES_VEHICLES, Recorder, Vehicle, fleet_figures, share_figures, vehicle_figures
 from sumo_rlcf.sumo.profiles import DEFAULT_OU_DURATION_S, CsvProfile, Profile, ProfileError, parse_profile
-from sumo_rlcf.sumo.scenario import PROFILE_KEY, Scenario, ScenarioError, load_scenario
+from sumo_rlcf.sumo.scenario import PROFILE_KEY, Scenario, ScenarioError, headless_config, load_scenario
 
 LOOKAHEAD_M = 200.0
 """Leader search distance, m (the model's g_max)."""
@@ -126,15 +126,36 @@ def prepare(path: str | Path, options: RunOptions) -> Prepared:
         )
     for feature, count in sc.unsupported.items():
         warnings.append(f"{sc.net_file.name} has {count} x {feature}: not obeyed by the RL drivers yet")
+    if sc.gui_only and not options.gui:
+        warnings.append(
+            f"{sc.path.name}'s GUI-only options ({', '.join(sc.gui_only)}) are left out of the headless run "
+            f"(the config run: {HEADLESS_CONFIG} in the output folder)"
+        )
     return Prepared(sc, selection, warnings, styles)
 
 
-def sumo_args(sc: Scenario, options: RunOptions, extra_additional: list[Path] = (), tripinfo: Path | None = None) -> list[str]:
-    """SUMO options of a run: the scenario's config with 0.1 s ballistic steps and collisions only warned, checked
-    inside junctions too unless the config says otherwise; with ``tripinfo``, SUMO's trip statistics there."""
+HEADLESS_CONFIG = "headless.sumocfg"
+"""The scenario's config as a headless run loads it, where the original has ``<gui_only>`` options."""
+
+
+def run_config(sc: Scenario, options: RunOptions, folder: Path) -> Path:
+    """The config SUMO loads: the scenario's own, or, for a headless run of one with GUI-only options (which
+    SUMO's headless binary refuses), a copy without them written into ``folder``."""
+    if not sc.gui_only or options.gui:
+        return sc.path
+    path = folder / HEADLESS_CONFIG
+    path.write_text(headless_config(sc, sumo_file_options()))
+    return path
+
+
+def sumo_args(sc: Scenario, options: RunOptions, extra_additional: list[Path] = (), tripinfo: Path | None = None,
+              config: Path | None = None) -> list[str]:
+    """SUMO options of a run: the scenario's config (or ``config``, see :func:`run_config`) with 0.1 s ballistic
+    steps and collisions only warned, checked inside junctions too unless the config says otherwise; with
+    ``tripinfo``, SUMO's trip statistics there."""
     args = [
         "-c",
-        str(sc.path),
+        str(config or sc.path),
         "--step-length",
         str(DT_S),
         "--step-method.ballistic",
@@ -533,7 +554,8 @@ def simulate(prep: Prepared, mode: str, out_dir: Path, options: RunOptions, capt
         add = out_dir / "idm_vtypes.add.xml"
         add.write_text(idm_vtypes_xml(prep.selection.types(prep.scenario), prep.scenario, models, prep.styles))
         extra.append(add)
-    args = sumo_args(prep.scenario, options, extra, out_dir / "tripinfo.xml")
+    config = run_config(prep.scenario, options, out_dir)
+    args = sumo_args(prep.scenario, options, extra, out_dir / "tripinfo.xml", config)
     traj = (out_dir / "trajectories.csv").open("w", newline="") if options.trajectory_period_s > 0 else None
     try:
         with _sumo_output_to(out_dir / "sumo.log" if capture_log else None) as progress:

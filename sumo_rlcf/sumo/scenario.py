@@ -56,7 +56,8 @@ class Scenario:
     """The config's ``collision.check-junctions`` (``None``: not set; runs then check junctions)."""
     yellow_min_decel: float = 3.0
     """The config's ``tls.yellow.min-decel`` (SUMO's default 3 m/s^2): drivers stop at yellow if they can with this."""
-    """The config's ``collision.check-junctions`` (``None``: not set; runs then check junctions)."""
+    gui_only: tuple[str, ...] = ()
+    """The options of the config's ``<gui_only>`` section (e.g. ``osg-view``), which the headless ``sumo`` refuses."""
     vtypes: dict[str, VType] = field(default_factory=dict)
     distributions: dict[str, list[str]] = field(default_factory=dict)
     """vTypeDistribution id -> member vType ids."""
@@ -123,6 +124,7 @@ def load_scenario(path: str | Path) -> Scenario:
         check_junctions=_bool(cfg, opts, "collision.check-junctions"),
         yellow_min_decel=_number(cfg, opts, "tls.yellow.min-decel", 3.0),
     )
+    sc.gui_only = tuple(el.tag for sec in root.iter("gui_only") for el in sec)
     if sc.end_s is not None and sc.end_s <= sc.begin_s:
         raise ScenarioError(f"{cfg}: end {sc.end_s} s is not after begin {sc.begin_s} s")
     for el, depth in _stream(sc.net_file, "network", cfg):
@@ -143,6 +145,22 @@ def load_scenario(path: str | Path) -> Scenario:
         if missing:
             raise ScenarioError(f"vTypeDistribution {dist!r} refers to unknown vType(s) {missing}")
     return sc
+
+
+def headless_config(sc: Scenario, file_options: frozenset[str]) -> str:
+    """The scenario's config without its ``<gui_only>`` section, for a headless run from another folder: the
+    values of ``file_options`` (SUMO's file-valued options) made absolute against the config's own folder, so
+    inputs and outputs stay where the original config puts them."""
+    root = _parse(sc.path, "SUMO config")
+    for sec in list(root):
+        if sec.tag == "gui_only":
+            root.remove(sec)
+    base = sc.path.parent
+    for el in root.iter():
+        if el.tag in file_options and el.get("value"):
+            parts = [p for p in re.split(r"[,\s]+", el.get("value")) if p]
+            el.set("value", ",".join(p if Path(p).is_absolute() else str(base / p) for p in parts))
+    return ET.tostring(root, encoding="unicode")
 
 
 def _missing(path: Path, what: str, cfg: Path | None) -> ScenarioError:
