@@ -607,3 +607,72 @@ def test_standing_queue_beyond_the_junction_keeps_the_car_before_it(rules, tmp_p
         "no_collision": run.metrics["collisions"] == 0,
     }
     _expect(facts, rules, ("never_stands_inside", "waits_at_the_line"))
+
+
+class _BesideSim:
+    """Just what ``Lookahead._crossing_foes`` asks of SUMO for a car about to enter a junction on green: its
+    movement crosses ``:J_4_0`` 2.5 m in; on ``:J_4_1`` beside it, B (5 m) has just entered at 8.85 m/s."""
+
+    def lane_vehicles(self, lane):
+        return ("B",) if lane == ":J_4_1" else ()
+
+    def positions_and_speeds(self, vehs):
+        return [(w, 0.0, 8.85) for w in vehs]
+
+    def length_m(self, veh):
+        return 5.0
+
+
+@pytest.mark.parametrize("b_is_rl", [True, False], ids=["rl_car_beside", "sumo_car_beside"])
+def test_a_car_beside_a_crossing_lane_counts_only_if_it_may_change_onto_it(b_is_rl):
+    """A car on the lane beside a crossing's foe lane inside the junction counts as on it, because SUMO's
+    lane-change model may move it over (on the arterial an RL car starting on green braked at -9 m/s^2 for one):
+    not an RL car, which changes no lane inside a junction."""
+    from sumo_rlcf.sumo.lookahead import Driver
+
+    look = Lookahead(_BesideSim(), DT)
+    look._movements[":J_3_0"] = (10.0, [(":J_4_0", 2.5, 2.5, 2.0, (":J_4_1",), False, ("EJ_0", 1))])
+    d = Driver(5.0, 2.0, 1.0, 2.0, 2.0, 15.0, 1.0, ("EJ", "JN"), False)
+    d.origin = "EJ_0"
+    if b_is_rl:
+        look.add("B", Driver(5.0, 2.0, 1.0, 2.0, 2.0, 15.0, 1.0, ("EJ", "JW"), False))
+    got = look._crossing_foes(d, ":J_3_0", "G", 0.94, 2.57)
+    assert got == ([] if b_is_rl else [(pytest.approx(0.94), 0.0)])
+
+
+class _StartupSim:
+    """Just what ``Lookahead._crossing_foes`` asks of SUMO for a left turn ``:J_L_0`` on a permissive green that
+    crosses the oncoming straight-on ``:J_S_0``, entered from ``SJ_0`` (100 m, green ``G``), where O stands 3 m
+    before the line at the front of its queue."""
+
+    def lane_info(self, lane):
+        return (100.0 if lane == "SJ_0" else 20.0), 13.89
+
+    def lane_vehicles(self, lane):
+        return ("O",) if lane == "SJ_0" else ()
+
+    def positions_and_speeds(self, vehs):
+        return [(w, 97.0, 0.0) for w in vehs]
+
+    def length_m(self, veh):
+        return 5.0
+
+    def link_state(self, lane, index):
+        return "G"
+
+
+@pytest.mark.parametrize("green_for_s, waits", [(1.0, True), (5.0, False)], ids=["phase_just_began", "phase_under_way"])
+def test_a_permissive_turn_lets_the_oncoming_queue_start(green_for_s, waits):
+    """L waits at the line on a permissive green (``g``). In the first seconds of the phase the oncoming car standing
+    at the front of its queue is about to start, so L waits for it (on the arterial an RL left turner started on the
+    first green step and braked at -9 m/s^2 once that car moved); later in the phase a car standing there is not
+    starting and L may go."""
+    from sumo_rlcf.sumo.lookahead import Driver
+
+    look = Lookahead(_StartupSim(), DT)
+    look._now = 10.0
+    look._movements[":J_L_0"] = (20.0, [(":J_S_0", 12.0, 10.0, 2.0, (), False, ("SJ_0", 1))])
+    d = Driver(5.0, 2.0, 1.0, 2.0, 2.0, 15.0, 1.0, ("NJ", "JE"), False)
+    d.origin, d.first_state_since_s = "NJ_0", 10.0 - green_for_s
+    got = look._crossing_foes(d, ":J_L_0", "g", 2.0, 0.0)
+    assert got == ([(pytest.approx(2.0), 0.0)] if waits else [])
