@@ -58,8 +58,6 @@ class Driver:
     edge: str = ""
     lane: str = ""
     first_state: str = ""
-    first_state_since_s: float = -np.inf
-    """When the first link ahead took that state (``-inf``: before the vehicle saw it change)."""
     """State of the first link ahead at the last scan (for the red-light count)."""
     limit_now_mps: float = np.inf
     """The highest speed it may be set to: its lane's limit (times its speed factor) and the braking curves of
@@ -230,7 +228,7 @@ class Lookahead:
         to_end = length - pos
         attention = d.attention_m
         found = []  # (gap, speed) of this vehicle's obstacles
-        prev_state, d.first_state = d.first_state, ""
+        d.first_state = ""
         links: list[tuple] = []
         if not self._obey:
             # an IDM run only counts: the first link's state (for entries on red) is all it needs of the road ahead
@@ -248,8 +246,6 @@ class Lookahead:
             for k, (approached, _prio, is_open, _foe, via, state, _dir, _len) in enumerate(links):
                 if k == 0:
                     d.first_state = state
-                    if state != prev_state:
-                        d.first_state_since_s = t if prev_state else -np.inf
                 if dist > attention:
                     break
                 # yellow is decided anew each step: a vehicle slowed by a turn's or zone's limit may become able to stop
@@ -464,9 +460,8 @@ class Lookahead:
           Outside, the vehicle waits at the stop line; inside, short of the nearest such crossing;
         * on a link that must yield (``g``, ``m``, ``s``, ...), a vehicle approaching a crossing link that does
           not yield (green, or yellow or red too close to stop at 4.5 m/s^2) that reaches the crossing before
-          this one has cleared it; once its own phase has ended, only those still passing on yellow; in the
-          first seconds of its phase, also one standing at the front of a queue on green, which is about to
-          start. The vehicle waits at the stop line, or at the waiting point ending its first internal lane.
+          this one has cleared it; once its own phase has ended, only those still passing on yellow. The
+          vehicle waits at the stop line, or at the waiting point ending its first internal lane.
 
         One that cannot stop at 4.5 m/s^2 goes on."""
         sim = self.sim
@@ -540,20 +535,14 @@ class Lookahead:
             if f_state in ob.YIELD_STATES or (phase_over and f_state in ob.PASS_STATES):
                 continue  # it yields too, or its green waits for the vehicle to clear the junction
             in_len = sim.lane_info(origin[0])[0]
-            # the phase has just begun: a car standing at the front of its queue on green is about to start
-            starting = not inside and f_state in ob.PASS_STATES and self._now - d.first_state_since_s < ob.STARTUP_S
             for w, w_pos, w_v in on_lane(origin[0]):
                 to_line = in_len - w_pos
                 can_stop = self.yellow_decel if f_state in ob.YELLOW_STATES else ob.COMMIT_DECEL_MPS2
-                if w_v < 0.5 and starting and to_line < ob.STARTUP_LINE_M:
-                    t_foe = ob.time_to_cover(to_line + c_foe - half, 0.0, ob.FOE_ACCEL_MPS2, ob.FOE_TOP_SPEED_MPS)
-                elif w_v < 0.5 or (f_state not in ob.PASS_STATES and w_v * w_v < 2.0 * can_stop * to_line):
+                if w_v < 0.5 or (f_state not in ob.PASS_STATES and w_v * w_v < 2.0 * can_stop * to_line):
                     continue  # standing, or able to stop for its yellow (as SUMO's yellow rule asks) or red
-                else:
-                    t_foe = (to_line + c_foe - half) / w_v
                 if t_clear is None:
                     t_clear = ob.time_to_cover(ahead + total + d.length_m, v, 0.5 * d.a_max, d.v_cap_mps)
-                if t_foe < t_clear + ob.CONFLICT_GAP_S:
+                if (to_line + c_foe - half) / w_v < t_clear + ob.CONFLICT_GAP_S:
                     got = stop(wait_at)
                     if got:  # the waiting point, unless a blocked crossing comes first
                         return got if not best or got[0][0] < best[0][0] else best

@@ -111,10 +111,6 @@ FOE_TOP_SPEED_MPS = 15.0
 """...up to this speed (a junction's turns and its crossings are driven slower)."""
 CONFLICT_MARGIN_M = 1.0
 """A vehicle waiting for a foe stops this far before the conflict area."""
-STARTUP_S = 3.0
-"""For this long after its own light turned green, a yielding vehicle counts a car standing at the front of a
-priority queue (within :data:`STARTUP_LINE_M` of its line, on green) as about to start."""
-STARTUP_LINE_M = 8.0
 COMMIT_DECEL_MPS2 = 4.5
 """A vehicle that could stop before a conflict area only by braking harder than this is committed and goes on."""
 
