@@ -260,11 +260,8 @@ class _SiblingSim:
     def length_m(self, veh):
         return 5.0
 
-    def lane_position_m(self, veh):
-        return self.f_pos_m
-
-    def speed_mps(self, veh):
-        return 3.0
+    def positions_and_speeds(self, vehs):
+        return [(w, self.f_pos_m, 3.0) for w in vehs]
 
     def lane_info(self, lane):
         return 20.0, 13.89

@@ -230,22 +230,19 @@ class Lookahead:
         found = []  # (gap, speed) of this vehicle's obstacles
         d.first_state = ""
         links: list[tuple] = []
-        if not self._obey:
+        near = to_end <= attention or inside
+        if near:
+            dist = to_end + (self._rest_of_junction(lane) if inside else 0.0)
             # an IDM run only counts: the first link's state (for entries on red) is all it needs of the road ahead
-            if to_end <= attention or inside:
-                dist = to_end + (self._rest_of_junction(lane) if inside else 0.0)
-                links = self._route_links(vid, d, lane, edge, inside, -1.0, v, dist)
-                d.first_state = links[0][5] if links else ""
+            links = self._route_links(vid, d, lane, edge, inside, attention - dist if self._obey else -1.0, v, dist)
+            d.first_state = links[0][5] if links else ""
+        if not self._obey:
             if d.has_stops and sim.next_stop(vid) is None:
                 d.has_stops = False
             self._schedule(t, d, to_end, attention, inside, v)
             return
-        if to_end <= attention or inside:
-            dist = to_end + (self._rest_of_junction(lane) if inside else 0.0)
-            links = self._route_links(vid, d, lane, edge, inside, attention - dist, v, dist)
+        if near:
             for k, (approached, _prio, is_open, _foe, via, state, _dir, _len) in enumerate(links):
-                if k == 0:
-                    d.first_state = state
                 if dist > attention:
                     break
                 # yellow is decided anew each step: a vehicle slowed by a turn's or zone's limit may become able to stop
@@ -597,12 +594,10 @@ class Lookahead:
                 continue
             offset = 0.0  # a movement may run through several internal lanes (an internal junction)
             while other.startswith(":") and offset < ob.SHARED_START_M:
-                for w in sim.lane_vehicles(other):
-                    if w not in self._lengths:
-                        self._lengths[w] = sim.length_m(w)
-                    back = offset + sim.lane_position_m(w) - self._lengths[w]
+                for w, w_pos, w_v in self._on_lane(other):
+                    back = offset + w_pos - self._length(w)
                     if back < ob.SHARED_START_M and to_end + back > 0.0:  # ahead of the ego's front, not behind it
-                        out.append((to_end + back, sim.speed_mps(w)))
+                        out.append((to_end + back, w_v))
                 offset += sim.lane_info(other)[0]
                 other = sim.lane_next(other)
         return out

@@ -106,7 +106,7 @@ def load_scenario(path: str | Path) -> Scenario:
     base = cfg.resolve().parent
 
     def files(key: str) -> list[Path]:
-        return [base / p if not Path(p).is_absolute() else Path(p) for p in re.split(r"[,\s]+", opts.get(key, "")) if p]
+        return _paths(opts.get(key, ""), base)
 
     nets = files("net-file")
     if len(nets) != 1:
@@ -123,8 +123,8 @@ def load_scenario(path: str | Path) -> Scenario:
         time_to_teleport_s=_number(cfg, opts, "time-to-teleport", None),
         check_junctions=_bool(cfg, opts, "collision.check-junctions"),
         yellow_min_decel=_number(cfg, opts, "tls.yellow.min-decel", 3.0),
+        gui_only=tuple(el.tag for sec in root.iter("gui_only") for el in sec),
     )
-    sc.gui_only = tuple(el.tag for sec in root.iter("gui_only") for el in sec)
     if sc.end_s is not None and sc.end_s <= sc.begin_s:
         raise ScenarioError(f"{cfg}: end {sc.end_s} s is not after begin {sc.begin_s} s")
     for el, depth in _stream(sc.net_file, "network", cfg):
@@ -158,9 +158,13 @@ def headless_config(sc: Scenario, file_options: frozenset[str]) -> str:
     base = sc.path.parent
     for el in root.iter():
         if el.tag in file_options and el.get("value"):
-            parts = [p for p in re.split(r"[,\s]+", el.get("value")) if p]
-            el.set("value", ",".join(p if Path(p).is_absolute() else str(base / p) for p in parts))
+            el.set("value", ",".join(map(str, _paths(el.get("value"), base))))
     return ET.tostring(root, encoding="unicode")
+
+
+def _paths(value: str, base: Path) -> list[Path]:
+    """The paths of a file option's value (comma- or space-separated), relative ones against ``base``."""
+    return [Path(p) if Path(p).is_absolute() else base / p for p in re.split(r"[,\s]+", value) if p]
 
 
 def _missing(path: Path, what: str, cfg: Path | None) -> ScenarioError:
