@@ -64,10 +64,8 @@ def ou_speed_profile(
     v0 = np.atleast_1d(np.asarray(v0_mps, dtype=float))
     n = v0.shape[0]
     dw = rng.normal(0.0, np.sqrt(dt_s), size=(n, n_steps))
-    v = np.empty((n, n_steps + 1))
-    v[:, 0] = v0
-    for k in range(n_steps):
-        v[:, k + 1] = v[:, k] + params.theta * (params.mu - v[:, k]) * dt_s + params.sigma * dw[:, k]
+    th, mu = params.theta, params.mu
+    v = _recurrence(lambda x, s: _ou_next(x, th, mu, dt_s, s), v0, params.sigma * dw)
     v = np.clip(v, params.v_min, params.v_max)
     if params.smooth_frac > 0:
         rows = rng.random(n) < params.smooth_frac
@@ -75,15 +73,49 @@ def ou_speed_profile(
     return v
 
 
+def _ou_next(v, theta, mu, dt_s, sigma_dw):
+    """One Euler-Maruyama step of the OU speed process (floats or arrays alike)."""
+    return v + theta * (mu - v) * dt_s + sigma_dw
+
+
+def _lag_next(y, x_next, alpha):
+    """One step of the first-order lag (floats or arrays alike)."""
+    return y + alpha * (x_next - y)
+
+
+_SCALAR_ROWS = 32
+"""Below this many rows a recurrence runs row by row on Python floats: the same IEEE operations in the same order,
+so the same values to the bit, without NumPy's per-call cost on a handful of rows (the trainer resets a few
+environments at a time)."""
+
+
+def _recurrence(step, first: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+    """``out[:, 0] = first``, ``out[:, k + 1] = step(out[:, k], inputs[:, k])``, shape ``(n, m + 1)`` for inputs
+    ``(n, m)``: column by column for many rows, row by row on Python floats for few."""
+    n, m = inputs.shape
+    out = np.empty((n, m + 1))
+    if n >= _SCALAR_ROWS:
+        out[:, 0] = first
+        for k in range(m):
+            out[:, k + 1] = step(out[:, k], inputs[:, k])
+        return out
+    for i, row_inputs in enumerate(inputs.tolist()):
+        x = float(first[i])
+        row = [x]
+        for u in row_inputs:
+            x = step(x, u)
+            row.append(x)
+        out[i] = row
+    return out
+
+
 def first_order_lag(speed_mps: np.ndarray, tau_s: float, dt_s: float = DT_S) -> np.ndarray:
     """``y_0 = x_0``, ``y_{k+1} = y_k + (x_{k+1} - y_k) dt / tau`` along the last axis (``dt <= tau``)."""
     x = np.asarray(speed_mps, dtype=float)
     alpha = min(dt_s / tau_s, 1.0)
-    y = np.empty_like(x)
-    y[..., 0] = x[..., 0]
-    for k in range(1, x.shape[-1]):
-        y[..., k] = y[..., k - 1] + alpha * (x[..., k] - y[..., k - 1])
-    return y
+    rows = x.reshape(-1, x.shape[-1])
+    y = _recurrence(lambda y, xn: _lag_next(y, xn, alpha), rows[:, 0], rows[:, 1:])
+    return y.reshape(x.shape)
 
 
 def piecewise_linear(times_s: list[float], speeds_mps: list[float], dt_s: float = DT_S) -> np.ndarray:
