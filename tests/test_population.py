@@ -38,8 +38,9 @@ def test_the_buffer_gives_each_member_only_its_own_environments_rows():
         assert set(o[m, :, 0].tolist()) == {2.0 * m, 2.0 * m + 1}
 
 
-def test_member_critics_are_each_members_own_networks():
-    agent = PopulationTD3(_cfg())
+@pytest.mark.parametrize("norm", [False, True])
+def test_member_critics_are_each_members_own_networks(norm):
+    agent = PopulationTD3(_cfg(critic_layer_norm=norm))
     k, nc = 3, 2
     obs, act = torch.rand(k, 8, 4), torch.rand(k, 8, 1) * 2 - 1
     q = agent._q(agent.critic, obs, act)
@@ -50,7 +51,9 @@ def test_member_critics_are_each_members_own_networks():
             x = torch.cat([obs[m], act[m]], dim=1)
             for j, (w, b) in enumerate(zip(agent.critic.weights, agent.critic.biases)):
                 x = torch.nn.functional.linear(x, w[i], b[i])
-                x = torch.relu(x) if j < len(agent.critic.weights) - 1 else x
+                if j < len(agent.critic.weights) - 1:
+                    x = torch.relu((x - x.mean(1, keepdim=True)) / torch.sqrt(x.var(1, unbiased=False, keepdim=True) + 1e-5)
+                                   if norm else x)
             torch.testing.assert_close(q[m, c], x)
         torch.testing.assert_close(first[m], q[m, 0])
 
@@ -191,3 +194,48 @@ def test_the_peer_comparison_names_what_is_missing(monkeypatch, capsys):
     monkeypatch.setattr(importlib.util, "find_spec", lambda name: None)
     assert peer_benchmark.main(["--seeds", "1"]) == 2
     assert 'pip install -e ".[peer]"' in capsys.readouterr().err
+
+
+def test_copy_member_hands_one_members_networks_and_moments_to_another_alone():
+    agent = PopulationTD3(_cfg())
+    buf = _fill(agent)
+    for _ in range(4):
+        agent.update(buf)
+    before = [p.detach().clone() for p in agent.critic.parameters()]
+    agent.copy_member(2, 0)
+    nc = 2
+    for net, rows in ((agent.actor, 1), (agent.actor_t, 1), (agent.critic, nc), (agent.critic_t, nc)):
+        for p in net.parameters():
+            assert torch.equal(p[0:rows], p[2 * rows:3 * rows])
+    for p, old in zip(agent.critic.parameters(), before):
+        assert torch.equal(p[nc:2 * nc], old[nc:2 * nc]) and not torch.equal(p[:nc], old[:nc])
+        for key in ("exp_avg", "exp_avg_sq"):
+            m = agent.critic_opt.state[p][key]
+            assert torch.equal(m[:nc], m[2 * nc:3 * nc])
+    obs = torch.rand(3, 5, 4)
+    u = agent.actor(obs[[2, 2, 2]])
+    torch.testing.assert_close(u[0], u[2])
+
+
+def test_the_exploit_step_copies_the_member_passing_most_checks_over_the_worst_reproducibly():
+    """A stand-in gate where member 1 always passes two checks and the others none: every second evaluation the
+    member that passed fewest (the first such, member 0) takes over member 1's weights; twice the same."""
+    from sumo_rlcf.eval.gate import GateResult
+
+    def gate(pol):
+        ok = pol.meta["population_member"] == 1
+        return GateResult(False, {"a": ok, "b": ok, "c": False}, {"score": 0.0})
+
+    cfg = TrainConfig(kind="free", seed=3, population=3, total_steps=2400, n_envs=4, learning_starts=400,
+                      eval_every=400, exploit_every=2,
+                      algo=AlgoConfig(actor_hidden=[8], critic_hidden=[16, 16], batch_size=32))
+    runs = [train(cfg, gate, progress=False, log=None, background_gate=False) for _ in range(2)]
+    ex = runs[0].exploits
+    assert ex == runs[1].exploits and len(ex) == 3
+    assert all((e["from"], e["to"]) == (1, 0) for e in ex)
+    assert ex[0]["checks_passed"] == [0, 2, 0]  # evaluation 1 only: evaluation 2 is the one just submitted
+    assert ex[1]["checks_passed"] == [0, 4, 0]
+    last = {(e["step"], e["member"]) for e in runs[0].evals}
+    assert (2400, 2) in last
+    with pytest.raises(ValueError, match="needs population >= 2"):
+        TrainConfig(kind="free", exploit_every=2)

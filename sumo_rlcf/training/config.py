@@ -57,6 +57,8 @@ class AlgoConfig:
     """Actor hidden layer sizes (paper: [16] free, [32, 32] follow)."""
     critic_hidden: list[int] = field(default_factory=lambda: [64, 64])
     """Critic hidden layer sizes (paper: as the actor)."""
+    critic_layer_norm: bool = False
+    """Layer-normalise the critics' hidden layers (no gain or bias) before each ReLU."""
     reward_features: bool = False
     """Give the critics the step's predicted reward terms as extra inputs (see agents.td3.reward_features)."""
     exploration: str = "ou"
@@ -91,6 +93,12 @@ class TrainConfig:
     population: int = 1
     """Agents trained at once as one batched network, each with its own initial weights, environments, noise and
     replay slice (``training.td3.PopulationTD3``); the gate judges every member's checkpoints. 1: one agent."""
+    exploit_every: int = 0
+    """Population-based training's exploit step, every this many evaluations: the member whose checkpoints passed
+    the fewest gate checks over the last ``exploit_every`` finished evaluations takes over the actor, critics, target
+    networks and optimiser moments of the member that passed the most, if that one passed at least one more check
+    per evaluation; it keeps its own environments, noise and replay slice. The trainer waits for those evaluations,
+    so a run stays reproducible from its seed. 0: never."""
     learning_starts: int = 5_000
     """Random-action steps before learning."""
     updates_per_step: float = 1.0
@@ -150,6 +158,9 @@ class TrainConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.keep not in ("best", "last"):
             raise ValueError(f"keep must be 'best' or 'last', got {self.keep!r}")
+        if self.exploit_every < 0 or (self.exploit_every and self.population < 2):
+            raise ValueError(f"exploit_every must be >= 0 and needs population >= 2, got exploit_every "
+                             f"{self.exploit_every} with population {self.population}")
         if self.init_policy and self.init_agent:
             raise ValueError("init_policy and init_agent both set: init_agent already holds the actor")
         if self.actor_warmup_steps < 0:

@@ -171,13 +171,14 @@ def stacked_layers(nets: list[list[nn.Linear]]) -> tuple[nn.ParameterList, nn.Pa
             nn.ParameterList(nn.Parameter(torch.stack([net[k].bias.detach() for net in nets])) for k in depth))
 
 
-def stacked_forward(h: torch.Tensor, weights, biases) -> torch.Tensor:
-    """Stacked networks on stacked inputs ``(n, batch, in)``: one batched product per layer, ReLU between."""
+def stacked_forward(h: torch.Tensor, weights, biases, norm: bool = False) -> torch.Tensor:
+    """Stacked networks on stacked inputs ``(n, batch, in)``: one batched product per layer, ReLU between (after a
+    layer normalisation without gain or bias when ``norm``)."""
     last = len(weights) - 1
     for k, (w, b) in enumerate(zip(weights, biases)):
         h = torch.baddbmm(b[:, None, :], h, w.transpose(1, 2))
         if k < last:
-            h = torch.relu(h)
+            h = torch.relu(nn.functional.layer_norm(h, h.shape[-1:]) if norm else h)
     return h
 
 
@@ -192,9 +193,10 @@ class Critics(nn.Module):
     (bit for bit: the configs of the shipped policies were trained so).
     """
 
-    def __init__(self, obs_dim: int, hidden: list[int], n: int, features=None, batched: bool = False) -> None:
+    def __init__(self, obs_dim: int, hidden: list[int], n: int, features=None, batched: bool = False,
+                 norm: bool = False) -> None:
         super().__init__()
-        self.features, self.n, self.batched = features, n, batched
+        self.features, self.n, self.batched, self.norm = features, n, batched, norm
         extra = features.n if features is not None else 0
         nets = [[m for m in mlp([obs_dim + 1 + extra, *hidden, 1]) if isinstance(m, nn.Linear)] for _ in range(n)]
         self.weights, self.biases = stacked_layers(nets)
@@ -211,7 +213,7 @@ class Critics(nn.Module):
         for k, (w, b) in enumerate(zip(self.weights, self.biases)):
             h = linear(h, w, b)
             if k < last:
-                h = torch.relu(h)
+                h = torch.relu(nn.functional.layer_norm(h, h.shape[-1:]) if self.norm else h)
         return h
 
     def single(self, x: torch.Tensor, i: int) -> torch.Tensor:
@@ -223,7 +225,7 @@ class Critics(nn.Module):
         x = self.inputs(obs, act)
         if not self.batched:
             return [self.single(x, i) for i in range(self.n)]
-        return list(stacked_forward(x.expand(self.n, *x.shape), self.weights, self.biases).unbind(0))
+        return list(stacked_forward(x.expand(self.n, *x.shape), self.weights, self.biases, self.norm).unbind(0))
 
 
 def polyak_update(params, target_params, tau: float) -> None:
@@ -351,6 +353,9 @@ class TrainResult:
     wall_s: float = 0.0
     env_steps_per_s: float = 0.0
     """Environment steps per second, all members together."""
+    exploits: list[dict] = field(default_factory=list)
+    """The population's exploit steps (``TrainConfig.exploit_every``): step, from and to which member, and each
+    member's gate checks passed over the evaluations they were chosen on."""
 
 
 class TD3:
@@ -363,7 +368,8 @@ class TD3:
         if cfg.init_policy:
             self.actor.load_policy(load_init_policy(cfg))
         feats = reward_features(cfg.kind, cfg.reward) if a.reward_features else None
-        self.critic = Critics(self.obs_dim, a.critic_hidden, a.n_critics, feats, batched=a.batched_critics)
+        self.critic = Critics(self.obs_dim, a.critic_hidden, a.n_critics, feats, batched=a.batched_critics,
+                              norm=a.critic_layer_norm)
         self.actor_t = copy.deepcopy(self.actor)
         self.critic_t = copy.deepcopy(self.critic)
         kernel = {"fused": True} if a.fused_adam else {"foreach": True}
@@ -391,7 +397,8 @@ class TD3:
         c, a = self.cfg, self.cfg.algo
         style = {k: v for k, v in c.style.to_dict().items() if k != "draw"}
         return {"kind": c.kind, "obs_dim": self.obs_dim, "style": style, "actor_hidden": list(a.actor_hidden),
-                "critic_hidden": list(a.critic_hidden), "n_critics": a.n_critics, "batched_critics": a.batched_critics}
+                "critic_hidden": list(a.critic_hidden), "n_critics": a.n_critics, "batched_critics": a.batched_critics,
+                **({"critic_layer_norm": True} if a.critic_layer_norm else {})}
 
     def state(self) -> dict:
         """A copy of everything the updates carry from one step to the next, except the replay buffer: the four
@@ -608,7 +615,8 @@ class PopulationTD3(TD3):
         self.obs_dim = ENVS[cfg.kind].obs_dim + cfg.style.n_inputs
         self.actor = StackedActor(k, self.obs_dim, a.actor_hidden, cfg.reward.a_min, cfg.reward.a_max)
         feats = reward_features(cfg.kind, cfg.reward) if a.reward_features else None
-        self.critic = Critics(self.obs_dim, a.critic_hidden, k * a.n_critics, feats, batched=True)
+        self.critic = Critics(self.obs_dim, a.critic_hidden, k * a.n_critics, feats, batched=True,
+                              norm=a.critic_layer_norm)
         self.actor_t = copy.deepcopy(self.actor)
         self.critic_t = copy.deepcopy(self.critic)
         kernel = {"fused": True} if a.fused_adam else {"foreach": True}
@@ -632,9 +640,9 @@ class PopulationTD3(TD3):
         nc = self.cfg.algo.n_critics
         if first:
             return stacked_forward(x, [w.view(k, nc, *w.shape[1:])[:, 0] for w in critic.weights],
-                                   [c.view(k, nc, -1)[:, 0] for c in critic.biases])
+                                   [c.view(k, nc, -1)[:, 0] for c in critic.biases], critic.norm)
         x = x[:, None].expand(k, nc, b, x.shape[-1]).reshape(k * nc, b, x.shape[-1])
-        return stacked_forward(x, critic.weights, critic.biases).view(k, nc, b, 1)
+        return stacked_forward(x, critic.weights, critic.biases, critic.norm).view(k, nc, b, 1)
 
     def update(self, buf: PopulationBuffer) -> None:
         a = self.cfg.algo
@@ -680,6 +688,18 @@ class PopulationTD3(TD3):
         """No continuable state: a population's members cannot yet be continued one by one (``init_agent``)."""
         return None
 
+    def copy_member(self, src: int, dst: int) -> None:
+        """Member ``dst`` takes over ``src``'s actor, critics, their targets and both optimisers' moments (the
+        exploit step of population-based training); replay slices, environments and noise stay each member's."""
+        nc = self.cfg.algo.n_critics
+        with torch.no_grad():
+            for net, opt, rows in ((self.actor, self.actor_opt, 1), (self.critic, self.critic_opt, nc),
+                                   (self.actor_t, None, 1), (self.critic_t, None, nc)):
+                for p in net.parameters():
+                    tensors = [p] + ([] if opt is None else [t for k, t in opt.state.get(p, {}).items() if k != "step"])
+                    for t in tensors:
+                        t[dst * rows:(dst + 1) * rows] = t[src * rows:(src + 1) * rows]
+
 
 def decay_progress(step: int, cfg: TrainConfig) -> float:
     """0 until ``decay_start * total_steps``, then linearly up to 1 at ``total_steps``."""
@@ -712,13 +732,14 @@ class GateRunner:
         fut = self.pool.submit(GateRunner._run, policy) if self.pool is not None else self.gate_fn(policy)
         self.pending.append((step, policy, fut))
 
-    def ready(self, wait: bool = False):
-        """``(step, policy, GateResult)`` of the evaluations finished so far (all of them when ``wait``)."""
+    def ready(self, wait: bool = False, until: int | None = None):
+        """``(step, policy, GateResult)`` of the evaluations finished so far (all of them when ``wait``; when
+        ``until``, waiting for those of checkpoints up to that step)."""
         out = []
         while self.pending:
             step, policy, fut = self.pending[0]
             if self.pool is not None:
-                if not (wait or fut.done()):
+                if not (wait or (until is not None and step <= until) or fut.done()):
                     break
                 fut = fut.result()
             out.append((step, policy, fut))
@@ -778,12 +799,16 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
     gate = GateRunner(gate_fn, background_gate)
 
     last_gate = None
+    member_checks: list[tuple[int, int, int]] = []  # (evaluation, member, gate checks passed) of every checkpoint
+    eval_number: dict[int, int] = {}  # evaluation number of each checkpoint step
 
     def record(done) -> bool:
         """Book finished evaluations; True when ``stop_after_pass`` says stop."""
         nonlocal best_key, passes_since, last_gate
         for at, policy, g in done:
             result.checkpoints.append((at, policy))
+            if "population_member" in policy.meta:
+                member_checks.append((eval_number[at], policy.meta["population_member"], sum(g.checks.values())))
             last_gate = g.to_dict()
             wall = time.perf_counter() - t0
             rec = {"step": at, "wall_s": wall, "passed": g.passed, **{f"check_{k}": v for k, v in g.checks.items()}, **g.figures}
@@ -808,6 +833,22 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
                 return True
         return False
 
+    def exploit(last: int) -> None:
+        """The member with the fewest gate checks passed over the ``exploit_every`` evaluations up to number
+        ``last`` takes over the weights of the one with the most, if that one passed at least one more check per
+        evaluation (not on the noise of checkpoints that fail alike)."""
+        passed = np.zeros(cfg.population, dtype=int)
+        for n_eval, m, n in member_checks:
+            if last - cfg.exploit_every < n_eval <= last:
+                passed[m] += n
+        best, worst = int(np.argmax(passed)), int(np.argmin(passed))
+        if passed[best] - passed[worst] >= cfg.exploit_every:
+            agent.copy_member(best, worst)
+            result.exploits.append({"step": step, "from": best, "to": worst, "checks_passed": passed.tolist()})
+            if log is not None and bar is None:
+                log(f"step {step}: member {worst} takes over member {best}'s weights (checks passed {passed.tolist()})")
+
+    n_evals, last_eval_step = 0, 0
     while step < cfg.total_steps:
         if step < cfg.learning_starts:
             u = env.rng.uniform(-1.0, 1.0, n_rows)
@@ -843,10 +884,18 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
                 update_credit -= 1.0
         if step >= next_eval:
             next_eval += cfg.eval_every
+            n_evals += 1
+            eval_number[step] = n_evals
             for policy in agent.policies(step):
                 gate.submit(step, policy)
             if cfg.population == 1:
                 result.agent_states[step] = agent.state()
+            if cfg.exploit_every and n_evals % cfg.exploit_every == 0:
+                # on the evaluations before this one, all finished (waited for): the same choice on any machine
+                if record(gate.ready(until=last_eval_step)):
+                    break
+                exploit(n_evals - 1)
+            last_eval_step = step
         if gate.pending and record(gate.ready(wait=step >= cfg.total_steps)):
             break  # evaluations still running are dropped: training stopped before their checkpoints mattered
     gate.close()
@@ -881,6 +930,7 @@ def save_run(result: TrainResult, out: Path) -> None:
                 "steps": result.steps,
                 "wall_s": result.wall_s,
                 "env_steps_per_s": result.env_steps_per_s,
+                "exploits": result.exploits,
                 "best_gate": result.best_gate,
                 "evals": result.evals,
                 "episode_returns": result.episode_returns,
