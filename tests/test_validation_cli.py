@@ -279,6 +279,8 @@ def test_crossval_training_configs_cover_the_data_speed_range():
         assert (c.algo.critic_hidden, c.algo.gamma) == (critic, gamma)
         assert c.reward.b_comf == 1.5 and c.total_steps == (1000 if kind == "free" else 2000)
     assert fast["follow"].leader.smooth_frac == 1.0 and fast["follow"].env.rest_start_frac == 0.2
+    f = fast["follow"]
+    assert (f.exploit_every, f.algo.critic_layer_norm, f.algo.actor_lr, f.algo.critic_lr) == (3, True, 0.002, 0.002)
     assert crossval.main(["--data", __file__, "--smooth-frac", "2"]) == 2
 
 

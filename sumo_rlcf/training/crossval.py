@@ -25,10 +25,11 @@ FAST_TRAINER = {"free": "benchmark_free.toml", "follow": "benchmark_follow.toml"
 """``--fast``: the configs in ``training/`` whose trainer settings (``FAST_KEYS``) replace the default configs'."""
 
 
-FAST_KEYS = ("n_envs", "updates_per_step", "population")
+FAST_KEYS = ("n_envs", "updates_per_step", "population", "exploit_every")
 
 
-FAST_ALGO_KEYS = ("batch_size", "batched_critics", "fused_adam", "critic_hidden", "gamma")
+FAST_ALGO_KEYS = ("batch_size", "batched_critics", "fused_adam", "critic_hidden", "gamma", "critic_layer_norm", "actor_lr",
+                  "critic_lr", "exploration", "gauss_sigma")
 
 
 FAST_ENV_KEYS = ("rest_start_frac",)
