@@ -81,16 +81,12 @@ def test_smoothed_leaders_are_lagged_paper_profiles():
 
 
 @pytest.mark.parametrize("n", [1, 3, 31, 32, 40])
-def test_profiles_of_few_and_many_rows_are_the_same_to_the_bit(n):
+def test_profiles_of_few_and_many_rows_are_the_same_to_the_bit(n, monkeypatch):
     """A handful of rows runs the recurrences on Python floats, many rows column by column: the same values."""
     from sumo_rlcf.core import leader
 
     p = OUParams(smooth_frac=0.5)
     fast = ou_speed_profile(np.random.default_rng(n), np.linspace(0.0, 15.0, n), 300, p)
-    old = leader._SCALAR_ROWS
-    try:
-        leader._SCALAR_ROWS = 10**9 if n >= old else 0  # the other path
-        other = ou_speed_profile(np.random.default_rng(n), np.linspace(0.0, 15.0, n), 300, p)
-    finally:
-        leader._SCALAR_ROWS = old
+    monkeypatch.setattr(leader, "_SCALAR_ROWS", 10**9 if n >= leader._SCALAR_ROWS else 0)  # the other path
+    other = ou_speed_profile(np.random.default_rng(n), np.linspace(0.0, 15.0, n), 300, p)
     np.testing.assert_array_equal(fast, other)

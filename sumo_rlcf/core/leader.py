@@ -65,22 +65,12 @@ def ou_speed_profile(
     n = v0.shape[0]
     dw = rng.normal(0.0, np.sqrt(dt_s), size=(n, n_steps))
     th, mu = params.theta, params.mu
-    v = _recurrence(lambda x, s: _ou_next(x, th, mu, dt_s, s), v0, params.sigma * dw)
+    v = _recurrence(lambda x, s: x + th * (mu - x) * dt_s + s, v0, params.sigma * dw)  # Euler-Maruyama
     v = np.clip(v, params.v_min, params.v_max)
     if params.smooth_frac > 0:
         rows = rng.random(n) < params.smooth_frac
         v[rows] = first_order_lag(v[rows], params.smooth_s, dt_s)
     return v
-
-
-def _ou_next(v, theta, mu, dt_s, sigma_dw):
-    """One Euler-Maruyama step of the OU speed process (floats or arrays alike)."""
-    return v + theta * (mu - v) * dt_s + sigma_dw
-
-
-def _lag_next(y, x_next, alpha):
-    """One step of the first-order lag (floats or arrays alike)."""
-    return y + alpha * (x_next - y)
 
 
 _SCALAR_ROWS = 32
@@ -114,7 +104,7 @@ def first_order_lag(speed_mps: np.ndarray, tau_s: float, dt_s: float = DT_S) -> 
     x = np.asarray(speed_mps, dtype=float)
     alpha = min(dt_s / tau_s, 1.0)
     rows = x.reshape(-1, x.shape[-1])
-    y = _recurrence(lambda y, xn: _lag_next(y, xn, alpha), rows[:, 0], rows[:, 1:])
+    y = _recurrence(lambda y, xn: y + alpha * (xn - y), rows[:, 0], rows[:, 1:])
     return y.reshape(x.shape)
 
 

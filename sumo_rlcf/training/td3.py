@@ -807,13 +807,12 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
         nonlocal best_key, passes_since, last_gate
         for at, policy, g in done:
             result.checkpoints.append((at, policy))
-            if "population_member" in policy.meta:
-                member_checks.append((eval_number[at], policy.meta["population_member"], sum(g.checks.values())))
             last_gate = g.to_dict()
             wall = time.perf_counter() - t0
             rec = {"step": at, "wall_s": wall, "passed": g.passed, **{f"check_{k}": v for k, v in g.checks.items()}, **g.figures}
             if "population_member" in policy.meta:
                 rec["member"] = policy.meta["population_member"]
+                member_checks.append((eval_number[at], rec["member"], sum(g.checks.values())))
             result.evals.append(rec)
             key = g.key()
             if best_key is None or key > best_key:
@@ -848,7 +847,7 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
             if log is not None and bar is None:
                 log(f"step {step}: member {worst} takes over member {best}'s weights (checks passed {passed.tolist()})")
 
-    n_evals, last_eval_step = 0, 0
+    n_evals = 0
     while step < cfg.total_steps:
         if step < cfg.learning_starts:
             u = env.rng.uniform(-1.0, 1.0, n_rows)
@@ -891,11 +890,11 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
             if cfg.population == 1:
                 result.agent_states[step] = agent.state()
             if cfg.exploit_every and n_evals % cfg.exploit_every == 0:
-                # on the evaluations before this one, all finished (waited for): the same choice on any machine
-                if record(gate.ready(until=last_eval_step)):
+                # on the evaluations before this one (checkpoints before this step), all finished (waited for): the
+                # same choice on any machine
+                if record(gate.ready(until=step - 1)):
                     break
                 exploit(n_evals - 1)
-            last_eval_step = step
         if gate.pending and record(gate.ready(wait=step >= cfg.total_steps)):
             break  # evaluations still running are dropped: training stopped before their checkpoints mattered
     gate.close()
