@@ -9,7 +9,10 @@ counts as worst). With ``--out`` it writes ``DIR/benchmark.json`` and, per seed,
 ``DIR/seed_N/`` (the run as ``train`` writes it) with ``model.safetensors``: the
 first passing checkpoint as a complete model (a follow policy with the config's
 free policy, a free policy with the shipped default's follow policy), loadable
-with ``load_model``. A benchmark, not a test: it takes minutes per seed.
+with ``load_model``; a free policy of a driver whose v_des, a_min or a_max the
+default's follow policy does not share is kept alone instead
+(``first_pass_policy.safetensors``, ``load_policy``), and a follow config whose
+free policy is another driver's is refused before training. A benchmark, not a test: it takes minutes per seed.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import statistics
 import sys
 from pathlib import Path
 
-from sumo_rlcf.model.policy import Model
+from sumo_rlcf.model.policy import Model, halves_disagree
 from sumo_rlcf.model.registry import load_free_policy, load_model
 from sumo_rlcf.training.config import SEED_MAX, TRAINING_DIR, load_config
 from sumo_rlcf.util.cli import parse_seeds
@@ -66,6 +69,14 @@ def main(argv: list[str] | None = None) -> int:
         partner = free if cfg0.kind == "follow" else load_model("default").follow
         if partner is None:
             raise ValueError(f"{args.config} names no free_policy: a follow benchmark gates the arbitrated model")
+        problem = halves_disagree(*((partner.params, cfg0.reward) if cfg0.kind == "follow" else (cfg0.reward, partner.params)))
+        if problem and cfg0.kind == "follow":
+            raise ValueError(f"{args.config}: its free_policy {cfg0.free_policy!r} is another driver's ({problem}, free "
+                             "vs this config): the gate would arbitrate the two; name a free policy trained for this driver")
+        if problem:
+            print(f"note: the shipped default's follow policy is another driver's ({problem}, this config vs it), so "
+                  "each seed's first passing free policy is kept alone (first_pass_policy.safetensors, load_policy); "
+                  "pack it with a follow policy of this driver by python -m sumo_rlcf.pack")
     except ValueError as exc:
         return cli.error(str(exc))
     from sumo_rlcf.training.td3 import TORCH_VERSION, save_run, train  # torch: loaded only to train
@@ -91,7 +102,11 @@ def main(argv: list[str] | None = None) -> int:
                 }
                 if tmp is not None:
                     save_run(res, tmp / f"seed_{cfg.seed}")
-                    if res.first_pass_policy is not None:
+                    if res.first_pass_policy is not None and problem:
+                        res.first_pass_policy.meta["gate"] = res.first_pass_gate
+                        res.first_pass_policy.save(tmp / f"seed_{cfg.seed}" / "first_pass_policy.safetensors")
+                        run["policy"] = str(args.out / f"seed_{cfg.seed}" / "first_pass_policy.safetensors")
+                    elif res.first_pass_policy is not None:
                         halves = (partner, res.first_pass_policy) if cfg.kind == "follow" else (res.first_pass_policy, partner)
                         model = Model(*halves, name=f"benchmark-seed{cfg.seed}", meta={"gate": res.first_pass_gate})
                         model.save(tmp / f"seed_{cfg.seed}" / "model.safetensors")

@@ -184,6 +184,33 @@ def test_benchmark_writes_benchmark_json_and_a_loadable_model_of_the_first_pass(
     assert "passed 2 of 2" in capsys.readouterr().out
 
 
+def test_a_benchmark_of_another_drivers_free_policy_keeps_it_alone_and_a_mismatched_follow_config_is_refused(
+        tmp_path, monkeypatch, capsys):
+    """A free driver with v_des 29.6 has no shipped follow half: its first pass is kept as a policy file instead of
+    failing to pack after the training; a follow config gated with another driver's free policy stops before
+    training, naming the difference."""
+    from sumo_rlcf import benchmark
+    from sumo_rlcf.eval.gate import GateResult
+    from sumo_rlcf.model.policy import load_policy
+
+    monkeypatch.setattr(benchmark, "make_gate", lambda cfg, free=None: lambda pol: GateResult(
+        pol.meta["steps"] >= 1000, {"stand_in": pol.meta["steps"] >= 1000}, {"score": 0.0}))
+    cfg = tmp_path / "free.toml"
+    cfg.write_text('kind = "free"\nseed = 1\ntotal_steps = 1500\nn_envs = 4\npopulation = 2\nlearning_starts = 200\n'
+                   'eval_every = 500\n[algo]\nactor_hidden = [8]\ncritic_hidden = [8, 8]\nbatch_size = 16\n'
+                   '[reward]\nv_des = 29.6\n')
+    out = tmp_path / "bench"
+    assert benchmark.main(["--config", str(cfg), "--out", str(out), "--no-progress"]) == 0
+    assert "v_des: 29.6 vs 15.0" in capsys.readouterr().out
+    run = json.loads((out / "benchmark.json").read_text())["runs"][0]
+    pol = load_policy(run["policy"])
+    assert run["policy"].endswith("first_pass_policy.safetensors") and pol.params.v_des == 29.6 and pol.meta["gate"]["passed"]
+    follow = tmp_path / "follow.toml"
+    follow.write_text('kind = "follow"\nfree_policy = "default"\n[reward]\nv_des = 20.0\n')
+    assert benchmark.main(["--config", str(follow), "--out", str(tmp_path / "b2"), "--no-progress"]) == 2
+    assert "another driver's (v_des: 15.0 vs 20.0" in capsys.readouterr().err and not (tmp_path / "b2").exists()
+
+
 def test_the_peer_comparison_names_what_is_missing(monkeypatch, capsys):
     import importlib.util
 

@@ -303,6 +303,19 @@ def arbitrate(a_free: np.ndarray, a_follow: np.ndarray, gap: np.ndarray | None =
     return np.where(np.asarray(gap) >= g_max, a_free, acc)
 
 
+SHARED_PARAMS = ("v_des", "a_min", "a_max", "dt")
+"""The driver parameters both halves of a model must share."""
+
+
+def halves_disagree(free: RewardParams, follow: RewardParams) -> str:
+    """``"key: free vs follow"`` for the first of ``SHARED_PARAMS`` on which a free and a follow half's drivers
+    differ, else ``""``."""
+    for key in SHARED_PARAMS:
+        if getattr(free, key) != getattr(follow, key):
+            return f"{key}: {getattr(free, key)} vs {getattr(follow, key)}"
+    return ""
+
+
 class Model:
     """The arbitrated car-following model: ``a = min(a_free, a_follow)`` (the paper), and, unless
     ``emergency_brake`` is False, the emergency brake of ``sumo_rlcf.core.safety.emergency_brake`` in the minimum."""
@@ -310,12 +323,9 @@ class Model:
     def __init__(self, free: Policy, follow: Policy, name: str = "", meta: dict | None = None, emergency_brake: bool = True) -> None:
         if free.kind != "free" or follow.kind != "follow":
             raise ValueError(f"Model needs a free and a follow policy, got {free.kind!r} and {follow.kind!r}")
-        for key in ("v_des", "a_min", "a_max", "dt"):
-            if getattr(free.params, key) != getattr(follow.params, key):
-                raise ValueError(
-                    f"free and follow policies disagree on {key}: "
-                    f"{getattr(free.params, key)} vs {getattr(follow.params, key)}"
-                )
+        problem = halves_disagree(free.params, follow.params)
+        if problem:
+            raise ValueError(f"free and follow policies disagree on {problem}")
         self.free = free
         self.follow = follow
         self.name = name
