@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
                 for name, model, result in results:
                     label = Path(name).stem
                     (tmp / f"gate_{label}.json").write_text(json.dumps(result.to_dict(), indent=1))
-                    t, lv, tr = external_leader_run(model.acceleration, model.params.dt)
+                    t, lv, tr = external_leader_run(model.acceleration, model.params.dt, model.params.v_des)
                     external_leader(t, lv, tr.speed[0], tr.gap[0], tr.accel[0], model.params,
                                     tmp / f"external_leader_{label}.png", f"{label}: response to an external leader")
             print(f"wrote {args.out}")

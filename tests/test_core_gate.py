@@ -136,3 +136,28 @@ def test_the_gate_scales_to_the_driver_and_names_a_check_it_cannot_pass():
     assert list(why) == ["emergency_stop"] and "needs at least 2.98 m/s^2" in why["emergency_stop"]
     # the same driver keeping a 3 s time gap can
     assert infeasible_checks(replace(gentle, T=3.0), lim) == {}
+
+
+def test_the_fast_leader_runs_above_any_drivers_v_des_and_a_v_des_out_of_reach_is_named():
+    """The section 5.1 leader ends 5 m/s above a v_des above 15 m/s (the paper's 20 m/s otherwise): a calibrated
+    driver with v_des 29.6 m/s can pass the check it could not behind a 20 m/s leader; one that cannot climb from
+    the leader's 8 m/s to its v_des within the 27 s before the checked phase is told so."""
+    from dataclasses import replace
+
+    from sumo_rlcf.core.idm import IDMParams, idm_acceleration
+    from sumo_rlcf.core.leader import external_leader_profile
+    from sumo_rlcf.core.reward import RewardParams
+    from sumo_rlcf.eval.gate import GateLimits, driver_limits, evaluate_gate, infeasible_checks
+
+    np.testing.assert_array_equal(external_leader_profile(), external_leader_profile(v_des_mps=12.0))
+    assert external_leader_profile()[-1] == 20.0 and external_leader_profile(v_des_mps=29.6)[-1] == 34.6
+    fast = replace(RewardParams(), v_des=29.6, a_max=1.51)
+    assert infeasible_checks(fast, driver_limits(fast)) == {}
+    # an IDM of that driver (a sharp free term, delta 40) gets back to its v_des there: within 0.3 m/s
+    idm = IDMParams(v_des=29.6, a_max=1.51, b_comf=2.0, delta=40.0)
+    g = evaluate_gate(lambda v, a, vl, gap: np.maximum(idm_acceleration(v, vl, gap, idm), -9.0), fast,
+                      GateLimits(n_episodes=20), with_advisories=False)
+    assert g.checks["v_des_when_leader_fast"] and g.figures["fast_leader_speed_err"] < 0.01
+    slow = replace(fast, v_des=40.0, a_max=1.0)
+    why = infeasible_checks(slow, driver_limits(slow))
+    assert list(why) == ["v_des_when_leader_fast"] and "takes 32.0 s" in why["v_des_when_leader_fast"]

@@ -114,13 +114,19 @@ def piecewise_linear(times_s: list[float], speeds_mps: list[float], dt_s: float 
     return np.interp(t, times_s, speeds_mps)
 
 
-def external_leader_profile(dt_s: float = DT_S) -> np.ndarray:
+FAST_LEADER_MARGIN_MPS = 5.0
+"""How much faster than the follower's v_des the section 5.1 leader runs at its end (at least its 20 m/s)."""
+
+
+def external_leader_profile(dt_s: float = DT_S, v_des_mps: float = 15.0) -> np.ndarray:
     """The section 5.1 leader: standing 200 m ahead until 30 s, drives off to 12 m/s,
-    brakes at -9 m/s^2 to a stop at 46 s, moves in waves, runs at 20 m/s (faster than v_des) from 88 s."""
+    brakes at -9 m/s^2 to a stop at 46 s, moves in waves, runs faster than the follower's v_des from 96 s: at the
+    paper's 20 m/s, or ``v_des + FAST_LEADER_MARGIN_MPS`` for a driver whose v_des is above 15 m/s."""
+    fast = max(20.0, float(v_des_mps) + FAST_LEADER_MARGIN_MPS)
     knots = [
         (0.0, 0.0), (30.0, 0.0), (36.0, 12.0), (46.0, 12.0), (46.0 + 12.0 / 9.0, 0.0), (52.0, 0.0),
         (56.0, 6.0), (60.0, 10.0), (64.0, 6.0), (68.0, 3.0), (72.0, 8.0), (76.0, 12.0), (80.0, 7.0),
-        (84.0, 4.0), (88.0, 8.0), (96.0, 20.0), (130.0, 20.0),
+        (84.0, 4.0), (88.0, 8.0), (96.0, fast), (130.0, fast),
     ]
     t, v = zip(*knots)
     return piecewise_linear(list(t), list(v), dt_s)

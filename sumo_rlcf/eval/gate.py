@@ -4,7 +4,7 @@
 * the section 5.1 external-leader scenario: peak deceleration while approaching
   the standing leader <= 2.5 m/s^2, standstill gap g_min +- 1 m, no collision
   through the emergency stop with peak deceleration <= 6 m/s^2, speed back to
-  v_des +- 0.3 m/s when the leader is faster;
+  v_des +- 0.3 m/s when the leader is faster (20 m/s, or 5 m/s above a v_des above 15);
 * the mean time gap ``(g - g_min) / v`` in the following regime (v > 5 m/s,
   leader slower than 0.9 v_des) within 20 % of T;
 * beyond these, reported as an *advisory* (not gating): from rest behind a
@@ -75,18 +75,30 @@ def driver_limits(params: RewardParams, base: GateLimits = GateLimits()) -> Gate
     return replace(base, approach_decel_max=base.approach_decel_max * k, emergency_decel_max=base.emergency_decel_max * k)
 
 
+FAST_PHASE_FROM_S, FAST_PHASE_SPEED_MPS = 88.0, 8.0
+"""Where the section 5.1 leader starts its last acceleration, to a speed above v_des: time and speed."""
+
+
 def infeasible_checks(params: RewardParams, limits: GateLimits) -> dict[str, str]:
     """The checks no driver of ``params`` can pass within ``limits``, with the reason: the emergency stop, where
     even from its equilibrium gap ``g_min + T v`` the deceleration needed to stop behind the leader exceeds the
-    emergency limit."""
+    emergency limit; v_des behind the fast leader, where even at a_max from the leader's 8 m/s at 88 s the driver
+    cannot reach its v_des by the start of the checked phase."""
+    out = {}
     v, b = EMERGENCY_SPEED_MPS, EMERGENCY_LEADER_DECEL_MPS2
     gap = float(params.g_min) + float(params.T) * v
     need = v**2 / (2.0 * (gap + v**2 / (2.0 * b)))
-    if need <= limits.emergency_decel_max:
-        return {}
-    return {"emergency_stop": f"stopping from {v:g} m/s behind a leader braking at -{b:g} m/s^2 from its equilibrium "
-                              f"gap of {gap:.1f} m needs at least {need:.2f} m/s^2, above the limit of "
-                              f"{limits.emergency_decel_max:.2f} m/s^2 for its b_comf of {float(params.b_comf):g}"}
+    if need > limits.emergency_decel_max:
+        out["emergency_stop"] = (f"stopping from {v:g} m/s behind a leader braking at -{b:g} m/s^2 from its equilibrium "
+                                 f"gap of {gap:.1f} m needs at least {need:.2f} m/s^2, above the limit of "
+                                 f"{limits.emergency_decel_max:.2f} m/s^2 for its b_comf of {float(params.b_comf):g}")
+    window = EXTERNAL_PHASES_S["fast_leader"][0] - FAST_PHASE_FROM_S
+    climb = (float(params.v_des) - FAST_PHASE_SPEED_MPS) / float(params.a_max)
+    if climb > window:
+        out["v_des_when_leader_fast"] = (f"from {FAST_PHASE_SPEED_MPS:g} m/s to its v_des of {float(params.v_des):g} m/s "
+                                         f"takes {climb:.1f} s at its a_max of {float(params.a_max):g} m/s^2, longer than "
+                                         f"the {window:g} s before the checked phase")
+    return out
 
 
 SAFETY_ADVISORIES = ("stress_emergency",)
@@ -149,7 +161,7 @@ def evaluate_gate(
     figures["score"] = figures["ou_mean_return"]
     checks["ou_no_collision"] = figures["ou_collisions"] == 0
 
-    t, lv, ext = external_leader_run(accel_fn, params.dt)
+    t, lv, ext = external_leader_run(accel_fn, params.dt, params.v_des)
     phase = {k: (t >= a) & (t < b) for k, (a, b) in EXTERNAL_PHASES_S.items()}
     acc, gap, v = ext.accel[0], ext.gap[0], ext.speed[0]
     figures["approach_peak_decel"] = float(-acc[phase["approach"]].min())

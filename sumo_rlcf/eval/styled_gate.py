@@ -79,7 +79,7 @@ def styled_follow_gate(follow: Policy, free: Policy | None, base: RewardParams, 
     figures["score"] = figures["ou_mean_return"] = float(episode_return(tr, prof, params_rows(p)).mean())
     checks["ou_no_collision"] = figures["ou_collisions"] == 0
 
-    t, _, ext = external_leader_run(styled_accel_fn(follow, free, base, feed(base)), base.dt)
+    t, _, ext = external_leader_run(styled_accel_fn(follow, free, base, feed(base)), base.dt, base.v_des)
     figures["external_min_gap_m"] = float(ext.gap.min())
     figures["standstill_gap_m"] = float(ext.gap[0, np.searchsorted(t, 29.95)])
     checks["external_no_collision"] = figures["external_min_gap_m"] > 0

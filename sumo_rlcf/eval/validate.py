@@ -117,7 +117,7 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, style_
     log("5.1 external leader profile")
     rep.heading("5.1 Response to an external leading vehicle speed profile (paper Fig. manipulatedLeader)")
     gate = evaluate_gate(rl, p, GateLimits(n_episodes=30 if quick else 300), check_free=True)
-    t, lv, ext = external_leader_run(rl, p.dt)
+    t, lv, ext = external_leader_run(rl, p.dt, p.v_des)
     external_leader(t, lv, ext.speed[0], ext.gap[0], ext.accel[0], p, fig("fig_5_1_external_leader.png"),
                     title=f"{model.name}: external leader (paper Fig. manipulatedLeader)")
     rep.figure(fig("fig_5_1_external_leader.png"), "Follower behind the section 5.1 leader profile: speed, gap with g_min + vT, acceleration, jerk.")
