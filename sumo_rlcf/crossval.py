@@ -18,8 +18,10 @@ Writes ``crossval.json`` (keys ``idm_params``, ``sse_ln_gap``, ``accumulated_rew
 ``{rl, idm}``; ``sse_ln_gap_reward_optimum``: SSE(ln g) of the reward's optimum gap g_min + v T at the measured
 follower's speed: how far the reward's own gap target lies from the measured gaps; ``sse_ln_gap_time_gap_band``:
 the lowest SSE(ln g) of any follower whose time gap stays within 20 % of T above 5 m/s), ``fig_5_5_crossval.png``
-and, when training, the runs under ``DIR/train``. Training takes
-``--steps`` environment steps per policy (default: the shipped configs' 500k/300k, about 10-20 CPU minutes).
+and, when training, the runs under ``DIR/train`` and ``training``: each policy's steps, wall time and the step and
+wall time of its gate's first pass. Training takes ``--steps`` environment steps per policy (default: the shipped
+configs' 500k/300k, about 10-20 CPU minutes; with ``--fast`` the benchmark's caps, 300k/200k, each training stopping
+one evaluation after its gate first passed).
 ``--out`` and the data are checked before anything is fitted (``sumo_rlcf.util.outputs``,
 ``eval.calibration.check_fit_data``: 0.1 s steps, at least 10 s of the follower); the folder is written all at
 once, so an interrupted or failed run, training included, leaves nothing and an earlier output untouched.
@@ -50,8 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--free-policy", type=Path, help="reuse this free policy (trained with the same parameters) instead of training one")
     ap.add_argument("--seed", type=cli.integer(ge=0, le=SEED_MAX, what="a seed"), help="override the training configs' seeds")
     ap.add_argument("--fast", action="store_true", help="train with the benchmark's trainer settings (training/"
-                    "benchmark_follow.toml, benchmark_free.toml: a population of agents, rest starts; minutes instead "
-                    "of tens of minutes)")
+                    "benchmark_follow.toml, benchmark_free.toml: a population of agents, rest starts, their step caps, "
+                    "each training stopping one evaluation after its gate first passed; minutes instead of tens of "
+                    "minutes)")
     ap.add_argument("--smooth-frac", type=cli.number(ge=0, le=1, what="a share"), metavar="F", help="share of the training leaders lagged by 2 s "
                     "(default: the config's 0.5; 1 = no raw OU profile)")
     args = ap.parse_args(argv)

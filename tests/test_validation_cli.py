@@ -281,6 +281,11 @@ def test_crossval_training_configs_cover_the_data_speed_range():
     assert fast["follow"].leader.smooth_frac == 1.0 and fast["follow"].env.rest_start_frac == 0.2
     f = fast["follow"]
     assert (f.exploit_every, f.algo.critic_layer_norm, f.algo.actor_lr, f.algo.critic_lr) == (3, True, 0.002, 0.002)
+    # --fast stops one evaluation after the first pass, under the benchmark's caps unless steps are given
+    assert cfgs["follow"].stop_after_pass == 0 and f.stop_after_pass == fast["free"].stop_after_pass == 1
+    capped = crossval_training.training_configs(cal, lv, None, None, "free.safetensors", fast=True)
+    assert (capped["free"].total_steps, capped["free"].eval_every) == (200_000, 5000)
+    assert (capped["follow"].total_steps, capped["follow"].eval_every) == (300_000, 10_000)
     assert crossval.main(["--data", __file__, "--smooth-frac", "2"]) == 2
 
 

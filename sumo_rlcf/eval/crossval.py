@@ -104,8 +104,10 @@ def evaluate(model_fn, idm_params, reward_params, platoon) -> dict:
     }
 
 
-def compare_and_write(model, policy: str, cal, pl, data: Path, folder: Path, t0: float, progress) -> dict:
-    """Table 5 of the calibrated RL model and IDM behind the measured leader, written into ``folder``."""
+def compare_and_write(model, policy: str, cal, pl, data: Path, folder: Path, t0: float, progress,
+                      extra: dict | None = None) -> dict:
+    """Table 5 of the calibrated RL model and IDM behind the measured leader, written into ``folder`` (with ``extra``
+    keys, such as the trainings' steps and wall times)."""
 
     if isinstance(model, StyledModel):
         progress(f"{model.name}: style-conditioned, driving with the calibrated parameters as its style")
@@ -118,6 +120,7 @@ def compare_and_write(model, policy: str, cal, pl, data: Path, folder: Path, t0:
         "rl_model": policy,
         "rl_gate": {k: model.meta.get("gate", {}).get(k) for k in ("passed", "checks")},
         **res,
+        **(extra or {}),
         "wall_s": time.time() - t0,
     }
     t = pl.time - pl.time[0]

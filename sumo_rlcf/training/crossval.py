@@ -25,7 +25,8 @@ FAST_TRAINER = {"free": "benchmark_free.toml", "follow": "benchmark_follow.toml"
 """``--fast``: the configs in ``training/`` whose trainer settings (``FAST_KEYS``) replace the default configs'."""
 
 
-FAST_KEYS = ("n_envs", "updates_per_step", "population", "exploit_every")
+FAST_KEYS = ("n_envs", "updates_per_step", "population", "exploit_every", "total_steps", "eval_every")
+"""With these, ``--fast`` also stops each training one evaluation after its gate first passed, as the benchmark does."""
 
 
 FAST_ALGO_KEYS = ("batch_size", "batched_critics", "fused_adam", "critic_hidden", "gamma", "critic_layer_norm", "actor_lr",
@@ -62,6 +63,7 @@ def training_configs(cal_params, leader_speed: np.ndarray, steps_follow: int | N
             data.update({k: over[k] for k in FAST_KEYS if k in over})
             data["algo"] = {**data.get("algo", {}), **over["algo"]}
             data["env"] = {**data.get("env", {}), **over["env"]}
+            data["stop_after_pass"] = 1
         data["reward"] = {**data.get("reward", {}), **reward}
         data["reward"]["T_lim"] = max(15.0, 2.0 * reward["T"])
         data["leader"] = {**data.get("leader", {}), **leader}
@@ -98,13 +100,18 @@ def train_calibrated(cal_params, leader_speed, out: Path, steps_follow=None, ste
         cal_params = replace(cal_params, v_des=fp.v_des, a_max=fp.a_max)
     cfgs = training_configs(cal_params, leader_speed, steps_follow, steps_free, free_file, seed, fast, smooth_frac)
     jobs = [("follow", follow_dir)] if free_policy else [("free", free_dir), ("follow", follow_dir)]
+    training = {}
     for kind, d in jobs:
         progress(f"training the {kind} policy ({cfgs[kind].total_steps} steps) into {d}")
-        run_training(cfgs[kind], d, progress=False)
+        res = run_training(cfgs[kind], d, progress=False)
+        training[kind] = {"steps": res.steps, "wall_s": round(res.wall_s, 1), "first_pass_step": res.first_pass_step,
+                          "first_pass_wall_s": None if res.first_pass_wall_s is None else round(res.first_pass_wall_s, 1)}
+        progress(f"{kind} policy: {res.steps} steps in {res.wall_s:.1f} s, gate first passed "
+                 + ("never" if res.first_pass_step is None else f"at {res.first_pass_step} steps, {res.first_pass_wall_s:.1f} s"))
     path = out / "rl_calibrated.safetensors"
     _, gate = pack(free_file, follow_dir / "policy.safetensors", "rl_calibrated", path)
     progress(gate.summary())
-    return path
+    return path, training
 
 
 def run_crossval(data: Path, out: Path, policy: str | None = None, steps_follow: int | None = None,
@@ -120,13 +127,14 @@ def run_crossval(data: Path, out: Path, policy: str | None = None, steps_follow:
     progress(f"calibrating IDM to {pl.name} ({pl.time.size} steps)")
     cal = calibrate_idm(pl, n_starts=n_starts, progress=progress)
     progress(f"calibrated: {cal.params.to_dict()} SSE(ln g) {cal.sse_ln_gap:.2f}")
+    extra = {}
     with folder.writing() as tmp:
         if policy is None:
-            trained = train_calibrated(cal.params, pl.leader_speed, tmp, steps_follow, steps_free, progress, free_policy,
-                                       seed, fast, smooth_frac)
+            trained, extra["training"] = train_calibrated(cal.params, pl.leader_speed, tmp, steps_follow, steps_free, progress,
+                                                 free_policy, seed, fast, smooth_frac)
             model = load_model(trained)
             policy = str(out / trained.relative_to(tmp))  # where it will be
-        return compare_and_write(model, policy, cal, pl, data, tmp, t0, progress)
+        return compare_and_write(model, policy, cal, pl, data, tmp, t0, progress, extra)
 
 
 COMMAND = "crossval"
