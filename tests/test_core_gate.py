@@ -161,3 +161,21 @@ def test_the_fast_leader_runs_above_any_drivers_v_des_and_a_v_des_out_of_reach_i
     slow = replace(fast, v_des=40.0, a_max=1.0)
     why = infeasible_checks(slow, driver_limits(slow))
     assert list(why) == ["v_des_when_leader_fast"] and "takes 32.0 s" in why["v_des_when_leader_fast"]
+
+
+def test_the_free_gate_waits_as_long_as_the_driver_needs_to_reach_its_v_des():
+    """Table 3's driver keeps the 25 s; the OpenACC platoon3 driver (v_des 26.3 m/s, a_max 1.04 m/s^2) needs 25.3 s
+    from rest at a_max alone, so no policy of it could be within 0.3 m/s at 25 s: it gets 40.4 s."""
+    from dataclasses import replace
+
+    from sumo_rlcf.core.reward import RewardParams
+    from sumo_rlcf.eval.gate import FreeGateLimits, evaluate_free_gate, free_driver_limits
+
+    assert free_driver_limits(RewardParams()) == FreeGateLimits()
+    gentle = replace(RewardParams(), v_des=26.3, a_max=1.04)
+    lim = free_driver_limits(gentle)
+    assert lim.settle_s == pytest.approx(10.0 + 1.2 * 26.3 / 1.04) and lim.v_des_tol_mps == 0.3
+    # a driver that climbs at a_max and holds v_des exactly: fails at 25 s (still climbing from rest), passes then
+    hold = lambda v, a: np.clip((gentle.v_des - v) / gentle.dt, gentle.a_min, gentle.a_max)
+    assert not evaluate_free_gate(hold, gentle).passed
+    assert evaluate_free_gate(hold, gentle, lim).passed

@@ -261,6 +261,18 @@ class FreeGateLimits:
     n_episodes: int = 200
 
 
+def settle_time_s(params: RewardParams) -> float:
+    """When a free driver must be settled at its v_des: 10 s plus 1.2 times the climb from rest at a_max, at most
+    45 s of the 50 s episode."""
+    return min(45.0, 10.0 + 1.2 * float(params.v_des) / float(params.a_max))
+
+
+def free_driver_limits(params: RewardParams, base: FreeGateLimits = FreeGateLimits()) -> FreeGateLimits:
+    """The free gate's limits for a driver: its settling time no shorter than ``settle_time_s`` (Table 3's driver
+    keeps 25 s; one with v_des 26.3 m/s and a_max 1.04 m/s^2, which needs 25.3 s from rest at a_max, gets 40.4 s)."""
+    return replace(base, settle_s=max(base.settle_s, settle_time_s(params)))
+
+
 def evaluate_free_gate(
     accel_fn, params: RewardParams, limits: FreeGateLimits = FreeGateLimits(), seed: int = 12345
 ) -> GateResult:

@@ -10,7 +10,7 @@ from sumo_rlcf.core.leader import OUParams, smooth_leaders
 from sumo_rlcf.core.observation import StyleRanges
 from sumo_rlcf.core.reward import RewardParams, params_rows
 from sumo_rlcf.core.rollout import follow_speed_profile
-from sumo_rlcf.eval.gate import FreeGateLimits, GateResult, evaluate_free_gate
+from sumo_rlcf.eval.gate import FreeGateLimits, GateResult, evaluate_free_gate, settle_time_s
 from sumo_rlcf.eval.metrics import episode_return, external_leader_run, following_time_gap
 from sumo_rlcf.model.policy import Policy
 from sumo_rlcf.model.styled import styled_accel_fn
@@ -42,7 +42,7 @@ def styled_free_gate(pol: Policy, base: RewardParams):
         p = style_params(base, {"v_des": _clip_style(pol.style, "v_des", v_des, base),
                                 "a_max": _clip_style(pol.style, "a_max", a_max, base)})
         # from rest, reaching v_des takes v_des / a_max: settle after that plus 10 s (at most 45 s of the 50)
-        limits = FreeGateLimits(settle_s=min(45.0, 10.0 + 1.2 * p.v_des / p.a_max), n_episodes=100)
+        limits = FreeGateLimits(settle_s=settle_time_s(p), n_episodes=100)
         g = evaluate_free_gate(lambda v, a, p=p: pol.drive(v, a, params=p), p, limits)
         tag = f"v{p.v_des:g}_a{p.a_max:g}"
         checks[f"settles_{tag}"] = g.passed

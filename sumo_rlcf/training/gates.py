@@ -6,7 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from sumo_rlcf.core.observation import follow_observation, free_observation
-from sumo_rlcf.eval.gate import GateLimits, GateResult, driver_limits, evaluate_free_gate, evaluate_gate
+from sumo_rlcf.eval.gate import (GateLimits, GateResult, driver_limits, evaluate_free_gate, evaluate_gate,
+                                 free_driver_limits)
 from sumo_rlcf.eval.styled_gate import styled_follow_gate, styled_free_gate
 from sumo_rlcf.model.policy import Model, Policy, arbitrate, load_policy
 from sumo_rlcf.model.registry import load_free_policy
@@ -31,7 +32,9 @@ def make_gate(cfg: TrainConfig, free: Policy | None = None):
     if cfg.style:
         return make_styled_gate(cfg, free)
     if cfg.kind == "free":
-        return lambda pol: evaluate_free_gate(lambda v, a: pol.accel(free_observation(v, a, pol.params)), cfg.reward)
+        limits = free_driver_limits(cfg.reward)
+        return lambda pol: evaluate_free_gate(lambda v, a: pol.accel(free_observation(v, a, pol.params)), cfg.reward,
+                                              limits)
     limits = driver_limits(cfg.reward, GateLimits(n_episodes=cfg.eval_episodes))
     if cfg.population > 1:
         return lambda pol: staged_gate(arbitrated(free, pol), cfg.reward, limits, free is not None)
