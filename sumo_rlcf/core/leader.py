@@ -116,6 +116,8 @@ def piecewise_linear(times_s: list[float], speeds_mps: list[float], dt_s: float 
 
 FAST_LEADER_MARGIN_MPS = 5.0
 """How much faster than the follower's v_des the section 5.1 leader runs at its end (at least its 20 m/s)."""
+FAST_PHASE_FROM_S, FAST_PHASE_FROM_MPS = 88.0, 8.0
+"""Where the section 5.1 leader starts its last acceleration, to that faster speed: time and speed."""
 
 
 def external_leader_profile(dt_s: float = DT_S, v_des_mps: float = 15.0) -> np.ndarray:
@@ -126,7 +128,7 @@ def external_leader_profile(dt_s: float = DT_S, v_des_mps: float = 15.0) -> np.n
     knots = [
         (0.0, 0.0), (30.0, 0.0), (36.0, 12.0), (46.0, 12.0), (46.0 + 12.0 / 9.0, 0.0), (52.0, 0.0),
         (56.0, 6.0), (60.0, 10.0), (64.0, 6.0), (68.0, 3.0), (72.0, 8.0), (76.0, 12.0), (80.0, 7.0),
-        (84.0, 4.0), (88.0, 8.0), (96.0, fast), (130.0, fast),
+        (84.0, 4.0), (FAST_PHASE_FROM_S, FAST_PHASE_FROM_MPS), (96.0, fast), (130.0, fast),
     ]
     t, v = zip(*knots)
     return piecewise_linear(list(t), list(v), dt_s)

@@ -33,7 +33,7 @@ import numpy as np
 from sumo_rlcf.core.data import default_data_dir, measured_leaders
 from sumo_rlcf.core.dynamics import ballistic_step
 from sumo_rlcf.core.episodes import EnvConfig, ou_episodes
-from sumo_rlcf.core.leader import smooth_leaders
+from sumo_rlcf.core.leader import FAST_PHASE_FROM_MPS, FAST_PHASE_FROM_S, smooth_leaders
 from sumo_rlcf.core.reward import RewardParams, free_reward
 from sumo_rlcf.core.rollout import AccelFn, follow, follow_speed_profile
 from sumo_rlcf.eval.experiments import LeaderSet, accel_variance, frequency_response, run_platoon, steady_following
@@ -75,10 +75,6 @@ def driver_limits(params: RewardParams, base: GateLimits = GateLimits()) -> Gate
     return replace(base, approach_decel_max=base.approach_decel_max * k, emergency_decel_max=base.emergency_decel_max * k)
 
 
-FAST_PHASE_FROM_S, FAST_PHASE_SPEED_MPS = 88.0, 8.0
-"""Where the section 5.1 leader starts its last acceleration, to a speed above v_des: time and speed."""
-
-
 def infeasible_checks(params: RewardParams, limits: GateLimits) -> dict[str, str]:
     """The checks no driver of ``params`` can pass within ``limits``, with the reason: the emergency stop, where
     even from its equilibrium gap ``g_min + T v`` the deceleration needed to stop behind the leader exceeds the
@@ -93,9 +89,9 @@ def infeasible_checks(params: RewardParams, limits: GateLimits) -> dict[str, str
                                  f"gap of {gap:.1f} m needs at least {need:.2f} m/s^2, above the limit of "
                                  f"{limits.emergency_decel_max:.2f} m/s^2 for its b_comf of {float(params.b_comf):g}")
     window = EXTERNAL_PHASES_S["fast_leader"][0] - FAST_PHASE_FROM_S
-    climb = (float(params.v_des) - FAST_PHASE_SPEED_MPS) / float(params.a_max)
+    climb = (float(params.v_des) - FAST_PHASE_FROM_MPS) / float(params.a_max)
     if climb > window:
-        out["v_des_when_leader_fast"] = (f"from {FAST_PHASE_SPEED_MPS:g} m/s to its v_des of {float(params.v_des):g} m/s "
+        out["v_des_when_leader_fast"] = (f"from {FAST_PHASE_FROM_MPS:g} m/s to its v_des of {float(params.v_des):g} m/s "
                                          f"takes {climb:.1f} s at its a_max of {float(params.a_max):g} m/s^2, longer than "
                                          f"the {window:g} s before the checked phase")
     return out

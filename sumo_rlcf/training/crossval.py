@@ -130,8 +130,8 @@ def run_crossval(data: Path, out: Path, policy: str | None = None, steps_follow:
     extra = {}
     with folder.writing() as tmp:
         if policy is None:
-            trained, extra["training"] = train_calibrated(cal.params, pl.leader_speed, tmp, steps_follow, steps_free, progress,
-                                                 free_policy, seed, fast, smooth_frac)
+            trained, extra["training"] = train_calibrated(cal.params, pl.leader_speed, tmp, steps_follow, steps_free,
+                                                          progress, free_policy, seed, fast, smooth_frac)
             model = load_model(trained)
             policy = str(out / trained.relative_to(tmp))  # where it will be
         return compare_and_write(model, policy, cal, pl, data, tmp, t0, progress, extra)
