@@ -179,3 +179,23 @@ def test_the_free_gate_waits_as_long_as_the_driver_needs_to_reach_its_v_des():
     hold = lambda v, a: np.clip((gentle.v_des - v) / gentle.dt, gentle.a_min, gentle.a_max)
     assert not evaluate_free_gate(hold, gentle).passed
     assert evaluate_free_gate(hold, gentle, lim).passed
+
+
+def test_the_full_gate_judges_a_model_by_its_own_drivers_limits(tmp_path, monkeypatch):
+    """``python -m sumo_rlcf.check`` on a calibrated model (b_comf 2.65) applies the limits training and ``pack``
+    applied to it (approach 2.5 x 2.65 / 2 m/s^2), not Table 3's; Table 3's driver keeps the defaults."""
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from sumo_rlcf.core.reward import RewardParams
+    from sumo_rlcf.eval import gate as gate_mod
+
+    seen = []
+    monkeypatch.setattr(gate_mod, "evaluate_gate", lambda fn, params, limits, check_free: seen.append(limits)
+                        or gate_mod.GateResult(True, {}, {}, {}))
+    for b_comf in (2.0, 2.65):
+        model = SimpleNamespace(params=replace(RewardParams(), b_comf=b_comf), acceleration=None)
+        gate_mod.full_gate(model, tmp_path)
+    assert seen[0] == gate_mod.GateLimits()
+    assert seen[1].approach_decel_max == pytest.approx(2.5 * 2.65 / 2.0)
+    assert seen[1].emergency_decel_max == pytest.approx(6.0 * 2.65 / 2.0)

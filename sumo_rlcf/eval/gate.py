@@ -307,10 +307,12 @@ def evaluate_free_gate(
     return GateResult(all(checks.values()), checks, figures, asdict(limits))
 
 
-def full_gate(model, data_dir=None, limits: GateLimits = GateLimits()) -> GateResult:
+def full_gate(model, data_dir=None, limits: GateLimits | None = None) -> GateResult:
     """The whole gate on an arbitrated model: the synthetic part plus the time gap behind measured
-    NGSIM lead cars (within 20 % of T), where the data is present (else reported as skipped)."""
+    NGSIM lead cars (within 20 % of T), where the data is present (else reported as skipped); ``limits`` default to
+    the gate's scaled to the model's driver (``driver_limits``), as training and ``pack`` judge it."""
 
+    limits = driver_limits(model.params) if limits is None else limits
     g = evaluate_gate(model.acceleration, model.params, limits, check_free=True)
     root = default_data_dir() if data_dir is None else data_dir
     platoons, _ = measured_leaders(root)

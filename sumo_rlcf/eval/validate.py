@@ -27,7 +27,7 @@ from sumo_rlcf.eval.crossval import (
     time_gap_band_sse,
 )
 from sumo_rlcf.eval.figures import external_leader
-from sumo_rlcf.eval.gate import GateLimits, evaluate_gate, string_gain
+from sumo_rlcf.eval.gate import GateLimits, driver_limits, evaluate_gate, string_gain
 from sumo_rlcf.eval.metrics import external_leader_run, time_gap_within
 from sumo_rlcf.eval.report import Report
 from sumo_rlcf.eval.stress import CLEAR_MARGIN_M, run_stress
@@ -116,25 +116,25 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, style_
     # ---- 5.1 external leader ---------------------------------------------------------------------------------
     log("5.1 external leader profile")
     rep.heading("5.1 Response to an external leading vehicle speed profile (paper Fig. manipulatedLeader)")
-    gate = evaluate_gate(rl, p, GateLimits(n_episodes=30 if quick else 300), check_free=True)
+    lim = driver_limits(p, GateLimits(n_episodes=30 if quick else 300))  # as training and pack judge this driver
+    gate = evaluate_gate(rl, p, lim, check_free=True)
     t, lv, ext = external_leader_run(rl, p.dt, p.v_des)
     external_leader(t, lv, ext.speed[0], ext.gap[0], ext.accel[0], p, fig("fig_5_1_external_leader.png"),
                     title=f"{model.name}: external leader (paper Fig. manipulatedLeader)")
     rep.figure(fig("fig_5_1_external_leader.png"), "Follower behind the section 5.1 leader profile: speed, gap with g_min + vT, acceleration, jerk.")
     f = gate.figures
     rep.table(["quantity", "measured", "paper / target"], [
-        ["peak deceleration approaching the standing leader (m/s^2)", f["approach_peak_decel"], "~ b_comf = 2 (gate <= 2.5)"],
-        ["standstill gap (m)", f["standstill_gap_m"], "~ g_min = 2 (gate +- 1)"],
-        ["peak deceleration in the -9 m/s^2 emergency stop (m/s^2)", f["emergency_peak_decel"], "~ 5 (gate <= 6)"],
+        ["peak deceleration approaching the standing leader (m/s^2)", f["approach_peak_decel"], f"~ b_comf = {p.b_comf:g} (gate <= {lim.approach_decel_max:.3g})"],
+        ["standstill gap (m)", f["standstill_gap_m"], f"~ g_min = {p.g_min:g} (gate +- {lim.standstill_gap_tol_m:g})"],
+        ["peak deceleration in the -9 m/s^2 emergency stop (m/s^2)", f["emergency_peak_decel"], f"~ 5 (gate <= {lim.emergency_decel_max:.3g})"],
         ["minimum gap (m)", f["external_min_gap_m"], "> 0"],
-        ["max |v - v_des| with the leader faster than v_des (m/s)", f["fast_leader_speed_err"], "0 (gate <= 0.3)"],
+        ["max |v - v_des| with the leader faster than v_des (m/s)", f["fast_leader_speed_err"], f"0 (gate <= {lim.v_des_tol_mps:g})"],
         [f"collisions in {gate.limits['n_episodes']} training-like OU episodes", f["ou_collisions"], "0"],
     ])
-    lim = GateLimits()
     for k, name, detail in (
         ("approach_comfortable", "approach of the standing leader comfortable", f"peak deceleration {f['approach_peak_decel']:.2f} m/s^2 (<= {lim.approach_decel_max})"),
         ("standstill_gap", "standstill gap g_min +- 1 m", f"{f['standstill_gap_m']:.2f} m"),
-        ("emergency_stop", "emergency stop without collision, peak deceleration <= 6 m/s^2", f"min gap {f['external_min_gap_m']:.2f} m, peak deceleration {f['emergency_peak_decel']:.2f} m/s^2 (paper ~5)"),
+        ("emergency_stop", f"emergency stop without collision, peak deceleration <= {lim.emergency_decel_max:.3g} m/s^2", f"min gap {f['external_min_gap_m']:.2f} m, peak deceleration {f['emergency_peak_decel']:.2f} m/s^2 (paper ~5)"),
         ("v_des_when_leader_fast", "v_des kept when the leader is faster", f"max |v - v_des| {f['fast_leader_speed_err']:.3f} m/s (<= {lim.v_des_tol_mps})"),
     ):
         rep.check(f"5.1 {name}", gate.checks[k], detail, "Fig. manipulatedLeader")
