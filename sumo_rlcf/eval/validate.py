@@ -132,10 +132,10 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, style_
         [f"collisions in {gate.limits['n_episodes']} training-like OU episodes", f["ou_collisions"], "0"],
     ])
     for k, name, detail in (
-        ("approach_comfortable", "approach of the standing leader comfortable", f"peak deceleration {f['approach_peak_decel']:.2f} m/s^2 (<= {lim.approach_decel_max})"),
+        ("approach_comfortable", "approach of the standing leader comfortable", f"peak deceleration {f['approach_peak_decel']:.2f} m/s^2 (<= {lim.approach_decel_max:.3g})"),
         ("standstill_gap", "standstill gap g_min +- 1 m", f"{f['standstill_gap_m']:.2f} m"),
         ("emergency_stop", f"emergency stop without collision, peak deceleration <= {lim.emergency_decel_max:.3g} m/s^2", f"min gap {f['external_min_gap_m']:.2f} m, peak deceleration {f['emergency_peak_decel']:.2f} m/s^2 (paper ~5)"),
-        ("v_des_when_leader_fast", "v_des kept when the leader is faster", f"max |v - v_des| {f['fast_leader_speed_err']:.3f} m/s (<= {lim.v_des_tol_mps})"),
+        ("v_des_when_leader_fast", "v_des kept when the leader is faster", f"max |v - v_des| {f['fast_leader_speed_err']:.3f} m/s (<= {lim.v_des_tol_mps:g})"),
     ):
         rep.check(f"5.1 {name}", gate.checks[k], detail, "Fig. manipulatedLeader")
     collisions["5.1 external leader"] = int(f["external_min_gap_m"] <= 0)
