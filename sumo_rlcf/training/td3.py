@@ -171,14 +171,19 @@ def stacked_layers(nets: list[list[nn.Linear]]) -> tuple[nn.ParameterList, nn.Pa
             nn.ParameterList(nn.Parameter(torch.stack([net[k].bias.detach() for net in nets])) for k in depth))
 
 
+def hidden_activation(h: torch.Tensor, norm: bool) -> torch.Tensor:
+    """ReLU of a hidden layer's output, after a layer normalisation without gain or bias when ``norm``."""
+    return torch.relu(nn.functional.layer_norm(h, h.shape[-1:]) if norm else h)
+
+
 def stacked_forward(h: torch.Tensor, weights, biases, norm: bool = False) -> torch.Tensor:
-    """Stacked networks on stacked inputs ``(n, batch, in)``: one batched product per layer, ReLU between (after a
-    layer normalisation without gain or bias when ``norm``)."""
+    """Stacked networks on stacked inputs ``(n, batch, in)``: one batched product per layer, ``hidden_activation``
+    between."""
     last = len(weights) - 1
     for k, (w, b) in enumerate(zip(weights, biases)):
         h = torch.baddbmm(b[:, None, :], h, w.transpose(1, 2))
         if k < last:
-            h = torch.relu(nn.functional.layer_norm(h, h.shape[-1:]) if norm else h)
+            h = hidden_activation(h, norm)
     return h
 
 
@@ -213,7 +218,7 @@ class Critics(nn.Module):
         for k, (w, b) in enumerate(zip(self.weights, self.biases)):
             h = linear(h, w, b)
             if k < last:
-                h = torch.relu(nn.functional.layer_norm(h, h.shape[-1:]) if self.norm else h)
+                h = hidden_activation(h, self.norm)
         return h
 
     def single(self, x: torch.Tensor, i: int) -> torch.Tensor:
@@ -799,7 +804,6 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
     gate = GateRunner(gate_fn, background_gate)
 
     last_gate = None
-    member_checks: list[tuple[int, int, int]] = []  # (evaluation, member, gate checks passed) of every checkpoint
     eval_number: dict[int, int] = {}  # evaluation number of each checkpoint step
 
     def record(done) -> bool:
@@ -812,7 +816,6 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
             rec = {"step": at, "wall_s": wall, "passed": g.passed, **{f"check_{k}": v for k, v in g.checks.items()}, **g.figures}
             if "population_member" in policy.meta:
                 rec["member"] = policy.meta["population_member"]
-                member_checks.append((eval_number[at], rec["member"], sum(g.checks.values())))
             result.evals.append(rec)
             key = g.key()
             if best_key is None or key > best_key:
@@ -837,9 +840,9 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
         ``last`` takes over the weights of the one with the most, if that one passed at least one more check per
         evaluation (not on the noise of checkpoints that fail alike)."""
         passed = np.zeros(cfg.population, dtype=int)
-        for n_eval, m, n in member_checks:
-            if last - cfg.exploit_every < n_eval <= last:
-                passed[m] += n
+        for rec in result.evals:
+            if last - cfg.exploit_every < eval_number[rec["step"]] <= last:
+                passed[rec["member"]] += sum(v for k, v in rec.items() if k.startswith("check_"))
         best, worst = int(np.argmax(passed)), int(np.argmin(passed))
         if passed[best] - passed[worst] >= cfg.exploit_every:
             agent.copy_member(best, worst)
