@@ -91,12 +91,9 @@ def main(argv: list[str] | None = None) -> int:
                 run = {
                     "seed": cfg.seed,
                     "passed": res.first_pass_step is not None,
-                    "first_pass_wall_s": None if res.first_pass_wall_s is None else round(res.first_pass_wall_s, 1),
-                    "first_pass_step": res.first_pass_step,
+                    **res.times(),
                     "first_pass_member": None if res.first_pass_policy is None
                     else res.first_pass_policy.meta.get("population_member"),
-                    "env_steps": res.steps,
-                    "wall_s": round(res.wall_s, 1),
                     "env_steps_per_s": round(res.env_steps_per_s),
                     "policy": None,
                 }

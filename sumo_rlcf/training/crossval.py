@@ -104,8 +104,7 @@ def train_calibrated(cal_params, leader_speed, out: Path, steps_follow=None, ste
     for kind, d in jobs:
         progress(f"training the {kind} policy ({cfgs[kind].total_steps} steps) into {d}")
         res = run_training(cfgs[kind], d, progress=False)
-        training[kind] = {"steps": res.steps, "wall_s": round(res.wall_s, 1), "first_pass_step": res.first_pass_step,
-                          "first_pass_wall_s": None if res.first_pass_wall_s is None else round(res.first_pass_wall_s, 1)}
+        training[kind] = res.times()
         progress(f"{kind} policy: {res.steps} steps in {res.wall_s:.1f} s, gate first passed "
                  + ("never" if res.first_pass_step is None else f"at {res.first_pass_step} steps, {res.first_pass_wall_s:.1f} s"))
     path = out / "rl_calibrated.safetensors"

@@ -362,6 +362,11 @@ class TrainResult:
     """The population's exploit steps (``TrainConfig.exploit_every``): step, from and to which member, and each
     member's gate checks passed over the evaluations they were chosen on."""
 
+    def times(self) -> dict:
+        """The first pass's wall time and step, the run's steps and wall time (0.1 s), as reports give them."""
+        return {"first_pass_wall_s": None if self.first_pass_wall_s is None else round(self.first_pass_wall_s, 1),
+                "first_pass_step": self.first_pass_step, "env_steps": self.steps, "wall_s": round(self.wall_s, 1)}
+
 
 class TD3:
     def __init__(self, cfg: TrainConfig) -> None:
