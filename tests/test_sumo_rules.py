@@ -18,13 +18,14 @@ import subprocess
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from sumo_rlcf.sumo.adapter import Simulation, sumo_binary
 from sumo_rlcf.sumo.lookahead import Lookahead
-from sumo_rlcf.sumo.runner import RunOptions, prepare, simulate
+from sumo_rlcf.sumo.runner import Controller, RunOptions, prepare, simulate
 
 DT = 0.1
 B_COMF = 2.0
@@ -332,7 +333,7 @@ def test_permissive_turn_caught_by_yellow_still_yields(yielded_before, foe_speed
     from sumo_rlcf.sumo.lookahead import Driver
 
     look = Lookahead(_YellowSim("y", foe_speed, foe_to_line), DT, yellow_decel=2.0)
-    look._movements[":J_L_0"] = (20.0, [(":J_S_0", 12.0, 10.0, 2.0, (), False, ("SJ_0", 1))])
+    look._movements[(":J_L_0", False)] = (20.0, [(":J_S_0", 12.0, 10.0, 2.0, (), False, ("SJ_0", 1))])
     d = Driver(5.0, 2.0, 1.0, 2.0, 2.0, 15.0, 1.0, ("NJ", "JE"), False)
     d.origin, d.move_via, d.move_state = "NJ_0", ":J_L_0", "y"
     d.move_yield_state = "g" if yielded_before else ""
@@ -628,7 +629,8 @@ def test_a_car_beside_a_crossing_lane_counts_only_if_it_may_change_onto_it(b_is_
     from sumo_rlcf.sumo.lookahead import Driver
 
     look = Lookahead(_BesideSim(), DT)
-    look._movements[":J_3_0"] = (10.0, [(":J_4_0", 2.5, 2.5, 2.0, (":J_4_1",), False, ("EJ_0", 1))])
+    movement = (10.0, [(":J_4_0", 2.5, 2.5, 2.0, (":J_4_1",), False, ("EJ_0", 1))])
+    look._movements[(":J_3_0", False)] = look._movements[(":J_3_0", True)] = movement
     d = Driver(5.0, 2.0, 1.0, 2.0, 2.0, 15.0, 1.0, ("EJ", "JN"), False)
     d.origin = "EJ_0"
     if b_is_rl:
@@ -636,3 +638,59 @@ def test_a_car_beside_a_crossing_lane_counts_only_if_it_may_change_onto_it(b_is_
     got = look._crossing_foes(d, ":J_3_0", "G", 0.94, 2.57)
     assert got == ([] if b_is_rl else [(pytest.approx(0.94), 0.0)])
 
+
+
+@RULES
+@pytest.mark.parametrize("lag_m, yields", [(2.0, "X"), (6.0, "G")])
+def test_two_crossing_greens_let_the_first_go(rules, lag_m, yields, tmp_path, monkeypatch):
+    """A faulty program shows green to both crossing roads at once (SUMO's example ``fkk_in`` has one), so SUMO's
+    right of way settles nothing. X (west to east) and G (south to north), both at 13.89 m/s, G ``lag_m`` behind
+    X on its road, would meet in the crossing; G's crossing lies nearer its line than X's does, so with a lag of
+    2 m G gets there first and X waits, with 6 m X gets there first and G waits: each comfortably, then it goes.
+    Without the rules (and before the rule, with them) they collide."""
+    _signalled_cross(tmp_path, ("SJ", "WJ"))
+    routes = _rl() + '<route id="minor" edges="SJ JN"/><route id="major" edges="WJ JE"/>'
+    routes += '<vehicle id="X" type="rl" route="major" depart="0" departPos="100" departSpeed="13.89"/>'
+    routes += f'<vehicle id="G" type="rl" route="minor" depart="0" departPos="{100 - lag_m:g}" departSpeed="13.89"/>'
+    run = _run(_scenario(tmp_path, routes, 40.0), 40.0, rules, monkeypatch)
+    goes = "G" if yields == "X" else "X"
+    facts = {
+        "no_collision": run.metrics["collisions"] == 0,
+        "both_cross": "JE_0" in run.lanes("X") and "JN_0" in run.lanes("G"),
+        "the_first_keeps_its_speed": run.peak_decel(goes) < 0.5,
+        "the_second_waits_comfortably": 0.5 < run.peak_decel(yields) <= B_COMF,
+    }
+    _expect(facts, rules, ("no_collision",))
+
+
+class _KeepSim:
+    """Just what ``Controller._keep_standing_leaders`` asks of SUMO: the speeds of vehicles still present."""
+
+    def __init__(self, speeds: dict[str, float]):
+        self.speeds = speeds
+
+    def speed_if_present_mps(self, veh):
+        return self.speeds.get(veh)
+
+
+@pytest.mark.parametrize(
+    "lane, leader_speed, kept",
+    [(":J_0_0", 0.0, True), (":J_0_0", 3.0, False), (":J_0_0", None, False), ("in_0", 0.0, False)],
+    ids=["standing_in_junction", "moving_away", "left_the_network", "not_in_a_junction"],
+)
+def test_a_vehicle_in_a_junction_keeps_a_standing_leader_sumo_drops(lane, leader_speed, kept):
+    """E, in a junction 1.7 m behind L, sees SUMO name M, 6.8 m ahead, the next step (as ``getLeader`` did in
+    SUMO's example A10KW, just before E drove into L's back): L stays E's leader, 1.7 m less E's travel, while it
+    stands; not once it moves or has left, nor outside a junction."""
+    driver = SimpleNamespace(lane=lane)
+    speeds = {"M": 0.0} if leader_speed is None else {"L": leader_speed, "M": 0.0}
+    ctl = SimpleNamespace(_kept={}, dt=DT, look=SimpleNamespace(drivers={"E": driver}), sim=_KeepSim(speeds))
+    v = np.array([0.6])
+    leaders, gap = ["L"], np.array([1.7])
+    Controller._keep_standing_leaders(ctl, ["E"], leaders, gap, v)
+    leaders, gap = ["M"], np.array([6.8])
+    Controller._keep_standing_leaders(ctl, ["E"], leaders, gap, v)
+    if kept:
+        assert leaders == ["L"] and gap[0] == pytest.approx(1.7 - 0.06)
+    else:
+        assert leaders == ["M"] and gap[0] == 6.8

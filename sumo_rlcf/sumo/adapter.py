@@ -143,6 +143,7 @@ class Simulation:
         self._shape_cache: dict[str, tuple[tuple[float, float], ...]] = {}
         self._parallel_cache: dict[str, tuple[str, ...]] = {}
         self._origin_of: dict[str, tuple[str, int]] | None = None
+        self._listed_by: dict[str, tuple[str, ...]] | None = None
         self._step = self._t.simulationStep
 
     # -- time ------------------------------------------------------------------------------------------------
@@ -250,6 +251,13 @@ class Simulation:
     def speeds_mps(self, vehs: Sequence[str]) -> np.ndarray:
         """``vehicle.getSpeed`` of each vehicle, m/s."""
         return np.fromiter(map(self._get_speed, vehs), dtype=float, count=len(vehs))
+
+    def speed_if_present_mps(self, veh: str) -> float | None:
+        """``vehicle.getSpeed`` of one vehicle, ``None`` if it has left the network."""
+        try:
+            return float(self._get_speed(veh))
+        except self._errors:
+            return None
 
     def speeds_without_traci_mps(self, vehs: Sequence[str]) -> np.ndarray:
         """``vehicle.getSpeedWithoutTraCI``: the speed SUMO's own models (car following, lane changing) chose for
@@ -386,6 +394,19 @@ class Simulation:
         if foes is None:
             foes = self._foes_cache[lane] = tuple(self._t.lane.getInternalFoes(lane))
         return foes
+
+    def foes_listing(self, lane: str) -> tuple[str, ...]:
+        """Junction-internal lanes whose conflict table lists this one: SUMO's table is one-sided where one
+        movement has priority (it does not list the ones that yield to it); built from every internal lane's
+        table on first use."""
+        if self._listed_by is None:
+            listed: dict[str, list[str]] = {}
+            for other in self._t.lane.getIDList():
+                if other.startswith(":"):
+                    for f in self.internal_foes(other):
+                        listed.setdefault(f, []).append(other)
+            self._listed_by = {k: tuple(v) for k, v in listed.items()}
+        return self._listed_by.get(lane, ())
 
     def via_origin(self, via: str) -> tuple[str, int] | None:
         """The lane and link index whose link drives through this internal lane (``None`` for an internal lane

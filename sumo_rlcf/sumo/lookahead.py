@@ -54,6 +54,8 @@ class Driver:
     permissive turn caught by yellow at the line still yields to oncoming traffic passing on yellow."""
     origin: str = ""
     """The last lane outside a junction."""
+    green_yield: str = ""
+    """The vehicle it lets go first where two movements with priority cross (until that one has passed)."""
     next_check_s: float = -np.inf
     edge: str = ""
     lane: str = ""
@@ -543,14 +545,73 @@ class Lookahead:
                     got = stop(wait_at)
                     if got:  # the waiting point, unless a blocked crossing comes first
                         return got if not best or got[0][0] < best[0][0] else best
+        if not yielding and state in ob.PASS_STATES:
+            got = self._green_conflict(d, lane, ahead, wait_at, v, inside)
+            if got and (not best or got[0][0] < best[0][0]):
+                best = got
         return best
 
-    def _movement(self, lane: str) -> tuple[float, list[tuple]]:
+    def _green_conflict(self, d: Driver, lane: str, ahead: float, wait_at: float | None, v: float,
+                        inside: bool) -> list:
+        """A standing obstacle where a signal program gives priority to two crossing movements at once (a faulty
+        program: SUMO's example ``fkk_in`` has one), so that SUMO's right of way settles nothing: the vehicle
+        that would reach the crossing later, both keeping their speeds, lets the other go if their times there
+        overlap (1 s to spare), and keeps letting it go until it has passed (slowing down, it would otherwise
+        soon seem the later one no more). It waits at the stop line if it can stop there at 4.5 m/s^2, else
+        short of the crossing if it can stop there at ``HARD_STOP_DECEL_MPS2``; otherwise it goes on. The
+        crossings come from both sides of SUMO's conflict table (the side with static priority lists none of
+        these); merges (movements onto the same edge) are left to car following."""
+        sim = self.sim
+        _total, crossings = self._movement(lane, both_sides=True)
+        exit_edge = None
+        for f, c_mine, c_foe, half, _beside, _waits, origin in crossings:
+            to_crossing = ahead + c_mine - half
+            if to_crossing + 2.0 * half + d.length_m < 0.0 or origin is None or origin[0] == d.origin:
+                continue  # passed it, or a movement of the vehicle's own lane (its leaders)
+            if self._link_state(origin) not in ob.PASS_STATES:
+                continue  # the foe's movement yields: SUMO's right of way decides
+            if exit_edge is None:
+                exit_edge = _edge(self._exit_lane(lane))
+            if _edge(self._exit_lane(f)) == exit_edge:
+                continue  # the two merge
+            t_in = max(to_crossing, 0.0) / max(v, 0.1)
+            t_out = (to_crossing + 2.0 * half + d.length_m) / max(v, 0.1)
+            in_len = sim.lane_info(origin[0])[0]
+            foes = [(w, p - c_foe + half, s) for w, p, s in self._on_lane(f)]  # position past the crossing's start
+            foes += [(w, p - in_len - c_foe + half, s) for w, p, s in self._on_lane(origin[0]) if s >= 0.5]
+            for w, past, w_v in foes:
+                w_len = self._length(w)
+                if past - w_len > 2.0 * half:
+                    continue  # it has passed the crossing
+                w_in = max(-past, 0.0) / max(w_v, 0.1)
+                w_out = (2.0 * half + w_len - past) / max(w_v, 0.1)
+                if w != d.green_yield and not (
+                        w_in < t_in and w_in < t_out + ob.CONFLICT_GAP_S and t_in < w_out + ob.CONFLICT_GAP_S):
+                    continue  # no overlap, or this vehicle gets there first and goes
+                d.green_yield = w
+                if not inside and wait_at is not None and v * v <= 2.0 * ob.COMMIT_DECEL_MPS2 * max(wait_at, 0.0):
+                    return [ob.stop_leader(wait_at)]
+                at = max(to_crossing - ob.CONFLICT_MARGIN_M, 0.0)
+                if v * v <= 2.0 * ob.HARD_STOP_DECEL_MPS2 * at:
+                    return [ob.stop_leader(at)]
+                return []  # too close to stop: it goes on
+        d.green_yield = ""
+        return []
+
+    def _exit_lane(self, lane: str) -> str:
+        """The lane a junction movement through internal lane ``lane`` ends on."""
+        nxt, hops = lane, 0
+        while nxt.startswith(":") and hops < 4:
+            nxt, hops = self.sim.lane_next(nxt), hops + 1
+        return nxt
+
+    def _movement(self, lane: str, both_sides: bool = False) -> tuple[float, list[tuple]]:
         """The junction movement going on from internal lane ``lane``: its length through the junction and its
         crossings ``(foe lane, distance along the movement, distance along the foe lane, half length, the lanes
         beside the foe lane, whether the foe lane ends at a waiting point, the foe's origin link)``, in SUMO's
-        conflict-table order, each foe lane once; built once per lane from the network."""
-        got = self._movements.get(lane)
+        conflict-table order, each foe lane once; built once per lane from the network. ``both_sides``: also the
+        movements whose table lists this one (the ones that yield to it)."""
+        got = self._movements.get((lane, both_sides))
         if got is not None:
             return got
         sim = self.sim
@@ -563,7 +624,7 @@ class Lookahead:
         seen_foes = set(chain)
         crossings = []
         for c_lane, off in zip(chain, offsets):
-            for f in sim.internal_foes(c_lane):
+            for f in sim.internal_foes(c_lane) + (sim.foes_listing(c_lane) if both_sides else ()):
                 if f in seen_foes:
                     continue
                 cp = self._conflict(c_lane, f)
@@ -574,7 +635,7 @@ class Lookahead:
                 beside = sim.parallel_lanes(f) if f.startswith(":") else ()
                 waits = sim.lane_next(f).startswith(":")  # an internal junction ends the lane: its waiting point
                 crossings.append((f, off + cp[0], cp[1], half, beside, waits, sim.via_origin(f)))
-        got = self._movements[lane] = (total, crossings)
+        got = self._movements[(lane, both_sides)] = (total, crossings)
         return got
 
     def _length(self, w: str) -> float:

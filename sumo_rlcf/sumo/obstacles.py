@@ -113,6 +113,9 @@ CONFLICT_MARGIN_M = 1.0
 """A vehicle waiting for a foe stops this far before the conflict area."""
 COMMIT_DECEL_MPS2 = 4.5
 """A vehicle that could stop before a conflict area only by braking harder than this is committed and goes on."""
+HARD_STOP_DECEL_MPS2 = 7.0
+"""Where two movements with priority cross, the later vehicle stops short of the crossing if it can at this
+deceleration (the emergency brake's trigger): braking harder would leave it in the other's path."""
 
 
 def time_to_cover(dist_m: float, speed_mps: float, a_max: float, v_cap_mps: float) -> float:

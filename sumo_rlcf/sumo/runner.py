@@ -55,6 +55,10 @@ LOOKAHEAD_M = 200.0
 """Leader search distance, m (the model's g_max)."""
 LATE_WARNINGS = 3
 """Late insertions warned about one by one; the rest are counted in one line (in city demand they are routine)."""
+KEEP_LEADER_GAP_M = 5.0
+"""A leader this close to a vehicle in a junction is kept while it stands, whatever SUMO names next."""
+STANDING_MPS = 0.5
+"""Slower than this a kept leader counts as standing."""
 MODES = ("rl", "idm")
 
 
@@ -228,6 +232,8 @@ class Controller:
         self.rec = Recorder(sim, self.dt, LOOKAHEAD_M, trajectory_file, options.trajectory_period_s)
         self._progress_file = progress_file
         self._last: tuple = ()
+        self._kept: dict[str, tuple[str, float]] = {}
+        """Each vehicle in a junction with a close leader: that leader and its gap, m (``_keep_standing_leaders``)."""
 
     # -- the loop --------------------------------------------------------------------------------------------
     def run(self) -> None:
@@ -421,6 +427,8 @@ class Controller:
             a[fresh] = sim.accelerations_mps2([ids[i] for i in fresh.tolist()])
         self._prev_v = v
         leaders, gap = sim.leaders(ids, self._min_gaps, LOOKAHEAD_M)
+        if self.mode == "rl":
+            self._keep_standing_leaders(ids, leaders, gap, v)
         vl = self._leader_speeds(leaders, v)
 
         set_ids: list[str] = []
@@ -455,6 +463,25 @@ class Controller:
             s = self._series_idx
             self.rec.samples.append((t, self._slots[s], v[s], a[s], gap[s]))
         self._last = (v, a, leaders, gap, vl, self._driven.copy())
+
+    def _keep_standing_leaders(self, ids: list[str], leaders: list[str], gap: np.ndarray, v: np.ndarray) -> None:
+        """A vehicle in a junction keeps last step's close leader (in place, in ``leaders`` and ``gap``) while
+        that one stands, if SUMO now names a farther one: ``getLeader`` can drop a standing leader whose back is
+        still in the junction on a path beside the vehicle's that SUMO's collision check counts as its way
+        (SUMO's example A10KW: a car merging from an on-ramp drove into the back of one standing there)."""
+        kept, self._kept = self._kept, {}
+        drivers = self.look.drivers
+        for i, vid in enumerate(ids):
+            d = drivers.get(vid)
+            if d is None or not d.lane.startswith(":"):
+                continue
+            k = kept.get(vid)
+            if k is not None and leaders[i] != k[0] and k[1] - v[i] * self.dt < gap[i]:
+                speed = self.sim.speed_if_present_mps(k[0])
+                if speed is not None and speed < STANDING_MPS:
+                    leaders[i], gap[i] = k[0], k[1] - v[i] * self.dt
+            if leaders[i] and gap[i] < KEEP_LEADER_GAP_M:
+                self._kept[vid] = (leaders[i], float(gap[i]))
 
     def _leader_speeds(self, leaders: list[str], v: np.ndarray) -> np.ndarray:
         """Leader speeds, m/s (NaN: no leader): from this step's readings, or asked of SUMO for unobserved leaders."""
