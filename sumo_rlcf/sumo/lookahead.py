@@ -120,6 +120,8 @@ class Lookahead:
     _links_cache: dict = field(default_factory=dict)
     _link_to: dict = field(default_factory=dict)
     _crossing_cache: dict = field(default_factory=dict)
+    _green_static: dict = field(default_factory=dict)
+    _green_now: dict = field(default_factory=dict)
     _obey: bool = True
     _mirror_t: float = -1.0
     _mirror_cur: dict[str, list[tuple]] = field(default_factory=dict)
@@ -431,6 +433,7 @@ class Lookahead:
             self._switch_cache = {}
             self._links_cache = {}
             self._crossing_cache = {}
+            self._green_now = {}
 
     def _on_lane(self, lane: str) -> list[tuple[str, float, float]]:
         """``(vehicle, position m, speed m/s)`` of the vehicles on a lane this step (cached for the step)."""
@@ -562,18 +565,10 @@ class Lookahead:
         crossings come from both sides of SUMO's conflict table (the side with static priority lists none of
         these); merges (movements onto the same edge) are left to car following."""
         sim = self.sim
-        _total, crossings = self._movement(lane, both_sides=True)
-        exit_edge = None
-        for f, c_mine, c_foe, half, _beside, _waits, origin in crossings:
+        for f, c_mine, c_foe, half, origin in self._green_crossings(lane, d.origin):
             to_crossing = ahead + c_mine - half
-            if to_crossing + 2.0 * half + d.length_m < 0.0 or origin is None or origin[0] == d.origin:
-                continue  # passed it, or a movement of the vehicle's own lane (its leaders)
-            if self._link_state(origin) not in ob.PASS_STATES:
-                continue  # the foe's movement yields: SUMO's right of way decides
-            if exit_edge is None:
-                exit_edge = _edge(self._exit_lane(lane))
-            if _edge(self._exit_lane(f)) == exit_edge:
-                continue  # the two merge
+            if to_crossing + 2.0 * half + d.length_m < 0.0:
+                continue  # passed it
             t_in = max(to_crossing, 0.0) / max(v, 0.1)
             t_out = (to_crossing + 2.0 * half + d.length_m) / max(v, 0.1)
             in_len = sim.lane_info(origin[0])[0]
@@ -597,6 +592,26 @@ class Lookahead:
                 return []  # too close to stop: it goes on
         d.green_yield = ""
         return []
+
+    def _green_crossings(self, lane: str, own_origin: str) -> list[tuple]:
+        """The crossings of the movement through internal lane ``lane`` (both sides of the conflict table) whose
+        foe movement has priority now, ``(foe lane, distance along the movement, distance along the foe lane,
+        half length, the foe's origin link)``: not from the vehicle's own lane (its leaders) nor onto the same
+        edge (a merge). The network's part is built once per lane, the link states' once a step."""
+        key = (lane, own_origin)
+        got = self._green_now.get(key)
+        if got is None:
+            static = self._green_static.get(key)
+            if static is None:
+                crossings = [c for c in self._movement(lane, both_sides=True)[1] if c[6] and c[6][0] != own_origin]
+                exit_edge = _edge(self._exit_lane(lane)) if crossings else ""
+                static = self._green_static[key] = [
+                    (f, c_mine, c_foe, half, origin)
+                    for f, c_mine, c_foe, half, _beside, _waits, origin in crossings
+                    if _edge(self._exit_lane(f)) != exit_edge
+                ]
+            got = self._green_now[key] = [c for c in static if self._link_state(c[4]) in ob.PASS_STATES]
+        return got
 
     def _exit_lane(self, lane: str) -> str:
         """The lane a junction movement through internal lane ``lane`` ends on."""
