@@ -26,9 +26,9 @@ from pathlib import Path
 from sumo_rlcf.model.policy import Model, halves_disagree
 from sumo_rlcf.model.registry import load_free_policy, load_model
 from sumo_rlcf.training.config import SEED_MAX, TRAINING_DIR, load_config
-from sumo_rlcf.util.cli import parse_seeds
 from sumo_rlcf.training.gates import make_gate
 from sumo_rlcf.util import cli
+from sumo_rlcf.util.cli import parse_seeds
 from sumo_rlcf.util.outputs import Legacy, OutputDir
 
 PAPER_FOLLOW_STEPS = 8900 * 500

@@ -47,8 +47,8 @@ from sumo_rlcf.sumo.control import (
 from sumo_rlcf.sumo.control import select as select_vehicles
 from sumo_rlcf.sumo.lookahead import Driver, Lookahead
 from sumo_rlcf.sumo.metrics import LoopCounter, VehicleStats, section_flows, tripinfo_figures
-from sumo_rlcf.sumo.recording import SERIES_VEHICLES, Recorder, Vehicle, fleet_figures, share_figures, vehicle_figures
 from sumo_rlcf.sumo.profiles import DEFAULT_OU_DURATION_S, CsvProfile, Profile, ProfileError, parse_profile
+from sumo_rlcf.sumo.recording import SERIES_VEHICLES, Recorder, Vehicle, fleet_figures, share_figures, vehicle_figures
 from sumo_rlcf.sumo.scenario import PROFILE_KEY, Scenario, ScenarioError, headless_config, load_scenario
 
 LOOKAHEAD_M = 200.0

@@ -6,8 +6,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from sumo_rlcf.core.observation import follow_observation, free_observation
-from sumo_rlcf.eval.gate import (GateLimits, GateResult, driver_limits, evaluate_free_gate, evaluate_gate,
-                                 free_driver_limits)
+from sumo_rlcf.eval.gate import (
+    GateLimits,
+    GateResult,
+    driver_limits,
+    evaluate_free_gate,
+    evaluate_gate,
+    free_driver_limits,
+)
 from sumo_rlcf.eval.styled_gate import styled_follow_gate, styled_free_gate
 from sumo_rlcf.model.policy import Model, Policy, arbitrate, load_policy
 from sumo_rlcf.model.registry import load_free_policy
