@@ -694,3 +694,25 @@ def test_a_vehicle_in_a_junction_keeps_a_standing_leader_sumo_drops(lane, leader
         assert leaders == ["L"] and gap[0] == pytest.approx(1.7 - 0.06)
     else:
         assert leaders == ["M"] and gap[0] == 6.8
+
+
+
+@RULES
+def test_a_sumo_car_crossing_in_front_too_late_is_braked_for(rules, tmp_path, monkeypatch):
+    """S, a SUMO-driven car that ignores the right of way (``jmIgnoreFoeProb`` 1), crawls from the minor road of
+    a priority junction into the crossing when E, an RL car on the major road at 13.89 m/s, is too close to stop
+    for it at 4.5 m/s^2 but not at 7: E brakes hard short of the crossing instead of going on into S (a SUMO car
+    misjudging an RL car's arrival hit one so in the signalised grid at 50 % RL). Without the rules, and with them
+    before this one, they collide."""
+    _cross(tmp_path, "priority", major_priority=3)
+    rude = '<vType id="rude" length="5" minGap="2.5" accel="1" speedDev="0" jmIgnoreFoeProb="1" jmIgnoreFoeSpeed="100"/>'
+    routes = _rl() + rude + '<route id="minor" edges="SJ JN"/><route id="major" edges="WJ JE"/>'
+    routes += '<vehicle id="S" type="rude" route="minor" depart="0" departPos="270" departSpeed="2"/>'
+    routes += '<vehicle id="E" type="rl" route="major" depart="0" departPos="206" departSpeed="13.89"/>'
+    run = _run(_scenario(tmp_path, routes, 40.0), 40.0, rules, monkeypatch)
+    facts = {
+        "no_collision": run.metrics["collisions"] == 0,
+        "both_cross": "JE_0" in run.lanes("E") and "JN_0" in run.lanes("S"),
+        "e_brakes_hard_not_beyond_the_brake": 4.5 < run.peak_decel("E") <= 9.0 + 1e-6,
+    }
+    _expect(facts, rules, ("no_collision",))

@@ -525,6 +525,14 @@ class Lookahead:
                 if w_in < t_out + ob.CONFLICT_GAP_S and t_in < w_out + ob.CONFLICT_GAP_S:
                     # in the junction already: stop short of this crossing, as SUMO's drivers brake for one
                     got = stop(max(ahead + c_mine - half - 0.5, 0.0) if inside else wait_at)
+                    if not got and w not in drivers and ob.sure_to_meet(
+                            ahead + c_mine - half, ahead + c_mine + half + d.length_m, v,
+                            c_foe - half - w_pos, c_foe + half + w_len - w_pos, w_v):
+                        # too close to stop comfortably for a SUMO-driven car in its path that it would hit at
+                        # their speeds (one that should have yielded, misjudging the RL car's arrival): it brakes
+                        # hard short of the crossing if it can still stop there
+                        at = max(ahead + c_mine - half - ob.CONFLICT_MARGIN_M, 0.0)
+                        got = [ob.stop_leader(at)] if v * v <= 2.0 * ob.HARD_STOP_DECEL_MPS2 * at else []
                     if got and not inside:
                         return got  # every outside wait is at the stop line
                     if got and (not best or got[0][0] < best[0][0]):

@@ -114,8 +114,9 @@ CONFLICT_MARGIN_M = 1.0
 COMMIT_DECEL_MPS2 = 4.5
 """A vehicle that could stop before a conflict area only by braking harder than this is committed and goes on."""
 HARD_STOP_DECEL_MPS2 = 7.0
-"""Where two movements with priority cross, the later vehicle stops short of the crossing if it can at this
-deceleration (the emergency brake's trigger): braking harder would leave it in the other's path."""
+"""A vehicle too close to stop comfortably for a crossing it must not enter (two movements with priority; a
+SUMO-driven car in its path) stops short of it if it can at this deceleration (the emergency brake's trigger);
+braking harder would leave it in the other's path."""
 
 
 def time_to_cover(dist_m: float, speed_mps: float, a_max: float, v_cap_mps: float) -> float:
@@ -149,6 +150,20 @@ def conflict_stop(ego_dist_m: float, ego_exit_m: float, foe_dist_m: float, foe_e
     t_foe = foe_dist_m / max(foe_speed_mps, 0.1)
     t_clear = time_to_cover(ego_exit_m + length_m, speed_mps, a_max, v_cap_mps)
     return stop_at if t_foe < t_clear + CONFLICT_GAP_S else None
+
+
+def sure_to_meet(ego_in_m: float, ego_out_m: float, ego_speed_mps: float, foe_in_m: float, foe_out_m: float,
+                 foe_speed_mps: float) -> bool:
+    """Whether two moving vehicles would be in a conflict area at once (each one's distance to where it enters
+    and where it has left the area, m), the vehicle keeping its speed and the foe in the area at least from
+    when it gets there at its speed until it has left accelerating at :data:`FOE_ACCEL_MPS2`: a meeting only
+    braking by the foe could avoid."""
+    if ego_out_m <= 0.0 or foe_out_m <= 0.0 or ego_speed_mps < 0.1 or foe_speed_mps < 0.1:
+        return False
+    e_in, e_out = max(ego_in_m, 0.0) / ego_speed_mps, ego_out_m / ego_speed_mps
+    f_in = max(foe_in_m, 0.0) / foe_speed_mps
+    f_out = time_to_cover(foe_out_m, foe_speed_mps, FOE_ACCEL_MPS2, FOE_TOP_SPEED_MPS)
+    return e_in < f_out and f_in < e_out
 
 
 CONFLICT_HALF_WIDTH_M = 2.0
