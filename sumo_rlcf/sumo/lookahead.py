@@ -361,10 +361,9 @@ class Lookahead:
             return sim.next_links(vid)
         cur = lane
         if inside:
-            while cur.startswith(":"):
-                cur = sim.lane_next(cur)
-                if not cur:
-                    return []
+            cur = self._exit_lane(cur)
+            if not cur or cur.startswith(":"):
+                return []
             i += 1
         out: list[tuple] = []
         run = 0.0
@@ -557,13 +556,12 @@ class Lookahead:
                     if got:  # the waiting point, unless a blocked crossing comes first
                         return got if not best or got[0][0] < best[0][0] else best
         if not yielding and state in ob.PASS_STATES:
-            got = self._green_conflict(d, lane, ahead, wait_at, v, inside)
+            got = self._green_conflict(d, lane, ahead, v, inside)
             if got and (not best or got[0][0] < best[0][0]):
                 best = got
         return best
 
-    def _green_conflict(self, d: Driver, lane: str, ahead: float, wait_at: float | None, v: float,
-                        inside: bool) -> list:
+    def _green_conflict(self, d: Driver, lane: str, ahead: float, v: float, inside: bool) -> list:
         """A standing obstacle where a signal program gives priority to two crossing movements at once (a faulty
         program: SUMO's example ``fkk_in`` has one), so that SUMO's right of way settles nothing: the vehicle
         that would reach the crossing later, both keeping their speeds, lets the other go if their times there
@@ -592,8 +590,8 @@ class Lookahead:
                         w_in < t_in and w_in < t_out + ob.CONFLICT_GAP_S and t_in < w_out + ob.CONFLICT_GAP_S):
                     continue  # no overlap, or this vehicle gets there first and goes
                 d.green_yield = w
-                if not inside and wait_at is not None and v * v <= 2.0 * ob.COMMIT_DECEL_MPS2 * max(wait_at, 0.0):
-                    return [ob.stop_leader(wait_at)]
+                if not inside and v * v <= 2.0 * ob.COMMIT_DECEL_MPS2 * max(ahead, 0.0):
+                    return [ob.stop_leader(ahead)]  # the stop line
                 at = max(to_crossing - ob.CONFLICT_MARGIN_M, 0.0)
                 if v * v <= 2.0 * ob.HARD_STOP_DECEL_MPS2 * at:
                     return [ob.stop_leader(at)]
@@ -622,7 +620,8 @@ class Lookahead:
         return got
 
     def _exit_lane(self, lane: str) -> str:
-        """The lane a junction movement through internal lane ``lane`` ends on."""
+        """The lane a junction movement through internal lane ``lane`` ends on (``''`` if none; an internal lane
+        still after four of them)."""
         nxt, hops = lane, 0
         while nxt.startswith(":") and hops < 4:
             nxt, hops = self.sim.lane_next(nxt), hops + 1

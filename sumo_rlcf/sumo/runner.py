@@ -476,10 +476,10 @@ class Controller:
             if d is None or not d.lane.startswith(":"):
                 continue
             k = kept.get(vid)
-            if k is not None and leaders[i] != k[0] and k[1] - v[i] * self.dt < gap[i]:
+            if k is not None and leaders[i] != k[0] and (est := k[1] - v[i] * self.dt) < gap[i]:
                 speed = self.sim.speed_if_present_mps(k[0])
                 if speed is not None and speed < STANDING_MPS:
-                    leaders[i], gap[i] = k[0], k[1] - v[i] * self.dt
+                    leaders[i], gap[i] = k[0], est
             if leaders[i] and gap[i] < KEEP_LEADER_GAP_M:
                 self._kept[vid] = (leaders[i], float(gap[i]))
 
