@@ -140,6 +140,17 @@ def test_time_to_cover_accelerating_cruising_and_both():
     assert np.isfinite(ob.time_to_cover(1.0, 0.0, 0.0, 10.0))  # no acceleration: still finite
 
 
+def test_approach_arrival_of_a_queue_head_its_green_releases_is_its_earliest():
+    a = ob.FOE_ACCEL_MPS2
+    assert ob.approach_arrival_s(13.0, 0.0, starting=True) == pytest.approx((2.0 * 13.0 / a) ** 0.5)
+    assert ob.approach_arrival_s(13.0, 1.0, starting=True) < 13.0 / 1.0  # sooner than at its crawl
+    assert ob.approach_arrival_s(13.0, 0.0, starting=False) is None  # behind another, or bound elsewhere
+    assert ob.approach_arrival_s(13.0, 0.4, starting=False) is None
+    assert ob.approach_arrival_s(13.0, 1.0, starting=False) == pytest.approx(13.0)  # at its speed
+    assert ob.approach_arrival_s(40.0, 10.0, starting=True) == pytest.approx(4.0)  # under way: at its speed
+    assert ob.approach_arrival_s(-1.0, 10.0, starting=False) == 0.0
+
+
 def _conflict(**kw):
     args = dict(ego_dist_m=3.0, ego_exit_m=8.0, foe_dist_m=40.0, foe_exit_m=45.0, foe_speed_mps=10.0,
                 ego_must_yield=True, speed_mps=0.0, length_m=5.0, a_max=2.0, v_cap_mps=10.0)  # fmt: skip

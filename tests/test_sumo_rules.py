@@ -716,3 +716,56 @@ def test_a_sumo_car_crossing_in_front_too_late_is_braked_for(rules, tmp_path, mo
         "e_brakes_hard_not_beyond_the_brake": 4.5 < run.peak_decel("E") <= 9.0 + 1e-6,
     }
     _expect(facts, rules, ("no_collision",))
+
+
+def _permissive_cross(folder: Path, red_s: float) -> None:
+    """The four-arm junction of :func:`_cross` under a signal: ``red_s`` s of red everywhere, then green for the
+    north-south road, its left turns permissive (``g``: they yield to the oncoming traffic), the others red."""
+    net = _cross(folder, "traffic_light", major_priority=3)
+    cons = [c for c in ET.parse(net).getroot().iter("connection") if c.get("tl") == "J"]
+    state = ["r"] * (1 + max(int(c.get("linkIndex")) for c in cons))
+    for c in cons:
+        if c.get("from") in ("NJ", "SJ"):
+            state[int(c.get("linkIndex"))] = "g" if c.get("dir") == "l" else "G"
+    phases = f'<phase duration="{red_s:g}" state="{"r" * len(state)}"/><phase duration="200" state="{"".join(state)}"/>'
+    _cross(folder, "traffic_light", 3, tll=f'<tlLogic id="J" type="static" programID="0" offset="0">{phases}</tlLogic>')
+
+
+@RULES
+def test_a_permissive_left_turn_lets_the_released_oncoming_queue_go_first(rules, tmp_path, monkeypatch):
+    """L (turning left from the north arm) and O (straight on from the south arm) stand at their lines at red; the
+    green releases both, L's turn permissive. O sets off as L does, so L waits for it without starting first and
+    stopping again within a step or two (in the signalised grid, 29 of the 32 emergency brakes at 100 % RL were
+    such starts: the oncoming car, standing, was no foe until it moved). Without the rules L does not wait."""
+    _permissive_cross(tmp_path, red_s=12.0)
+    length = _lane_length(tmp_path / "net.net.xml", "NJ_0")
+    routes = _rl() + '<route id="left" edges="NJ JE"/><route id="straight" edges="SJ JN"/>'
+    routes += f'<vehicle id="L" type="rl" route="left" depart="0" departPos="{length - 30:g}" departSpeed="0"/>'
+    routes += f'<vehicle id="O" type="rl" route="straight" depart="0" departPos="{length - 30:g}" departSpeed="0"/>'
+    run = _run(_scenario(tmp_path, routes, 60.0), 60.0, rules, monkeypatch)
+    t_l = run.first_time("L", lambda lane: lane == "JE_0")
+    t_o = run.first_time("O", lambda lane: lane == "JN_0")
+    green = run.col("L", "time") >= 12.0
+    facts = {
+        "no_collision": run.metrics["collisions"] == 0,
+        "both_cross": np.isfinite(t_l) and np.isfinite(t_o),
+        "oncoming_first": t_o < t_l,
+        "l_waits_comfortably": run.peak_decel("L", green) <= B_COMF,
+    }
+    _expect(facts, rules, ("oncoming_first",))
+
+
+def test_opposing_left_turners_released_together_do_not_wait_for_each_other(tmp_path, monkeypatch):
+    """L and M stand at the heads of the two opposing arms at red, both to turn left on the permissive green that
+    follows. Each arm's straight-on link crosses the other's turn, but neither head takes it: they do not wait for
+    each other (counting every car at a green head as setting off on every link of its lane, they did, and the
+    signalised grid gridlocked: 97 teleports)."""
+    _permissive_cross(tmp_path, red_s=12.0)
+    length = _lane_length(tmp_path / "net.net.xml", "NJ_0")
+    routes = _rl() + '<route id="left_n" edges="NJ JE"/><route id="left_s" edges="SJ JW"/>'
+    routes += f'<vehicle id="L" type="rl" route="left_n" depart="0" departPos="{length - 30:g}" departSpeed="0"/>'
+    routes += f'<vehicle id="M" type="rl" route="left_s" depart="0" departPos="{length - 30:g}" departSpeed="0"/>'
+    run = _run(_scenario(tmp_path, routes, 50.0), 50.0, True, monkeypatch)
+    assert run.metrics["collisions"] == 0
+    assert run.first_time("L", lambda lane: lane == "JE_0") < 30.0
+    assert run.first_time("M", lambda lane: lane == "JW_0") < 30.0

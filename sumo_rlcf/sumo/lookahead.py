@@ -120,6 +120,7 @@ class Lookahead:
     _links_cache: dict = field(default_factory=dict)
     _link_to: dict = field(default_factory=dict)
     _crossing_cache: dict = field(default_factory=dict)
+    _via_cache: dict = field(default_factory=dict)
     _green_static: dict = field(default_factory=dict)
     _green_now: dict = field(default_factory=dict)
     _obey: bool = True
@@ -433,6 +434,15 @@ class Lookahead:
             self._links_cache = {}
             self._crossing_cache = {}
             self._green_now = {}
+            self._via_cache = {}
+
+    def _next_via(self, veh: str) -> str:
+        """The internal lane of the next link of a vehicle before a junction (read once a step)."""
+        via = self._via_cache.get(veh)
+        if via is None:
+            links = self.sim.next_links(veh)
+            via = self._via_cache[veh] = links[0][4] if links else ""
+        return via
 
     def _on_lane(self, lane: str) -> list[tuple[str, float, float]]:
         """``(vehicle, position m, speed m/s)`` of the vehicles on a lane this step (cached for the step)."""
@@ -544,14 +554,24 @@ class Lookahead:
             if f_state in ob.YIELD_STATES or (phase_over and f_state in ob.PASS_STATES):
                 continue  # it yields too, or its green waits for the vehicle to clear the junction
             in_len = sim.lane_info(origin[0])[0]
-            for w, w_pos, w_v in on_lane(origin[0]):
+            approaching = on_lane(origin[0])
+            first = max(approaching, key=lambda x: x[1])[0] if approaching else None
+            passes = f_state in ob.PASS_STATES
+            for w, w_pos, w_v in approaching:
                 to_line = in_len - w_pos
                 can_stop = self.yellow_decel if f_state in ob.YELLOW_STATES else ob.COMMIT_DECEL_MPS2
-                if w_v < 0.5 or (f_state not in ob.PASS_STATES and w_v * w_v < 2.0 * can_stop * to_line):
-                    continue  # standing, or able to stop for its yellow (as SUMO's yellow rule asks) or red
+                if not passes and w_v * w_v < 2.0 * can_stop * to_line:
+                    continue  # able to stop for its yellow (as SUMO's yellow rule asks) or red
+                # one at the head of a queue its green releases counts from now: it sets off as the vehicle does,
+                # and going first, the vehicle would have to stop again within a step or two (in the grid's
+                # permissive left turns)
+                starting = passes and w == first and w_v < ob.START_SPEED_MPS and self._next_via(w) == f
+                w_at = ob.approach_arrival_s(to_line + c_foe - half, w_v, starting)
+                if w_at is None:
+                    continue
                 if t_clear is None:
                     t_clear = ob.time_to_cover(ahead + total + d.length_m, v, 0.5 * d.a_max, d.v_cap_mps)
-                if (to_line + c_foe - half) / w_v < t_clear + ob.CONFLICT_GAP_S:
+                if w_at < t_clear + ob.CONFLICT_GAP_S:
                     got = stop(wait_at)
                     if got:  # the waiting point, unless a blocked crossing comes first
                         return got if not best or got[0][0] < best[0][0] else best

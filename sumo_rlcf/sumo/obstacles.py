@@ -131,6 +131,23 @@ def time_to_cover(dist_m: float, speed_mps: float, a_max: float, v_cap_mps: floa
     return (v_top - v) / a + (dist_m - d_acc) / v_top
 
 
+START_SPEED_MPS = 3.0
+"""A vehicle slower than this on a link with priority may be setting off (a queue released by a green): its
+earliest arrival is taken accelerating at :data:`FOE_ACCEL_MPS2`, not at its speed."""
+
+
+def approach_arrival_s(dist_m: float, speed_mps: float, starting: bool) -> float | None:
+    """When a vehicle approaching a crossing link reaches the crossing ``dist_m`` ahead, s: at its speed, or, for
+    one ``starting`` (at the head of its lane, on a link with priority, taking that link) and slower than
+    :data:`START_SPEED_MPS`, at its earliest (it may set off at once; SUMO's drivers at a line turning green do);
+    ``None`` for one standing otherwise (behind another, or for another link)."""
+    if starting and speed_mps < START_SPEED_MPS:
+        return time_to_cover(dist_m, speed_mps, FOE_ACCEL_MPS2, FOE_TOP_SPEED_MPS)
+    if speed_mps < 0.5:
+        return None
+    return max(dist_m, 0.0) / speed_mps
+
+
 def conflict_stop(ego_dist_m: float, ego_exit_m: float, foe_dist_m: float, foe_exit_m: float, foe_speed_mps: float,
                   ego_must_yield: bool, speed_mps: float, length_m: float, a_max: float, v_cap_mps: float,
                   foe_length_m: float = 5.0) -> float | None:
