@@ -731,17 +731,24 @@ def _permissive_cross(folder: Path, red_s: float) -> None:
     _cross(folder, "traffic_light", 3, tll=f'<tlLogic id="J" type="static" programID="0" offset="0">{phases}</tlLogic>')
 
 
+def _standing_at_red(folder: Path, cars: dict[str, str]) -> str:
+    """Routes of RL cars (id -> edges) standing 30 m before the lines of :func:`_permissive_cross`, 12 s of red."""
+    _permissive_cross(folder, red_s=12.0)
+    length = _lane_length(folder / "net.net.xml", "NJ_0")
+    routes = _rl()
+    for vid, edges in cars.items():
+        routes += f'<route id="r{vid}" edges="{edges}"/>'
+        routes += f'<vehicle id="{vid}" type="rl" route="r{vid}" depart="0" departPos="{length - 30:g}" departSpeed="0"/>'
+    return routes
+
+
 @RULES
 def test_a_permissive_left_turn_lets_the_released_oncoming_queue_go_first(rules, tmp_path, monkeypatch):
     """L (turning left from the north arm) and O (straight on from the south arm) stand at their lines at red; the
     green releases both, L's turn permissive. O sets off as L does, so L waits for it without starting first and
     stopping again within a step or two (in the signalised grid, 29 of the 32 emergency brakes at 100 % RL were
     such starts: the oncoming car, standing, was no foe until it moved). Without the rules L does not wait."""
-    _permissive_cross(tmp_path, red_s=12.0)
-    length = _lane_length(tmp_path / "net.net.xml", "NJ_0")
-    routes = _rl() + '<route id="left" edges="NJ JE"/><route id="straight" edges="SJ JN"/>'
-    routes += f'<vehicle id="L" type="rl" route="left" depart="0" departPos="{length - 30:g}" departSpeed="0"/>'
-    routes += f'<vehicle id="O" type="rl" route="straight" depart="0" departPos="{length - 30:g}" departSpeed="0"/>'
+    routes = _standing_at_red(tmp_path, {"L": "NJ JE", "O": "SJ JN"})
     run = _run(_scenario(tmp_path, routes, 60.0), 60.0, rules, monkeypatch)
     t_l = run.first_time("L", lambda lane: lane == "JE_0")
     t_o = run.first_time("O", lambda lane: lane == "JN_0")
@@ -760,11 +767,7 @@ def test_opposing_left_turners_released_together_do_not_wait_for_each_other(tmp_
     follows. Each arm's straight-on link crosses the other's turn, but neither head takes it: they do not wait for
     each other (counting every car at a green head as setting off on every link of its lane, they did, and the
     signalised grid gridlocked: 97 teleports)."""
-    _permissive_cross(tmp_path, red_s=12.0)
-    length = _lane_length(tmp_path / "net.net.xml", "NJ_0")
-    routes = _rl() + '<route id="left_n" edges="NJ JE"/><route id="left_s" edges="SJ JW"/>'
-    routes += f'<vehicle id="L" type="rl" route="left_n" depart="0" departPos="{length - 30:g}" departSpeed="0"/>'
-    routes += f'<vehicle id="M" type="rl" route="left_s" depart="0" departPos="{length - 30:g}" departSpeed="0"/>'
+    routes = _standing_at_red(tmp_path, {"L": "NJ JE", "M": "SJ JW"})
     run = _run(_scenario(tmp_path, routes, 50.0), 50.0, True, monkeypatch)
     assert run.metrics["collisions"] == 0
     assert run.first_time("L", lambda lane: lane == "JE_0") < 30.0

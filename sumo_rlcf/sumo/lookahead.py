@@ -555,8 +555,8 @@ class Lookahead:
                 continue  # it yields too, or its green waits for the vehicle to clear the junction
             in_len = sim.lane_info(origin[0])[0]
             approaching = on_lane(origin[0])
-            first = max(approaching, key=lambda x: x[1])[0] if approaching else None
             passes = f_state in ob.PASS_STATES
+            first = max(approaching, key=lambda x: x[1])[0] if passes and approaching else None
             for w, w_pos, w_v in approaching:
                 to_line = in_len - w_pos
                 can_stop = self.yellow_decel if f_state in ob.YELLOW_STATES else ob.COMMIT_DECEL_MPS2

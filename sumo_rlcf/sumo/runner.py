@@ -57,7 +57,7 @@ LATE_WARNINGS = 3
 """Late insertions warned about one by one; the rest are counted in one line (in city demand they are routine)."""
 KEEP_LEADER_GAP_M = 5.0
 """A leader this close to a vehicle in a junction is kept while it stands, whatever SUMO names next."""
-STANDING_MPS = 0.5
+KEPT_LEADER_STANDING_MPS = 0.5
 """Slower than this a kept leader counts as standing."""
 MODES = ("rl", "idm")
 
@@ -478,7 +478,7 @@ class Controller:
             k = kept.get(vid)
             if k is not None and leaders[i] != k[0] and (est := k[1] - v[i] * self.dt) < gap[i]:
                 speed = self.sim.speed_if_present_mps(k[0])
-                if speed is not None and speed < STANDING_MPS:
+                if speed is not None and speed < KEPT_LEADER_STANDING_MPS:
                     leaders[i], gap[i] = k[0], est
             if leaders[i] and gap[i] < KEEP_LEADER_GAP_M:
                 self._kept[vid] = (leaders[i], float(gap[i]))
