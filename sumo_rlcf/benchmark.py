@@ -21,12 +21,13 @@ import contextlib
 import json
 import statistics
 import sys
+import time
 from pathlib import Path
 
 from sumo_rlcf.model.policy import Model, halves_disagree
 from sumo_rlcf.model.registry import load_free_policy, load_model
 from sumo_rlcf.training.config import SEED_MAX, TRAINING_DIR, load_config
-from sumo_rlcf.training.gates import make_gate
+from sumo_rlcf.training.gates import BeatsTeacher, make_gate
 from sumo_rlcf.util import cli
 from sumo_rlcf.util.cli import parse_seeds
 from sumo_rlcf.util.outputs import Legacy, OutputDir
@@ -87,11 +88,19 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with (folder.writing() if folder is not None else contextlib.nullcontext()) as tmp:
             for cfg in configs:
-                res = train(cfg, make_gate(cfg, free), progress=not args.no_progress, log=None)
+                t_setup = time.perf_counter()
+                gate = make_gate(cfg, free)  # with a teacher, this scores the teacher: counted in the wall times
+                setup_s = time.perf_counter() - t_setup
+                res = train(cfg, gate, progress=not args.no_progress, log=None)
+                res.wall_s += setup_s
+                if res.first_pass_wall_s is not None:
+                    res.first_pass_wall_s += setup_s
                 run = {
                     "seed": cfg.seed,
                     "passed": res.first_pass_step is not None,
                     **res.times(),
+                    "first_pass_score": None if res.first_pass_gate is None else res.first_pass_gate["figures"].get("score"),
+                    **({"teacher_score": gate.teacher_score} if isinstance(gate, BeatsTeacher) else {}),
                     "first_pass_member": None if res.first_pass_policy is None
                     else res.first_pass_policy.meta.get("population_member"),
                     "env_steps_per_s": round(res.env_steps_per_s),

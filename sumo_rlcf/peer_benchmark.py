@@ -1,4 +1,4 @@
-"""``python -m sumo_rlcf.peer_benchmark [--config training/benchmark_follow.toml] [--seeds 1-3] [--wall S] [--out F]``.
+"""``python -m sumo_rlcf.peer_benchmark [--config training/benchmark_follow_scratch.toml] [--seeds 1-3] [--wall S] [--out F]``.
 
 Trains stable-baselines3's TD3 (``pip install -e ".[peer]"``) on the project's gymnasium environment with the
 config's reward, leaders, networks and TD3 settings, one seed after the other, each for at most ``--wall`` seconds
@@ -31,7 +31,8 @@ def _own(path: Path) -> bool:
 @cli.entry
 def main(argv: list[str] | None = None) -> int:
     ap = cli.Parser(prog="python -m sumo_rlcf.peer_benchmark", description=__doc__)
-    ap.add_argument("--config", type=Path, default=TRAINING_DIR / "benchmark_follow.toml", help="training TOML")
+    ap.add_argument("--config", type=Path, default=TRAINING_DIR / "benchmark_follow_scratch.toml",
+                    help="training TOML (default: the follow benchmark from scratch, as stable-baselines3 trains)")
     ap.add_argument("--seeds", default="1-3", help="seeds, e.g. 1-3 or 1,5 (default 1-3)")
     ap.add_argument("--wall", type=cli.number(gt=0, what="seconds"), default=120.0,
                     help="wall-time budget per seed, s (default 120)")
@@ -41,6 +42,9 @@ def main(argv: list[str] | None = None) -> int:
         seeds = parse_seeds(args.seeds)
         out = OutputFile(args.out, "peer_benchmark", _own) if args.out else None
         cfg0 = load_config(args.config)
+        if cfg0.teacher:
+            raise ValueError(f"{args.config} sets teacher = {cfg0.teacher!r}: stable-baselines3 trains from scratch, so "
+                             "compare with a config without one (training/benchmark_follow_scratch.toml)")
         free = load_free_policy(cfg0.free_policy) if (cfg0.kind == "follow" and cfg0.free_policy) else None
         if importlib.util.find_spec("stable_baselines3") is None:
             raise ValueError('stable-baselines3 is not installed: pip install -e ".[peer]"')

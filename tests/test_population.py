@@ -221,6 +221,8 @@ def test_the_peer_comparison_names_what_is_missing(monkeypatch, capsys):
     monkeypatch.setattr(importlib.util, "find_spec", lambda name: None)
     assert peer_benchmark.main(["--seeds", "1"]) == 2
     assert 'pip install -e ".[peer]"' in capsys.readouterr().err
+    assert peer_benchmark.main(["--config", "training/benchmark_follow.toml"]) == 2  # it has a teacher
+    assert "stable-baselines3 trains from scratch" in capsys.readouterr().err
 
 
 def test_copy_member_hands_one_members_networks_and_moments_to_another_alone():

@@ -15,6 +15,7 @@ from sumo_rlcf.core.episodes import EnvConfig
 from sumo_rlcf.core.leader import OUParams
 from sumo_rlcf.core.observation import StyleRanges
 from sumo_rlcf.core.reward import RewardParams, reject_unknown_fields
+from sumo_rlcf.training.teacher import TEACHERS
 from sumo_rlcf.util.outputs import Legacy
 
 TRAINING_DIR = Path(__file__).resolve().parents[2] / "training"
@@ -136,6 +137,21 @@ class TrainConfig:
     actor_warmup_steps: int = 0
     """Environment steps at the start during which only the critics learn (the actor acts, frozen): a warm-started
     actor is not steered by a fresh critic's gradients before that critic has learned its values."""
+    teacher: str = ""
+    """'idm': a teacher for the start of the run, the IDM with ``[reward]``'s driver parameters
+    (``training.teacher``); it drives the first ``teacher_steps`` and the actor is cloned from it (``bc_updates``).
+    Empty: none."""
+    teacher_steps: int = 0
+    """Environment steps (per member) at the start driven by the teacher plus the exploration noise, in place of
+    the random actions before ``learning_starts``."""
+    bc_updates: int = 0
+    """Supervised updates of the actor toward the teacher's actions on the replay buffer's observations, once,
+    before the first TD3 update (then ``actor_warmup_steps`` keeps it while the critics learn)."""
+    teacher_weight: float = 0.0
+    """Weight of a behaviour-cloning term toward the teacher in the actor loss, as ``anchor_weight`` (relative to
+    the critic's mean magnitude), decaying linearly from ``actor_warmup_steps`` to 0 at ``teacher_until`` (0: constant)."""
+    teacher_until: int = 0
+    """Environment steps (per member) at which ``teacher_weight`` has decayed to 0."""
     algo: AlgoConfig = field(default_factory=AlgoConfig)
     reward: RewardParams = field(default_factory=RewardParams)
     leader: OUParams = field(default_factory=OUParams)
@@ -165,6 +181,16 @@ class TrainConfig:
             raise ValueError("init_policy and init_agent both set: init_agent already holds the actor")
         if self.actor_warmup_steps < 0:
             raise ValueError(f"actor_warmup_steps must be >= 0, got {self.actor_warmup_steps}")
+        if self.teacher not in ("", *TEACHERS):
+            raise ValueError(f"teacher must be one of {', '.join(TEACHERS)} or empty, got {self.teacher!r}")
+        if self.teacher_steps < 0 or self.bc_updates < 0:
+            raise ValueError(f"teacher_steps and bc_updates must be >= 0, got {self.teacher_steps}, {self.bc_updates}")
+        if (self.teacher_steps or self.bc_updates) and not self.teacher:
+            raise ValueError("teacher_steps or bc_updates set without a teacher (teacher = \"idm\")")
+        if self.teacher and self.style:
+            raise ValueError("a teacher is not supported with [style] conditioning (it drives one driver's IDM)")
+        if self.teacher and self.bc_updates and self.learning_starts <= 0:
+            raise ValueError("bc_updates needs learning_starts > 0 (the cloning samples the buffer's observations)")
         if bool(self.anchor_policy) != (self.anchor_weight > 0):
             raise ValueError(f"anchor_policy {self.anchor_policy!r} and anchor_weight {self.anchor_weight}: set both "
                              "(a policy and a positive weight) or neither")

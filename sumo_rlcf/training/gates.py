@@ -18,6 +18,7 @@ from sumo_rlcf.eval.styled_gate import styled_follow_gate, styled_free_gate
 from sumo_rlcf.model.policy import Model, Policy, arbitrate, load_policy
 from sumo_rlcf.model.registry import load_free_policy
 from sumo_rlcf.training.config import TrainConfig
+from sumo_rlcf.training.teacher import teacher_acceleration
 
 
 def arbitrated(free: Policy | None, follow: Policy):
@@ -32,9 +33,56 @@ def arbitrated(free: Policy | None, follow: Policy):
     return fn
 
 
+def teacher_arbitrated(free: Policy | None, cfg: TrainConfig):
+    """``accel_fn`` of the run's teacher (``training.teacher``) in the follow or free policy's place: what a cloned
+    actor would do at best."""
+
+    def fn(v, a, vl, g):
+        if cfg.kind == "free":
+            return teacher_acceleration("free", free_observation(v, a, cfg.reward), cfg.reward)
+        acc = teacher_acceleration("follow", follow_observation(v, a, vl, g, cfg.reward), cfg.reward)
+        if free is not None:
+            acc = arbitrate(free.accel(free_observation(v, a, free.params)), acc)
+        return acc
+
+    return fn
+
+
+class BeatsTeacher:
+    """A gate that also asks a checkpoint to score above the run's teacher on the same episodes (check
+    ``beats_teacher``; figure ``teacher_score``): with a teacher, the gate's other checks may pass on a clone of the
+    teacher alone, and the policy trained from it must be better at its reward than the teacher it started from."""
+
+    def __init__(self, gate, teacher_score: float) -> None:
+        self.gate, self.teacher_score = gate, float(teacher_score)
+
+    def __call__(self, pol: Policy) -> GateResult:
+        g = self.gate(pol)
+        ok = g.figures.get("score", float("-inf")) > self.teacher_score
+        g.checks["beats_teacher"] = bool(ok)
+        g.figures["teacher_score"] = self.teacher_score
+        g.passed = bool(g.passed and ok)
+        return g
+
+
 def make_gate(cfg: TrainConfig, free: Policy | None = None):
     """The gate evaluated during training: free policies settle at v_des; follow policies pass ``evaluate_gate``
-    (style-conditioned ones: ``sumo_rlcf.training.gates.make_styled_gate``)."""
+    (style-conditioned ones: ``sumo_rlcf.training.gates.make_styled_gate``). With a teacher, every checkpoint must
+    also score above the teacher (``BeatsTeacher``)."""
+    gate = _make_gate(cfg, free)
+    if not cfg.teacher:
+        return gate
+    if cfg.kind == "free":
+        score = evaluate_free_gate(lambda v, a: teacher_arbitrated(None, cfg)(v, a, None, None), cfg.reward,
+                                   free_driver_limits(cfg.reward)).figures["score"]
+    else:
+        limits = driver_limits(cfg.reward, GateLimits(n_episodes=cfg.eval_episodes))
+        score = evaluate_gate(teacher_arbitrated(free, cfg), cfg.reward, limits, check_free=free is not None,
+                              with_advisories=False).figures["score"]
+    return BeatsTeacher(gate, score)
+
+
+def _make_gate(cfg: TrainConfig, free: Policy | None = None):
     if cfg.style:
         return make_styled_gate(cfg, free)
     if cfg.kind == "free":

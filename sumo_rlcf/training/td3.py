@@ -41,6 +41,7 @@ from sumo_rlcf.model.registry import load_kind_policy
 from sumo_rlcf.training.config import TrainConfig
 from sumo_rlcf.training.env import ENVS
 from sumo_rlcf.training.styled_env import make_env
+from sumo_rlcf.training.teacher import teacher_acceleration
 from sumo_rlcf.util.workers import worker_signals
 
 
@@ -399,6 +400,8 @@ class TD3:
             self.anchor.requires_grad_(False)
         self.actor_frozen = False
         """True while only the critics learn (``TrainConfig.actor_warmup_steps``)."""
+        self.teacher_scale = 0.0
+        """Weight of the teacher's cloning term in the actor loss now (``TrainConfig.teacher_weight``)."""
         self.floor_args = (cfg.reward.v_des, cfg.reward.dt, cfg.reward.a_min)
 
     def identity(self) -> dict:
@@ -479,6 +482,9 @@ class TD3:
             actor_loss = -q.mean() + a.saturation_penalty * (sat**2).mean()
             if self.anchor is not None:
                 actor_loss = actor_loss + self.anchor_loss(obs, u, q, floor, kink)
+            if self.teacher_scale > 0:
+                sq = self.teacher_sq(obs, self.actor.realized(u, floor, kink))
+                actor_loss = actor_loss + self.teacher_scale * q.abs().mean().detach() * sq.mean()
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.actor_opt.step()
@@ -505,9 +511,35 @@ class TD3:
         w = self.anchor_weights(obs)
         return self.cfg.anchor_weight * q.abs().mean().detach() * (w * diff**2).mean()
 
+    def teacher_sq(self, obs: torch.Tensor, realized: torch.Tensor) -> torch.Tensor:
+        """Per row ``(n, 1)``, the squared difference of realized actions (units of |a_min|) from the teacher's on
+        observations ``(n, obs)``: the cloning term's ``(a - a_IDM)^2`` (``TrainConfig.teacher_weight``)."""
+        c = self.cfg
+        t = teacher_acceleration(c.kind, obs.detach().double().numpy(), c.reward) / -c.reward.a_min
+        return (realized - torch.from_numpy(t.astype(np.float32))[:, None]) ** 2
+
     def act(self, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
             return self.actor(torch.from_numpy(obs.astype(np.float32)))[:, 0].double().numpy()
+
+    def clone(self, buf, updates: int) -> float:
+        """``updates`` supervised steps of the actor (every member's) toward the teacher's actions on observations
+        sampled from the replay buffer (``TrainConfig.bc_updates``), with an Adam of its own; the target actor
+        then starts as the clone. Returns the last mean squared error, actor units."""
+        c = self.cfg
+        opt = torch.optim.Adam(self.actor.parameters(), lr=c.algo.actor_lr)
+        loss = torch.zeros(())
+        for _ in range(updates):
+            obs = buf.sample(c.algo.batch_size)[0]
+            flat = obs.reshape(-1, obs.shape[-1])
+            target = teacher_acceleration(c.kind, flat.double().numpy(), c.reward) / -c.reward.a_min
+            target = torch.from_numpy(target.astype(np.float32)).view(*obs.shape[:-1], 1)
+            loss = ((self.actor(obs) - target) ** 2).sum() / obs.shape[-2]
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+        self.actor_t.load_state_dict(self.actor.state_dict())
+        return float(loss.detach()) / max(getattr(self, "members", 1), 1)
 
     def buffer(self) -> ReplayBuffer:
         return ReplayBuffer(self.cfg.algo.buffer_size, self.obs_dim, self.gen)
@@ -616,8 +648,6 @@ class PopulationTD3(TD3):
         if unsupported:
             raise ValueError(f"population {cfg.population} does not support {', '.join(unsupported)} (a population "
                              "starts from random weights)")
-        if cfg.actor_warmup_steps:
-            raise ValueError("population training does not support actor_warmup_steps")
         self.cfg = cfg
         a = cfg.algo
         self.members = k = cfg.population
@@ -638,6 +668,7 @@ class PopulationTD3(TD3):
         self.n_updates = 0
         self.anchor = None
         self.actor_frozen = False
+        self.teacher_scale = 0.0
 
     def buffer(self) -> PopulationBuffer:
         return PopulationBuffer(self.members, self.cfg.n_envs, self.cfg.algo.buffer_size, self.obs_dim, self.gen)
@@ -671,12 +702,19 @@ class PopulationTD3(TD3):
         loss.backward()
         self.critic_opt.step()
         self.n_updates += 1
+        if self.actor_frozen:
+            if self.n_updates % a.policy_delay == 0:
+                polyak_update(self.critic.parameters(), self.critic_t.parameters(), a.tau)
+            return
         if self.n_updates % a.policy_delay == 0:
             u = self.actor(obs).reshape(k * b, 1)
             floor, kink = self.cuts(obs.reshape(k * b, -1), self.actor)
             q = self._q(self.critic, obs, self.actor.realized(u, floor, kink).view(k, b, 1), first=True)
             sat = (u - kink).clamp(min=0.0) + (floor - u).clamp(min=0.0)
             actor_loss = (-q.mean(dim=(1, 2)) + a.saturation_penalty * (sat**2).view(k, b).mean(dim=1)).sum()
+            if self.teacher_scale > 0:
+                sq = self.teacher_sq(obs.reshape(k * b, -1), self.actor.realized(u, floor, kink)).view(k, b)
+                actor_loss = actor_loss + (self.teacher_scale * q.abs().mean(dim=(1, 2)).detach() * sq.mean(dim=1)).sum()
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.actor_opt.step()
@@ -856,8 +894,14 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
                 log(f"step {step}: member {worst} takes over member {best}'s weights (checks passed {passed.tolist()})")
 
     n_evals = 0
+    cloned = not (cfg.teacher and cfg.bc_updates)
     while step < cfg.total_steps:
-        if step < cfg.learning_starts:
+        if step < cfg.teacher_steps:
+            floor = np.maximum(-env.v / (cfg.reward.dt * -cfg.reward.a_min), -1.0)
+            kink = env.params.a_max / -cfg.reward.a_min
+            taught = teacher_acceleration(cfg.kind, obs, cfg.reward) / -cfg.reward.a_min
+            u = np.clip(taught + noise(), np.minimum(floor, kink), kink)
+        elif step < cfg.learning_starts:
             u = env.rng.uniform(-1.0, 1.0, n_rows)
         else:
             # noise on the *realized* action: outside [floor, kink] it would have no effect
@@ -884,13 +928,24 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
                 for opt, lr in ((agent.actor_opt, a.actor_lr), (agent.critic_opt, a.critic_lr)):
                     for group in opt.param_groups:
                         group["lr"] = lr * frac
+            if not cloned:
+                cloned = True
+                mse = agent.clone(buf, cfg.bc_updates)
+                if log is not None and bar is None:
+                    log(f"step {step}: actor cloned from the {cfg.teacher} teacher ({cfg.bc_updates} updates, "
+                        f"mean squared error {mse:.2e})")
             update_credit += cfg.updates_per_step
             agent.actor_frozen = step < cfg.actor_warmup_steps
+            if cfg.teacher_weight > 0:
+                left = (cfg.teacher_until - step) / max(cfg.teacher_until - cfg.actor_warmup_steps, 1)
+                agent.teacher_scale = cfg.teacher_weight * (float(np.clip(left, 0.0, 1.0)) if cfg.teacher_until else 1.0)
             while update_credit >= 1.0:
                 agent.update(buf)
                 update_credit -= 1.0
         if step >= next_eval:
             next_eval += cfg.eval_every
+            if cfg.teacher and step < cfg.actor_warmup_steps + cfg.eval_every:
+                continue  # the actor is (near) the teacher's clone still: nothing of its own to judge yet
             n_evals += 1
             eval_number[step] = n_evals
             for policy in agent.policies(step):
