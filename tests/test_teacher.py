@@ -10,7 +10,7 @@ import torch
 from sumo_rlcf.core.idm import IDMParams, idm_acceleration
 from sumo_rlcf.core.observation import follow_observation, free_observation
 from sumo_rlcf.core.reward import RewardParams
-from sumo_rlcf.eval.gate import GateResult
+from sumo_rlcf.eval.gate import GateResult, evaluate_free_gate, free_driver_limits
 from sumo_rlcf.training.config import AlgoConfig, TrainConfig
 from sumo_rlcf.training.env import FollowEnv
 from sumo_rlcf.training.gates import BeatsTeacher, make_gate
@@ -122,3 +122,12 @@ def test_a_frozen_actor_stays_while_its_critics_learn_and_the_cloning_term_pulls
         agent.update(buf)
     after = [np.median(np.abs(p.accel(obs) - want)) for p in agent.policies(0)]
     assert all(b < 0.5 * a for a, b in zip(err, after)), (err, after)
+
+
+def test_a_free_run_with_a_teacher_is_gated_against_the_idms_free_road_term():
+    cfg = TrainConfig(kind="free", teacher="idm", eval_episodes=20)
+    gate = make_gate(cfg)
+    assert isinstance(gate, BeatsTeacher)
+    idm = evaluate_free_gate(lambda v, a: teacher_acceleration("free", free_observation(v, a, cfg.reward), cfg.reward),
+                             cfg.reward, free_driver_limits(cfg.reward))
+    assert idm.passed and gate.teacher_score == idm.figures["score"]
