@@ -41,6 +41,8 @@ def test_the_teacher_sees_no_leader_at_g_max_and_cannot_brake_below_standstill()
     ({"teacher": "gipps"}, "teacher must be one of idm"),
     ({"teacher_steps": 100}, "without a teacher"),
     ({"teacher": "idm", "bc_updates": -1}, "must be >= 0"),
+    ({"teacher_weight": 2.0}, "without a teacher"),
+    ({"teacher": "idm", "teacher_weight": -1.0}, "must be >= 0"),
 ])
 def test_teacher_settings_that_cannot_work_are_refused(kw, message):
     with pytest.raises(ValueError, match=message):

@@ -185,8 +185,11 @@ class TrainConfig:
             raise ValueError(f"teacher must be one of {', '.join(TEACHERS)} or empty, got {self.teacher!r}")
         if self.teacher_steps < 0 or self.bc_updates < 0:
             raise ValueError(f"teacher_steps and bc_updates must be >= 0, got {self.teacher_steps}, {self.bc_updates}")
-        if (self.teacher_steps or self.bc_updates) and not self.teacher:
-            raise ValueError("teacher_steps or bc_updates set without a teacher (teacher = \"idm\")")
+        if self.teacher_weight < 0 or self.teacher_until < 0:
+            raise ValueError(f"teacher_weight and teacher_until must be >= 0, got {self.teacher_weight}, {self.teacher_until}")
+        if (self.teacher_steps or self.bc_updates or self.teacher_weight or self.teacher_until) and not self.teacher:
+            raise ValueError("teacher_steps, bc_updates, teacher_weight or teacher_until set without a teacher "
+                             "(teacher = \"idm\")")
         if self.teacher and self.style:
             raise ValueError("a teacher is not supported with [style] conditioning (it drives one driver's IDM)")
         if self.teacher and self.bc_updates and self.learning_starts <= 0:
