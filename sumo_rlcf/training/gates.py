@@ -18,7 +18,7 @@ from sumo_rlcf.eval.styled_gate import styled_follow_gate, styled_free_gate
 from sumo_rlcf.model.policy import Model, Policy, arbitrate, load_policy
 from sumo_rlcf.model.registry import load_free_policy
 from sumo_rlcf.training.config import TrainConfig
-from sumo_rlcf.training.teacher import teacher_acceleration
+from sumo_rlcf.training.teacher import Teacher
 
 
 def arbitrated(free: Policy | None, follow: Policy):
@@ -26,21 +26,6 @@ def arbitrated(free: Policy | None, follow: Policy):
 
     def fn(v, a, vl, g):
         acc = follow.accel(follow_observation(v, a, vl, g, follow.params))
-        if free is not None:
-            acc = arbitrate(free.accel(free_observation(v, a, free.params)), acc)
-        return acc
-
-    return fn
-
-
-def teacher_arbitrated(free: Policy | None, cfg: TrainConfig):
-    """``accel_fn`` of the run's teacher (``training.teacher``) in the follow or free policy's place: what a cloned
-    actor would do at best."""
-
-    def fn(v, a, vl, g):
-        if cfg.kind == "free":
-            return teacher_acceleration("free", free_observation(v, a, cfg.reward), cfg.reward)
-        acc = teacher_acceleration("follow", follow_observation(v, a, vl, g, cfg.reward), cfg.reward)
         if free is not None:
             acc = arbitrate(free.accel(free_observation(v, a, free.params)), acc)
         return acc
@@ -72,14 +57,25 @@ def make_gate(cfg: TrainConfig, free: Policy | None = None):
     gate = _make_gate(cfg, free)
     if not cfg.teacher:
         return gate
+    teacher = Teacher(cfg.kind, cfg.reward)
     if cfg.kind == "free":
-        score = evaluate_free_gate(lambda v, a: teacher_arbitrated(None, cfg)(v, a, None, None), cfg.reward,
-                                   free_driver_limits(cfg.reward)).figures["score"]
-    else:
-        limits = driver_limits(cfg.reward, GateLimits(n_episodes=cfg.eval_episodes))
-        score = evaluate_gate(teacher_arbitrated(free, cfg), cfg.reward, limits, check_free=free is not None,
-                              with_advisories=False).figures["score"]
-    return BeatsTeacher(gate, score)
+        g = evaluate_free_gate(_gated_accel(cfg, None, teacher), cfg.reward, free_driver_limits(cfg.reward))
+    else:  # the checks' figures only: the teacher's advisories are not needed
+        g = evaluate_gate(_gated_accel(cfg, free, teacher), cfg.reward, _follow_limits(cfg), check_free=free is not None,
+                          with_advisories=False)
+    return BeatsTeacher(gate, g.figures["score"])
+
+
+def _gated_accel(cfg: TrainConfig, free: Policy | None, pol):
+    """``accel_fn`` the gate of ``cfg`` runs for a policy (anything with ``accel`` and ``params``): a free one alone,
+    a follow one arbitrated with ``free``."""
+    if cfg.kind == "free":
+        return lambda v, a: pol.accel(free_observation(v, a, pol.params))
+    return arbitrated(free, pol)
+
+
+def _follow_limits(cfg: TrainConfig) -> GateLimits:
+    return driver_limits(cfg.reward, GateLimits(n_episodes=cfg.eval_episodes))
 
 
 def _make_gate(cfg: TrainConfig, free: Policy | None = None):
@@ -87,12 +83,11 @@ def _make_gate(cfg: TrainConfig, free: Policy | None = None):
         return make_styled_gate(cfg, free)
     if cfg.kind == "free":
         limits = free_driver_limits(cfg.reward)
-        return lambda pol: evaluate_free_gate(lambda v, a: pol.accel(free_observation(v, a, pol.params)), cfg.reward,
-                                              limits)
-    limits = driver_limits(cfg.reward, GateLimits(n_episodes=cfg.eval_episodes))
+        return lambda pol: evaluate_free_gate(_gated_accel(cfg, None, pol), cfg.reward, limits)
+    limits = _follow_limits(cfg)
     if cfg.population > 1:
-        return lambda pol: staged_gate(arbitrated(free, pol), cfg.reward, limits, free is not None)
-    return lambda pol: evaluate_gate(arbitrated(free, pol), cfg.reward, limits, check_free=free is not None)
+        return lambda pol: staged_gate(_gated_accel(cfg, free, pol), cfg.reward, limits, free is not None)
+    return lambda pol: evaluate_gate(_gated_accel(cfg, free, pol), cfg.reward, limits, check_free=free is not None)
 
 
 def staged_gate(accel_fn, params, limits: GateLimits, check_free: bool) -> GateResult:

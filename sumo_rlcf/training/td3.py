@@ -511,12 +511,15 @@ class TD3:
         w = self.anchor_weights(obs)
         return self.cfg.anchor_weight * q.abs().mean().detach() * (w * diff**2).mean()
 
+    def teacher_target(self, obs: torch.Tensor) -> torch.Tensor:
+        """The teacher's actions (``teacher_action``) on observations ``(..., obs)``, shape ``(..., 1)``."""
+        flat = obs.detach().reshape(-1, obs.shape[-1]).double().numpy()
+        return torch.from_numpy(teacher_action(self.cfg, flat).astype(np.float32)).view(*obs.shape[:-1], 1)
+
     def teacher_sq(self, obs: torch.Tensor, realized: torch.Tensor) -> torch.Tensor:
         """Per row ``(n, 1)``, the squared difference of realized actions (units of |a_min|) from the teacher's on
         observations ``(n, obs)``: the cloning term's ``(a - a_IDM)^2`` (``TrainConfig.teacher_weight``)."""
-        c = self.cfg
-        t = teacher_acceleration(c.kind, obs.detach().double().numpy(), c.reward) / -c.reward.a_min
-        return (realized - torch.from_numpy(t.astype(np.float32))[:, None]) ** 2
+        return (realized - self.teacher_target(obs)) ** 2
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
@@ -526,20 +529,17 @@ class TD3:
         """``updates`` supervised steps of the actor (every member's) toward the teacher's actions on observations
         sampled from the replay buffer (``TrainConfig.bc_updates``), with an Adam of its own; the target actor
         then starts as the clone. Returns the last mean squared error, actor units."""
-        c = self.cfg
-        opt = torch.optim.Adam(self.actor.parameters(), lr=c.algo.actor_lr)
-        loss = torch.zeros(())
+        opt = torch.optim.Adam(self.actor.parameters(), lr=self.cfg.algo.actor_lr)
+        sq = torch.zeros(1)
         for _ in range(updates):
-            obs = buf.sample(c.algo.batch_size)[0]
-            flat = obs.reshape(-1, obs.shape[-1])
-            target = teacher_acceleration(c.kind, flat.double().numpy(), c.reward) / -c.reward.a_min
-            target = torch.from_numpy(target.astype(np.float32)).view(*obs.shape[:-1], 1)
-            loss = ((self.actor(obs) - target) ** 2).sum() / obs.shape[-2]
+            obs = buf.sample(self.cfg.algo.batch_size)[0]
+            sq = (self.actor(obs) - self.teacher_target(obs)) ** 2
+            loss = sq.sum() / obs.shape[-2]  # each member's own mean, summed: its gradients are its own
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
         self.actor_t.load_state_dict(self.actor.state_dict())
-        return float(loss.detach()) / max(getattr(self, "members", 1), 1)
+        return float(sq.detach().mean())
 
     def buffer(self) -> ReplayBuffer:
         return ReplayBuffer(self.cfg.algo.buffer_size, self.obs_dim, self.gen)
@@ -749,6 +749,11 @@ class PopulationTD3(TD3):
                         t[dst * rows:(dst + 1) * rows] = t[src * rows:(src + 1) * rows]
 
 
+def teacher_action(cfg: TrainConfig, obs: np.ndarray) -> np.ndarray:
+    """The run's teacher's action on observations ``(n, obs)`` in actor units (its acceleration / |a_min|)."""
+    return teacher_acceleration(cfg.kind, obs, cfg.reward) / -cfg.reward.a_min
+
+
 def decay_progress(step: int, cfg: TrainConfig) -> float:
     """0 until ``decay_start * total_steps``, then linearly up to 1 at ``total_steps``."""
     start = cfg.algo.decay_start * cfg.total_steps
@@ -896,18 +901,15 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
     n_evals = 0
     cloned = not (cfg.teacher and cfg.bc_updates)
     while step < cfg.total_steps:
+        # the realized action's range: outside [floor, kink] noise would have no effect
+        floor = np.maximum(-env.v / (cfg.reward.dt * -cfg.reward.a_min), -1.0)
+        kink = env.params.a_max / -cfg.reward.a_min  # per environment when the style draws a_max
         if step < cfg.teacher_steps:
-            floor = np.maximum(-env.v / (cfg.reward.dt * -cfg.reward.a_min), -1.0)
-            kink = env.params.a_max / -cfg.reward.a_min
-            taught = teacher_acceleration(cfg.kind, obs, cfg.reward) / -cfg.reward.a_min
-            u = np.clip(taught + noise(), np.minimum(floor, kink), kink)
+            u = np.clip(teacher_action(cfg, obs) + noise(), np.minimum(floor, kink), kink)
         elif step < cfg.learning_starts:
             u = env.rng.uniform(-1.0, 1.0, n_rows)
         else:
-            # noise on the *realized* action: outside [floor, kink] it would have no effect
-            floor = np.maximum(-env.v / (cfg.reward.dt * -cfg.reward.a_min), -1.0)
             scale = 1.0 - (1.0 - a.noise_final_frac) * decay_progress(step, cfg)
-            kink = env.params.a_max / -cfg.reward.a_min  # per environment when the style draws a_max
             u = np.clip(np.clip(agent.act(obs), floor, kink) + scale * noise(), -1.0, kink)
         nobs, rew, term, trunc = env.step(u)
         collector.add(obs, env.a / -cfg.reward.a_min, rew, nobs, term, trunc)

@@ -9,6 +9,8 @@ reads only what the actor sees, so its labels are a function of the stored obser
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from sumo_rlcf.core.idm import IDMParams, idm_acceleration
@@ -40,3 +42,15 @@ def teacher_acceleration(kind: str, obs: np.ndarray, params: RewardParams) -> np
         raise ValueError(f"kind must be 'free' or 'follow', got {kind!r}")
     a = idm_acceleration(v, vl, gap, idm_params(p))
     return np.clip(a, np.maximum(p.a_min, -v / p.dt), p.a_max)
+
+
+@dataclass(frozen=True)
+class Teacher:
+    """The teacher in a policy's place, for what takes one (``accel`` of observations, ``params`` its driver):
+    the gate scores it as it scores a checkpoint."""
+
+    kind: str
+    params: RewardParams
+
+    def accel(self, obs: np.ndarray) -> np.ndarray:
+        return teacher_acceleration(self.kind, obs, self.params)
