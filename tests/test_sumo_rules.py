@@ -188,6 +188,51 @@ def test_light_turning_red_stops_the_car_before_the_line_at_comfortable_decelera
     _expect(facts, rules, ("front_behind_line_while_red", "stands_at_the_line"))
 
 
+def test_a_queue_at_red_is_scanned_only_at_its_head_and_drives_as_if_all_were(tmp_path, monkeypatch):
+    """Four RL cars queue at a red light, then the light turns green. While a car stands behind a standing leader
+    short of the lane's end the look-ahead skips it (nothing it could find lies nearer than that leader), and takes
+    it up again as soon as either moves: the head is scanned every step, the cars behind far less, and every car
+    drives exactly as when every car is scanned every step (the queue's trajectories agree to a micrometre)."""
+    import sumo_rlcf.sumo.lookahead as la
+
+    net, length = _signal_net(tmp_path, [(60, "r"), (60, "G")], 400.0)
+    routes = _rl() + '<route id="r" edges="in out"/>'
+    for k, vid in enumerate("ABCD"):
+        routes += f'<vehicle id="{vid}" type="rl" route="r" depart="{2 * k}" departPos="0" departSpeed="10"/>'
+    cfg = _scenario(tmp_path, routes, 90.0)
+
+    def drive(margin_m: float) -> tuple[Run, dict[str, int]]:
+        scans: dict[str, int] = {}
+        real = la.Lookahead._scan_one
+
+        def counted(self, t, vid, *a):
+            scans[vid] = scans.get(vid, 0) + 1
+            return real(self, t, vid, *a)
+
+        monkeypatch.setattr(la, "QUEUE_MARGIN_M", margin_m)
+        monkeypatch.setattr(la.Lookahead, "_scan_one", counted)
+        opts = RunOptions(end_s=90.0, progress=False)
+        out = tmp_path / f"out_{margin_m}"
+        res = simulate(prepare(cfg, opts), "rl", out, opts)
+        monkeypatch.undo()
+        rows: dict[str, list[dict]] = {}
+        with (out / "trajectories.csv").open() as f:
+            for r in csv.DictReader(f):
+                rows.setdefault(r["vehicle"], []).append(r)
+        return Run(res["metrics"], rows), scans
+
+    run, scans = drive(la.QUEUE_MARGIN_M)
+    every, scans_every = drive(np.inf)  # never queued: each car scanned whenever it is due
+    t = run.col("D", "time")
+    assert run.col("D", "speed")[(t > 50.0) & (t < 60.0)].max() < 0.1  # D stands at the queue's tail at red
+    assert all(np.isfinite(run.first_time(v, lambda lane: lane == "out_0")) for v in "ABCD")  # all cross at green
+    for vid in "ABCD":
+        assert np.abs(run.col(vid, "pos") - every.col(vid, "pos")).max() < 1e-6, vid
+    assert scans["A"] == scans_every["A"]
+    assert all(scans[v] < scans_every[v] - 100 for v in "BCD"), (scans, scans_every)  # 10 s and more skipped
+    assert run.metrics["red_light_violations"] == 0
+
+
 @RULES
 def test_green_light_is_passed_without_slowing_down(rules, tmp_path, monkeypatch):
     """G reaches the line at green and keeps its speed; R, behind it, arrives after the light turned red and stops

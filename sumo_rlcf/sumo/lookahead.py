@@ -28,6 +28,9 @@ NO_LANE_CHANGES = 0
 """SUMO's lane-change mode in which its model changes no lane by itself."""
 ATTENTION_EXTRA_S = 3.0
 """Attention distance beyond the comfortable stopping distance, in seconds at the vehicle's top speed."""
+QUEUE_MARGIN_M = 1.0
+"""A vehicle standing behind a standing leader whose back is at least this short of the lane's end is queued:
+everything the scan could find lies beyond that leader, so it is not scanned until one of them moves."""
 
 
 @dataclass
@@ -71,6 +74,8 @@ class Driver:
     lane_change_mode: int | None = None
     """Its lane-change mode while it is held on its lane on a junction's multi-lane internal edge (``None``: not
     held)."""
+    to_end_m: float = -np.inf
+    """Distance from its front to its lane's end at the last scan (``-inf``: inside a junction, or not known)."""
 
     @property
     def attention_m(self) -> float:
@@ -88,6 +93,8 @@ class _Binding:
     b_comf: np.ndarray
     inside: np.ndarray
     must_change: np.ndarray
+    to_end: np.ndarray
+    has_stops: np.ndarray
 
 
 def _edge(lane: str) -> str:
@@ -138,7 +145,8 @@ class Lookahead:
         """A teleport is no drive through a red light: forget where the vehicle was."""
         d = self.drivers.get(vid)
         if d is not None:
-            d.edge, d.lane, d.first_state, d.next_check_s = "", "", "", -np.inf
+            d.edge, d.lane, d.first_state, d.next_check_s, d.to_end_m = "", "", "", -np.inf, -np.inf
+            self._bound.clear()
 
     def unbind(self) -> None:
         """The controller's vehicle lists changed: drop the arrays built for the old ones."""
@@ -161,6 +169,8 @@ class Lookahead:
                 arr("limit_now_mps", np.inf), arr("b_comf", 1.0),
                 np.array([d is not None and d.lane.startswith(":") for d in ds], dtype=bool),
                 np.array([d is not None and d.must_change for d in ds], dtype=bool),
+                arr("to_end_m", -np.inf),
+                np.array([d is not None and d.has_stops for d in ds], dtype=bool),
             )
         return b
 
@@ -171,7 +181,12 @@ class Lookahead:
         self._now, self._obey = t, obey
         self._step_cache(t)
         b = self._binding(ids)
-        due_mask = b.known & ((b.next_check <= t) | b.inside)
+        # a standing vehicle queued on its lane behind a standing leader short of the lane's end finds nothing
+        # nearer than that leader (signals, junctions, lane ends lie beyond it; one with stops to serve is always
+        # scanned): in a city queue most vehicles are such, and each scan costs several SUMO calls
+        queued = ((speed[idx] < STANDING_MPS) & (leader_speed[idx] < STANDING_MPS)
+                  & (gap[idx] + QUEUE_MARGIN_M < b.to_end) & ~b.has_stops)
+        due_mask = b.known & ((b.next_check <= t) | b.inside) & ~queued
         rows: list[int] = []
         gaps: list[float] = []
         speeds: list[float] = []
@@ -180,7 +195,7 @@ class Lookahead:
             d, i = b.drivers[j], idx[j]
             self._scan_one(t, ids[j], d, j, float(speed[i]), float(gap[i]), float(leader_speed[i]), rows, gaps, speeds, sim)
             b.next_check[j], b.limit[j], b.inside[j] = d.next_check_s, d.limit_now_mps, d.lane.startswith(":")
-            b.must_change[j] = d.must_change
+            b.must_change[j], b.to_end[j], b.has_stops[j] = d.must_change, d.to_end_m, d.has_stops
         if not obey:
             return np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
         return np.array(rows, dtype=int), np.array(gaps), np.array(speeds)
@@ -231,6 +246,7 @@ class Lookahead:
         length, limit = sim.lane_info(lane)
         d.limit_now_mps = limit * d.speed_factor
         to_end = length - pos
+        d.to_end_m = -np.inf if inside else to_end
         attention = d.attention_m
         found = []  # (gap, speed) of this vehicle's obstacles
         d.first_state = ""
