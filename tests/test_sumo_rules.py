@@ -117,10 +117,15 @@ def _run(cfg: Path, end_s: float, rules: bool, monkeypatch) -> Run:
     if not rules:
         monkeypatch.setattr(Lookahead, "scan", lambda self, *a, **k: (np.zeros(0, int), np.zeros(0), np.zeros(0)))
         monkeypatch.setattr(Lookahead, "speed_caps", lambda self, ids, speed: np.full(len(ids), np.inf))
-    opts = RunOptions(end_s=end_s, progress=False)
-    out = cfg.parent / "out"
-    res = simulate(prepare(cfg, opts), "rl", out, opts)
+    run = _simulate(cfg, end_s, cfg.parent / "out")
     monkeypatch.undo()
+    return run
+
+
+def _simulate(cfg: Path, end_s: float, out: Path) -> Run:
+    """An RL run of ``cfg`` to ``end_s`` into ``out``: its metrics and trajectories."""
+    opts = RunOptions(end_s=end_s, progress=False)
+    res = simulate(prepare(cfg, opts), "rl", out, opts)
     rows: dict[str, list[dict]] = {}
     with (out / "trajectories.csv").open() as f:
         for r in csv.DictReader(f):
@@ -211,15 +216,9 @@ def test_a_queue_at_red_is_scanned_only_at_its_head_and_drives_as_if_all_were(tm
 
         monkeypatch.setattr(la, "QUEUE_MARGIN_M", margin_m)
         monkeypatch.setattr(la.Lookahead, "_scan_one", counted)
-        opts = RunOptions(end_s=90.0, progress=False)
-        out = tmp_path / f"out_{margin_m}"
-        res = simulate(prepare(cfg, opts), "rl", out, opts)
+        run = _simulate(cfg, 90.0, tmp_path / f"out_{margin_m}")
         monkeypatch.undo()
-        rows: dict[str, list[dict]] = {}
-        with (out / "trajectories.csv").open() as f:
-            for r in csv.DictReader(f):
-                rows.setdefault(r["vehicle"], []).append(r)
-        return Run(res["metrics"], rows), scans
+        return run, scans
 
     run, scans = drive(la.QUEUE_MARGIN_M)
     every, scans_every = drive(np.inf)  # never queued: each car scanned whenever it is due
