@@ -200,7 +200,7 @@ def test_a_queue_at_red_is_scanned_only_at_its_head_and_drives_as_if_all_were(tm
     drives exactly as when every car is scanned every step (the queue's trajectories agree to a micrometre)."""
     import sumo_rlcf.sumo.lookahead as la
 
-    net, length = _signal_net(tmp_path, [(60, "r"), (60, "G")], 400.0)
+    _signal_net(tmp_path, [(60, "r"), (60, "G")], 400.0)
     routes = _rl() + '<route id="r" edges="in out"/>'
     for k, vid in enumerate("ABCD"):
         routes += f'<vehicle id="{vid}" type="rl" route="r" depart="{2 * k}" departPos="0" departSpeed="10"/>'

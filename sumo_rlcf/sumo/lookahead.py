@@ -146,7 +146,6 @@ class Lookahead:
         d = self.drivers.get(vid)
         if d is not None:
             d.edge, d.lane, d.first_state, d.next_check_s, d.to_end_m = "", "", "", -np.inf, -np.inf
-            self._bound.clear()
 
     def unbind(self) -> None:
         """The controller's vehicle lists changed: drop the arrays built for the old ones."""
