@@ -72,6 +72,21 @@ def test_queue_beyond_the_junction_blocks_when_there_is_no_room_behind_it():
     assert ob.queue_blocks(31.9, 0.0, 10.0, 15.0, length_m=5.0, g_min_m=2.0)
 
 
+def test_room_behind_standing_subtracts_the_moving_vehicles_behind_the_rearmost_standing_one():
+    # backs 2, 12 and 30 m beyond the junction; the one at 12 m stands: the 5 m car moving behind it will
+    # queue there too (with 2 m of spacing), the one beyond it does not matter
+    backs, lengths = np.array([2.0, 12.0, 30.0]), np.array([5.0, 5.0, 5.0])
+    assert ob.room_behind_standing(backs, np.array([6.0, 0.0, 0.0]), lengths, 2.0, 0.1) == pytest.approx(5.0)
+    assert ob.room_behind_standing(backs, np.array([6.0, 0.05, 9.0]), lengths, 2.0, 0.1) == pytest.approx(5.0)
+    # the rearmost stands: its back is the room; none stands: no queue to count
+    assert ob.room_behind_standing(backs, np.array([0.0, 0.0, 0.0]), lengths, 2.0, 0.1) == pytest.approx(2.0)
+    assert ob.room_behind_standing(backs, np.array([6.0, 3.0, 0.2]), lengths, 2.0, 0.1) is None
+    assert ob.room_behind_standing(np.zeros(0), np.zeros(0), np.zeros(0), 2.0, 0.1) is None
+    # vehicles still before the junction count for their length wherever they are
+    with_ahead = ob.room_behind_standing(np.array([-np.inf, 12.0]), np.array([np.inf, 0.0]), np.array([4.0, 5.0]), 2.0, 0.1)
+    assert with_ahead == pytest.approx(6.0)
+
+
 def test_queue_does_not_block_with_room_a_moving_leader_or_no_leader_beyond_the_line():
     assert not ob.queue_blocks(32.0, 0.0, 10.0, 15.0, length_m=5.0, g_min_m=2.0)  # exactly room for the car
     assert not ob.queue_blocks(60.0, 0.0, 10.0, 15.0, length_m=5.0, g_min_m=2.0)

@@ -651,6 +651,35 @@ def test_standing_queue_beyond_the_junction_keeps_the_car_before_it(rules, tmp_p
     _expect(facts, rules, ("never_stands_inside", "waits_at_the_line"))
 
 
+@pytest.mark.parametrize("counted", [True, False], ids=["room_counted", "leader_speed_only"])
+def test_a_moving_leader_that_fills_the_room_beyond_the_junction_keeps_the_car_before_it(counted, tmp_path, monkeypatch):
+    """Q (SUMO's driver) stands 9 m beyond the junction (its back): room for one car. L, R's leader, is still
+    moving when R must decide, so the leader alone says go; counting the room as SUMO does (Q stands, L ahead
+    will queue behind it) R waits before the stop line, braking comfortably, instead of standing inside the
+    junction behind L."""
+    if not counted:
+        monkeypatch.setattr(Lookahead, "_room_beyond", lambda self, *a: None)
+    net = _cross(tmp_path, "priority", major_priority=3)
+    length = _lane_length(net, "WJ_0")
+    routes = _rl() + _car() + '<route id="r" edges="WJ JE"/>'
+    routes += '<vehicle id="Q" type="car" route="r" depart="0" departPos="250" departSpeed="5">'
+    routes += '<stop lane="JE_0" endPos="14" duration="1000"/></vehicle>'
+    routes += '<vehicle id="L" type="rl" route="r" depart="0" departPos="60" departSpeed="13.89"/>'
+    routes += '<vehicle id="R" type="rl" route="r" depart="0" departPos="25" departSpeed="13.89"/>'
+    run = _simulate(_scenario(tmp_path, routes, 60.0), 60.0, tmp_path / "out")
+    monkeypatch.undo()
+    lanes, v, pos = run.lanes("R"), run.col("R", "speed"), run.col("R", "pos")
+    assert run.lanes("L")[-1] == "JE_0" and float(run.rows["L"][-1]["speed"]) < 0.1  # L fills the room
+    facts = {
+        "never_stands_inside": not any(lane.startswith(":") and s < 0.1 for lane, s in zip(lanes, v)),
+        "waits_at_the_line": lanes[-1] == "WJ_0" and length - 5.0 < pos[-1] <= length and v[-1] < 0.1,
+        "no_crossing_standing": run.metrics["max_crossing_standing_s"] == 0.0,
+        "comfortable": run.peak_decel("R") <= B_COMF,
+        "no_collision": run.metrics["collisions"] == 0,
+    }
+    _expect(facts, counted, ("never_stands_inside", "waits_at_the_line", "no_crossing_standing"))
+
+
 class _BesideSim:
     """Just what ``Lookahead._crossing_foes`` asks of SUMO for a car about to enter a junction on green: its
     movement crosses ``:J_4_0`` 2.5 m in; on ``:J_4_1`` beside it, B (5 m) has just entered at 8.85 m/s."""

@@ -428,6 +428,16 @@ class Simulation:
         """Vehicles on a lane in the last step (``lane.getLastStepVehicleIDs``)."""
         return self._t.lane.getLastStepVehicleIDs(lane)
 
+    def lane_halting(self, lane: str) -> int:
+        """Vehicles on a lane slower than 0.1 m/s in the last step (``lane.getLastStepHaltingNumber``)."""
+        return self._t.lane.getLastStepHaltingNumber(lane)
+
+    def lane_occupied_m(self, lane: str) -> tuple[int, float]:
+        """Number of vehicles on a lane in the last step and the sum of their lengths, m
+        (``lane.getLastStepVehicleNumber`` times ``getLastStepLength``, their mean length)."""
+        n = self._t.lane.getLastStepVehicleNumber(lane)
+        return n, (n * self._t.lane.getLastStepLength(lane) if n else 0.0)
+
     def lane_change_mode(self, veh: str) -> int:
         """``vehicle.getLaneChangeMode``: the bits saying which lane changes SUMO's model may make for it."""
         return self._t.vehicle.getLaneChangeMode(veh)

@@ -249,7 +249,7 @@ def _finish(prep: Prepared, out: OutputDir, results: dict[str, dict], report: Sc
         _write_run(tmp / "idm", idm, f"{name} (IDM)")
         report.idm_metrics = idm["metrics"]
         keys = ["collisions", "red_light_violations", "teleports", "arrived", "mean_travel_time", "mean_time_loss",
-                "mean_speed", "max_junction_standing_s", "min_gap", "min_ttc", "mean_accel_std", "max_peak_jerk"]
+                "mean_speed", "max_junction_standing_s", "max_crossing_standing_s", "min_gap", "min_ttc", "mean_accel_std", "max_peak_jerk"]
         summary = {k: {"rl": rl["metrics"][k], "idm": idm["metrics"][k]} for k in keys}
         for sec in rl["metrics"]["sections"]:
             for k in ("sustained_flow_vph", "max_flow_5min_vph", "flow_vph"):

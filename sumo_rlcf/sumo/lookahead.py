@@ -69,6 +69,9 @@ class Driver:
     lower limits ahead, at the last scan."""
     junction_standing_s: float = 0.0
     max_junction_standing_s: float = 0.0
+    max_crossing_standing_s: float = 0.0
+    """The longest of its junction stands on an internal lane that crosses or merges with another movement's (where
+    standing blocks that movement; a plain joint of two edges has none)."""
     must_change: bool = False
     """Its lane does not lead on along the route (at the last scan): SUMO's lane-change model must move it."""
     lane_change_mode: int | None = None
@@ -128,6 +131,7 @@ class Lookahead:
     _link_to: dict = field(default_factory=dict)
     _crossing_cache: dict = field(default_factory=dict)
     _via_cache: dict = field(default_factory=dict)
+    _room_cache: dict = field(default_factory=dict)
     _green_static: dict = field(default_factory=dict)
     _green_now: dict = field(default_factory=dict)
     _obey: bool = True
@@ -235,6 +239,8 @@ class Lookahead:
         if inside and v < STANDING_MPS:
             d.junction_standing_s += self.dt_s
             d.max_junction_standing_s = max(d.max_junction_standing_s, d.junction_standing_s)
+            if sim.internal_foes(lane):
+                d.max_crossing_standing_s = max(d.max_crossing_standing_s, d.junction_standing_s)
         else:
             d.junction_standing_s = 0.0
         d.edge, d.lane = edge, lane
@@ -274,6 +280,10 @@ class Lookahead:
                 if not stops and k == 0 and via and sim.internal_foes(via):
                     # only where the junction has crossing paths to block (a plain joint of two edges has none)
                     stops = ob.queue_blocks(gap, vl, dist, via_len, d.length_m, d.g_min_m)
+                    if not stops and v * v <= 2.0 * ob.COMMIT_DECEL_MPS2 * dist:
+                        # the leader may still move while the queue it joins stands: SUMO's own count of the room
+                        ahead = [] if inside else [w for w in self._on_lane(lane) if w[1] > pos]
+                        stops = self._room_beyond(links, ahead, d.g_min_m, d.length_m + d.g_min_m) is not None
                 if stops:
                     found.append(ob.stop_leader(dist))
                     break
@@ -450,6 +460,7 @@ class Lookahead:
             self._crossing_cache = {}
             self._green_now = {}
             self._via_cache = {}
+            self._room_cache = {}
 
     def _next_via(self, veh: str) -> str:
         """The internal lane of the next link of a vehicle before a junction (read once a step)."""
@@ -695,6 +706,59 @@ class Lookahead:
         got = self._movements[(lane, both_sides)] = (total, crossings)
         return got
 
+    def _room_beyond(self, links: list[tuple], ahead: list[tuple], spacing_m: float, need_m: float) -> float | None:
+        """The room behind the nearest standing vehicle beyond the first junction of ``links`` (the route's links
+        ahead), if less than ``need_m``: SUMO's count over the junction and the lanes after it, nearest first, as
+        far as a standing vehicle or the stop line of a later junction that blocks in turn; ``None`` if the room
+        suffices. ``ahead``: the vehicles ``(id, position, speed)`` ahead of the ego on its lane, which take their
+        room first (all of them, as in SUMO)."""
+        sim = self.sim
+        via0 = links[0][4]
+        taken = sum(self._length(w) + spacing_m for w, _p, _v in ahead)
+        start = -sim.lane_info(via0)[0]
+        parts = [(via0, start, 0)]
+        start = 0.0
+        for k, link in enumerate(links):
+            if k and link[4]:
+                parts.append((link[4], start, k))
+                start += sim.lane_info(link[4])[0]
+            parts.append((link[0], start, -1))
+            start += sim.lane_info(link[0])[0]
+        for lane, offset, k in parts:
+            if offset - taken >= need_m:
+                return None  # the room before this lane suffices, whatever stands beyond
+            if k > 0 and sim.internal_foes(lane) and self._room_beyond(links[k:], [], spacing_m, need_m) is not None:
+                room = offset - taken  # the vehicles ahead wait at its line
+                break
+            in_lane, lane_taken = self._lane_room(lane, spacing_m)
+            if in_lane is not None:
+                room = offset + in_lane - taken
+                break
+            taken += lane_taken
+        else:
+            return None
+        return room if room < need_m else None
+
+    def _lane_room(self, lane: str, spacing_m: float) -> tuple[float | None, float]:
+        """One lane's part of :meth:`_room_beyond` (cached for the step): the room on it behind its rearmost
+        standing vehicle (:func:`obstacles.room_behind_standing`; ``None``: none stands) and the length its
+        vehicles take with ``spacing_m`` each."""
+        key = (lane, spacing_m)
+        got = self._room_cache.get(key)
+        if got is None:
+            if not self.sim.lane_halting(lane):  # nothing stands there: SUMO's counts suffice, no per-vehicle query
+                n, occupied = self.sim.lane_occupied_m(lane)
+                got = (None, occupied + spacing_m * n)
+            else:
+                on = self._on_lane(lane)
+                on = sorted(on, key=lambda w: w[1])
+                lengths = np.array([self._length(w) for w, _p, _v in on])
+                backs = np.array([p for _w, p, _v in on]) - lengths
+                room = ob.room_behind_standing(backs, np.array([v for _w, _p, v in on]), lengths, spacing_m, STANDING_MPS)
+                got = (room, float(lengths.sum()) + spacing_m * len(on))
+            self._room_cache[key] = got
+        return got
+
     def _length(self, w: str) -> float:
         if w not in self._lengths:
             self._lengths[w] = self.sim.length_m(w)
@@ -731,9 +795,11 @@ class Lookahead:
         return d.route[d.route_index + 1] not in self.sim.lane_successors(lane)
 
     def figures(self) -> dict:
-        """Run figures: red-light entries and the longest time a vehicle stood inside a junction."""
+        """Run figures: red-light entries and the longest time a vehicle stood inside a junction (anywhere, and
+        where its lane crosses another movement's)."""
         return {
             "red_light_violations": self.red_light_violations,
             "red_light_events": self.violation_events,
             "max_junction_standing_s": round(max((d.max_junction_standing_s for d in self.drivers.values()), default=0.0), 3),
+            "max_crossing_standing_s": round(max((d.max_crossing_standing_s for d in self.drivers.values()), default=0.0), 3),
         }

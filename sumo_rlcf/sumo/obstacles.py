@@ -71,6 +71,18 @@ def queue_blocks(leader_gap_m: float, leader_speed_mps: float, link_dist_m: floa
     return leader_speed_mps < QUEUE_SPEED_MPS and room < length_m + g_min_m
 
 
+def room_behind_standing(back_m: np.ndarray, speed_mps: np.ndarray, length_m: np.ndarray, spacing_m: float,
+                         standing_mps: float) -> float | None:
+    """SUMO's room behind a queue on the lane beyond a junction (its ``getSpaceTillLastStanding``): the back of the
+    rearmost vehicle standing there, less the length plus ``spacing_m`` of each moving vehicle behind it, which
+    will queue there first. Vehicles sorted from the lane's start; ``None`` if none stands."""
+    standing = np.flatnonzero(np.asarray(speed_mps) < standing_mps)
+    if standing.size == 0:
+        return None
+    k = int(standing[0])
+    return float(back_m[k] - np.sum(np.asarray(length_m[:k]) + spacing_m))
+
+
 def limit_cap(dist_m: float, speed_mps: float, limit_mps: float, b_comf: float, dt_s: float) -> float:
     """The highest speed (m/s) from which a vehicle reaches a zone of limit ``limit_mps`` starting ``dist_m``
     ahead at or below the limit, braking at :data:`LIMIT_DECEL_FRACTION` of ``b_comf``: ``sqrt(v_lim^2 + 2 b
