@@ -629,22 +629,37 @@ def test_lane_change_into_a_new_leader(variant, tmp_path, monkeypatch):
 
 
 # -- queues beyond junctions -------------------------------------------------------------------------------------------
+def _queue_beyond(folder: Path, q_pos_m: float, q_speed: float, q_end_m: float, rl_cars: dict[str, float]) -> tuple[Path, float]:
+    """The priority junction of :func:`_cross` with Q (SUMO's driver, from ``q_pos_m`` on ``WJ``) stopping for 1000 s
+    with its front at ``q_end_m`` on ``JE_0``, and RL cars ``{id: departPos}`` behind it: the config and the
+    length of ``WJ_0``, whose end is the stop line."""
+    net = _cross(folder, "priority", major_priority=3)
+    routes = _rl() + _car() + '<route id="r" edges="WJ JE"/>'
+    routes += f'<vehicle id="Q" type="car" route="r" depart="0" departPos="{q_pos_m:g}" departSpeed="{q_speed:g}">'
+    routes += f'<stop lane="JE_0" endPos="{q_end_m:g}" duration="1000"/></vehicle>'
+    for vid, at in rl_cars.items():
+        routes += f'<vehicle id="{vid}" type="rl" route="r" depart="0" departPos="{at:g}" departSpeed="13.89"/>'
+    return _scenario(folder, routes, 60.0), _lane_length(net, "WJ_0")
+
+
+def _waits_before_the_junction(run: Run, line_m: float, vid: str = "R") -> dict[str, bool]:
+    """The facts of a car kept before the junction: it never stands inside it, and ends standing at its line."""
+    lanes, v, pos = run.lanes(vid), run.col(vid, "speed"), run.col(vid, "pos")
+    return {
+        "never_stands_inside": not any(lane.startswith(":") and s < 0.1 for lane, s in zip(lanes, v)),
+        "waits_at_the_line": lanes[-1] == "WJ_0" and line_m - 5.0 < pos[-1] <= line_m and v[-1] < 0.1,
+    }
+
+
 @RULES
 def test_standing_queue_beyond_the_junction_keeps_the_car_before_it(rules, tmp_path, monkeypatch):
     """Q (SUMO's driver) stops for 1000 s right after the junction, its back 1 m into ``JE``: no room for R beyond
     the junction. R, on the priority road, waits before the stop line and never stands inside the junction."""
-    net = _cross(tmp_path, "priority", major_priority=3)
-    length = _lane_length(net, "WJ_0")
-    routes = _rl() + _car() + '<route id="r" edges="WJ JE"/>'
-    routes += '<vehicle id="Q" type="car" route="r" depart="0" departPos="200" departSpeed="10">'
-    routes += '<stop lane="JE_0" endPos="6" duration="1000"/></vehicle>'
-    routes += '<vehicle id="R" type="rl" route="r" depart="0" departPos="10" departSpeed="13.89"/>'
-    run = _run(_scenario(tmp_path, routes, 60.0), 60.0, rules, monkeypatch)
-    lanes, v, pos = run.lanes("R"), run.col("R", "speed"), run.col("R", "pos")
+    cfg, length = _queue_beyond(tmp_path, 200.0, 10.0, 6.0, {"R": 10.0})
+    run = _run(cfg, 60.0, rules, monkeypatch)
     assert run.lanes("Q")[-1] == "JE_0" and float(run.rows["Q"][-1]["speed"]) == 0.0
     facts = {
-        "never_stands_inside": not any(lane.startswith(":") and s < 0.1 for lane, s in zip(lanes, v)),
-        "waits_at_the_line": lanes[-1] == "WJ_0" and length - 5.0 < pos[-1] <= length and v[-1] < 0.1,
+        **_waits_before_the_junction(run, length),
         "no_junction_standing": run.metrics["max_junction_standing_s"] == 0.0,
         "no_collision": run.metrics["collisions"] == 0,
     }
@@ -659,20 +674,12 @@ def test_a_moving_leader_that_fills_the_room_beyond_the_junction_keeps_the_car_b
     junction behind L."""
     if not counted:
         monkeypatch.setattr(Lookahead, "_room_beyond", lambda self, *a: None)
-    net = _cross(tmp_path, "priority", major_priority=3)
-    length = _lane_length(net, "WJ_0")
-    routes = _rl() + _car() + '<route id="r" edges="WJ JE"/>'
-    routes += '<vehicle id="Q" type="car" route="r" depart="0" departPos="250" departSpeed="5">'
-    routes += '<stop lane="JE_0" endPos="14" duration="1000"/></vehicle>'
-    routes += '<vehicle id="L" type="rl" route="r" depart="0" departPos="60" departSpeed="13.89"/>'
-    routes += '<vehicle id="R" type="rl" route="r" depart="0" departPos="25" departSpeed="13.89"/>'
-    run = _simulate(_scenario(tmp_path, routes, 60.0), 60.0, tmp_path / "out")
+    cfg, length = _queue_beyond(tmp_path, 250.0, 5.0, 14.0, {"L": 60.0, "R": 25.0})
+    run = _simulate(cfg, 60.0, tmp_path / "out")
     monkeypatch.undo()
-    lanes, v, pos = run.lanes("R"), run.col("R", "speed"), run.col("R", "pos")
     assert run.lanes("L")[-1] == "JE_0" and float(run.rows["L"][-1]["speed"]) < 0.1  # L fills the room
     facts = {
-        "never_stands_inside": not any(lane.startswith(":") and s < 0.1 for lane, s in zip(lanes, v)),
-        "waits_at_the_line": lanes[-1] == "WJ_0" and length - 5.0 < pos[-1] <= length and v[-1] < 0.1,
+        **_waits_before_the_junction(run, length),
         "no_crossing_standing": run.metrics["max_crossing_standing_s"] == 0.0,
         "comfortable": run.peak_decel("R") <= B_COMF,
         "no_collision": run.metrics["collisions"] == 0,

@@ -715,8 +715,7 @@ class Lookahead:
         sim = self.sim
         via0 = links[0][4]
         taken = sum(self._length(w) + spacing_m for w, _p, _v in ahead)
-        start = -sim.lane_info(via0)[0]
-        parts = [(via0, start, 0)]
+        parts = [(via0, -sim.lane_info(via0)[0], 0)]  # (lane, its start from the junction's exit, link index)
         start = 0.0
         for k, link in enumerate(links):
             if k and link[4]:
@@ -750,8 +749,7 @@ class Lookahead:
                 n, occupied = self.sim.lane_occupied_m(lane)
                 got = (None, occupied + spacing_m * n)
             else:
-                on = self._on_lane(lane)
-                on = sorted(on, key=lambda w: w[1])
+                on = sorted(self._on_lane(lane), key=lambda w: w[1])
                 lengths = np.array([self._length(w) for w, _p, _v in on])
                 backs = np.array([p for _w, p, _v in on]) - lengths
                 room = ob.room_behind_standing(backs, np.array([v for _w, _p, v in on]), lengths, spacing_m, STANDING_MPS)
