@@ -315,7 +315,12 @@ class Lookahead:
                 d.move_via, d.move_state = links[0][4], links[0][5]
                 if d.move_state in ob.YIELD_STATES:
                     d.move_yield_state = d.move_state
-                found += self._crossing_foes(d, links[0][4], links[0][5], to_end, v)
+                if not (found and found[0][0] == to_end and d.move_state not in ob.PASS_STATES
+                        and v * v <= 2.0 * ob.COMMIT_DECEL_MPS2 * to_end):
+                    # a vehicle that already stops at its line for the link's state (red, yellow, a yield link not
+                    # open yet) and can stop there is told nothing else by its crossings: outside the junction
+                    # every wait they impose is at that same line (about two thirds of the grid's crossing scans)
+                    found += self._crossing_foes(d, links[0][4], links[0][5], to_end, v)
             elif inside and d.move_via:
                 found += self._crossing_foes(d, lane, d.move_state, -pos, v, pos)
             if not inside and links and links[0][4]:
@@ -349,11 +354,18 @@ class Lookahead:
             d.next_check_s = t
 
     def _link_state(self, origin: tuple[str, int]) -> str:
-        """The current state of a lane's link ``(lane, index)``, read once a step."""
+        """The current state of a lane's link ``(lane, index)``, read once a step (with the lane's links)."""
         state = self._state_cache.get(origin)
         if state is None:
-            state = self._state_cache[origin] = self.sim.link_state(*origin)
+            state = self._state_cache[origin] = self._lane_links(origin[0])[origin[1]][5]
         return state
+
+    def _lane_links(self, lane: str) -> list[tuple]:
+        """A lane's links now (``lane.getLinks``), read once a step."""
+        links = self._links_cache.get(lane)
+        if links is None:
+            links = self._links_cache[lane] = self.sim.lane_links(lane)
+        return links
 
     def _faces_red(self, via: str) -> bool:
         """Whether the link driving through internal lane ``via`` shows red or red-yellow now."""
@@ -394,9 +406,7 @@ class Lookahead:
         out: list[tuple] = []
         run = 0.0
         while i + 1 < len(d.route) and len(out) < 8:
-            links = self._links_cache.get(cur)
-            if links is None:
-                links = self._links_cache[cur] = sim.lane_links(cur)
+            links = self._lane_links(cur)
             nxt = d.route[i + 1]
             k = self._link_to.get((cur, nxt), -2)
             if k == -2:  # which of the lane's links leads to the edge: fixed by the network, found once
@@ -523,7 +533,7 @@ class Lookahead:
             origin = sim.via_origin(d.move_via)
             # its phase is over: it clears the junction, which the movements turning green must let it do; the
             # ones of its own phase still passing on yellow keep their priority
-            phase_over = origin is not None and sim.link_state(*origin) in ob.RED_STATES | ob.YELLOW_STATES
+            phase_over = origin is not None and self._link_state(origin) in ob.RED_STATES | ob.YELLOW_STATES
         # a yielding vehicle goes only if it clears the whole junction before a foe with priority arrives,
         # accelerating at half its a_max (the policy starts gently), so the decision does not flip once taken
         t_clear = None
