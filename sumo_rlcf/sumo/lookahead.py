@@ -79,6 +79,10 @@ class Driver:
     held)."""
     to_end_m: float = -np.inf
     """Distance from its front to its lane's end at the last scan (``-inf``: inside a junction, or not known)."""
+    chain_key: tuple = ()
+    chain: tuple = ()
+    """The links along its route from a lane (:meth:`Lookahead._chain`), and the lane, route index and route they
+    were built for."""
 
     @property
     def attention_m(self) -> float:
@@ -403,29 +407,43 @@ class Lookahead:
             if not cur or cur.startswith(":"):
                 return []
             i += 1
+        key = (cur, i, d.route)
+        if d.chain_key != key:
+            d.chain_key, d.chain = key, self._chain(d.route, cur, i)
         out: list[tuple] = []
-        run = 0.0
-        while i + 1 < len(d.route) and len(out) < 8:
-            links = self._lane_links(cur)
-            nxt = d.route[i + 1]
-            k = self._link_to.get((cur, nxt), -2)
-            if k == -2:  # which of the lane's links leads to the edge: fixed by the network, found once
-                k = self._link_to[(cur, nxt)] = next((n for n, c in enumerate(links) if _edge(c[0]) == nxt), -1)
-            if k < 0:
-                break  # this lane does not lead on: a lane change first (an obstacle at its end)
-            link = links[k]
-            out.append(link)
-            if len(out) > 1:
-                run += sim.lane_info(cur)[0]
+        lane_links = self._lane_links
+        for c_lane, k, run in d.chain:
+            out.append(lane_links(c_lane)[k])
             if run > budget:
                 break
-            run += sim.lane_info(link[4])[0] if link[4] else 0.0
-            cur, i = link[0], i + 1
         if out and out[0][5] in ob.YIELD_STATES and dist <= ob.FOE_VISIBILITY_M + d.g_min_m:
             own = sim.next_links(vid)  # SUMO's answer for this vehicle (its waiting time counts at stop signs)
             if own and own[0][0] == out[0][0]:
                 out[0] = own[0]
         return out
+
+    def _chain(self, route: tuple[str, ...], cur: str, i: int) -> tuple[tuple[str, int, float], ...]:
+        """The links along ``route`` from lane ``cur`` on route edge ``i``, fixed by the network: ``(lane, index of
+        its link, distance from the first link's end to this link's start, m)``, at most 8, ending where a lane
+        does not lead on (a lane change first: an obstacle at its end)."""
+        sim = self.sim
+        out = []
+        run = 0.0
+        while i + 1 < len(route) and len(out) < 8:
+            nxt = route[i + 1]
+            k = self._link_to.get((cur, nxt), -2)
+            if k == -2:  # which of the lane's links leads to the edge: fixed by the network, found once
+                k = self._link_to[(cur, nxt)] = next(
+                    (n for n, c in enumerate(self._lane_links(cur)) if _edge(c[0]) == nxt), -1)
+            if k < 0:
+                break
+            link = self._lane_links(cur)[k]
+            if out:
+                run += sim.lane_info(cur)[0]
+            out.append((cur, k, run))
+            run += sim.lane_info(link[4])[0] if link[4] else 0.0
+            cur, i = link[0], i + 1
+        return tuple(out)
 
     def _rest_of_junction(self, lane: str) -> float:
         """From the end of a junction-internal lane to the next link ``getNextLinks`` reports (which skips the
