@@ -289,6 +289,48 @@ def test_green_light_does_not_yield_to_cross_traffic_facing_red(rules, tmp_path,
     _expect(facts, rules, ("red_stops",))
 
 
+def test_a_car_waiting_at_red_skips_its_crossing_scan_and_drives_as_if_it_did_not(tmp_path, monkeypatch):
+    """X waits at its red on the major road while three cars cross on the minor road's green. A car that already
+    stops at its line for its link's state is told nothing more by the crossings (outside the junction every wait
+    they impose is at that same line), so their scan is skipped for it: X's crossings are scanned far less, the
+    crossing cars' as often, and every car drives exactly as with the scan (trajectories agree to a micrometre)."""
+    import sumo_rlcf.sumo.lookahead as la
+
+    _signalled_cross(tmp_path, ("SJ", "NJ"))
+    routes = _rl() + '<route id="minor" edges="SJ JN"/><route id="major" edges="WJ JE"/>'
+    routes += '<vehicle id="X" type="rl" route="major" depart="0" departPos="100" departSpeed="13.89"/>'
+    for k in range(3):
+        routes += f'<vehicle id="G{k}" type="rl" route="minor" depart="{4 * k}" departPos="60" departSpeed="13.89"/>'
+    cfg = _scenario(tmp_path, routes, 40.0)
+
+    def drive(skip: bool) -> tuple[Run, dict[str, int]]:
+        scans: dict[str, int] = {}
+        real = la.Lookahead._crossing_foes
+
+        def counted(self, d, *a):
+            vid = next(v for v, dd in self.drivers.items() if dd is d)
+            scans[vid] = scans.get(vid, 0) + 1
+            return real(self, d, *a)
+
+        monkeypatch.setattr(la.Lookahead, "_crossing_foes", counted)
+        if not skip:
+            monkeypatch.setattr(la.Lookahead, "_stops_at_line_anyway", staticmethod(lambda *a: False))
+        run = _simulate(cfg, 40.0, tmp_path / f"out_{skip}")
+        monkeypatch.undo()
+        return run, scans
+
+    run, scans = drive(True)
+    every, scans_every = drive(False)
+    assert all(lane == "WJ_0" for lane in run.lanes("X"))  # X stands at its red throughout
+    assert all("JN_0" in run.lanes(f"G{k}") for k in range(3))  # the minor road's cars cross
+    for vid in ["X", "G0", "G1", "G2"]:
+        assert np.abs(run.col(vid, "pos") - every.col(vid, "pos")).max() < 1e-6, vid
+        assert np.abs(run.col(vid, "speed") - every.col(vid, "speed")).max() < 1e-6, vid
+    assert all(scans.get(f"G{k}") == scans_every.get(f"G{k}") for k in range(3)), (scans, scans_every)
+    assert scans.get("X", 0) < scans_every["X"] - 100, (scans, scans_every)  # 10 s and more skipped
+    assert run.metrics["red_light_violations"] == 0 and run.metrics["collisions"] == 0
+
+
 class _SiblingSim:
     """Just what ``Lookahead._sibling_leaders`` asks of SUMO: lane ``in_0`` has two movements, straight through
     ``:J_0_0`` and right through ``:J_1_0`` (both 20 m), and one vehicle F, 5 m long, on the right turn."""

@@ -319,11 +319,7 @@ class Lookahead:
                 d.move_via, d.move_state = links[0][4], links[0][5]
                 if d.move_state in ob.YIELD_STATES:
                     d.move_yield_state = d.move_state
-                if not (found and found[0][0] == to_end and d.move_state not in ob.PASS_STATES
-                        and v * v <= 2.0 * ob.COMMIT_DECEL_MPS2 * to_end):
-                    # a vehicle that already stops at its line for the link's state (red, yellow, a yield link not
-                    # open yet) and can stop there is told nothing else by its crossings: outside the junction
-                    # every wait they impose is at that same line (about two thirds of the grid's crossing scans)
+                if not self._stops_at_line_anyway(found, to_end, d.move_state, v):
                     found += self._crossing_foes(d, links[0][4], links[0][5], to_end, v)
             elif inside and d.move_via:
                 found += self._crossing_foes(d, lane, d.move_state, -pos, v, pos)
@@ -347,6 +343,15 @@ class Lookahead:
         for g, s in found:
             rows.append(j), gaps.append(float(g)), speeds.append(float(s))
         self._schedule(t, d, to_end, attention, inside, v)
+
+    @staticmethod
+    def _stops_at_line_anyway(found: list, to_end: float, state: str, v: float) -> bool:
+        """Whether a vehicle before the junction already stops at its line for its link's state (red, yellow, a
+        yield link not open yet; the first obstacle found) and can stop there at 4.5 m/s^2: then its crossings
+        tell it nothing more (outside the junction every wait they impose is at that same line), and their scan,
+        about two thirds of the grid's, is skipped."""
+        return (bool(found) and found[0][0] == to_end and state not in ob.PASS_STATES
+                and v * v <= 2.0 * ob.COMMIT_DECEL_MPS2 * to_end)
 
     @staticmethod
     def _schedule(t: float, d: Driver, to_end: float, attention: float, inside: bool, v: float) -> None:
