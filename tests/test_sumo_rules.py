@@ -401,8 +401,9 @@ class _YellowSim:
     def via_origin(self, via):
         return ("NJ_0", 0)
 
-    def link_state(self, lane, index):
-        return self.state
+    def lane_links(self, lane):
+        """Each lane's links, in ``getNextLinks``' format, every one showing ``state``."""
+        return [("out_0", True, True, False, "", self.state, "s", 0.0)] * 4
 
 
 @pytest.mark.parametrize(

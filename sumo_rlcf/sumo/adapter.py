@@ -420,10 +420,6 @@ class Simulation:
                             self._origin_of[c[4]] = (lane, k)
         return self._origin_of.get(via)
 
-    def link_state(self, lane: str, index: int) -> str:
-        """The current state of one of a lane's links (``lane.getLinks``: ``G``, ``r``, ``m`` ...)."""
-        return self._t.lane.getLinks(lane)[index][5]
-
     def lane_vehicles(self, lane: str) -> tuple[str, ...]:
         """Vehicles on a lane in the last step (``lane.getLastStepVehicleIDs``)."""
         return self._t.lane.getLastStepVehicleIDs(lane)
