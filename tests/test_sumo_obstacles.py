@@ -208,3 +208,46 @@ def test_conflict_a_committed_vehicle_or_one_inside_the_area_goes_on():
 
 def test_conflict_stop_position_is_never_behind_the_vehicle():
     assert _conflict(ego_dist_m=0.5, foe_dist_m=-1.0, foe_exit_m=4.0) == 0.0
+
+
+def test_a_standing_obstacle_met_inside_the_standstill_gap_is_stopped_for_as_hard_as_needed():
+    """The constant deceleration that stops the car the emergency brake's margin short of a standing obstacle, where
+    the obstacle is nearer than g_min and the stop needs at least b_comf; no constraint elsewhere."""
+    g = np.array([0.73, 0.73, 5.0, 0.73, 0.73, 1.9, 0.4])
+    v = np.array([1.67, 1.67, 1.67, 0.0, 1.67, 0.5, 1.0])
+    vo = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    got = ob.close_stop_accel(g, v, vo, np.array([2.0, 2.0, 2.0, 2.0, 0.5, 2.0, 2.0]), 2.0, -9.0)
+    assert got[0] == pytest.approx(-1.67**2 / (2 * (0.73 - 0.5)))  # about 6.06 m/s^2: a creeping car at its line
+    assert np.isinf(got[1:6]).all()  # a moving obstacle, one beyond g_min, a standing car, g_min 0.5, need < b_comf
+    assert got[6] == -9.0  # inside the margin: at most a_min
+
+
+def test_a_car_creeping_off_its_line_and_stopped_again_brakes_short_of_it_without_the_emergency_brake(monkeypatch):
+    """The shipped default creeping at 1.67 m/s meets a standing obstacle (its stop line, a foe to wait for) 0.73 m
+    ahead: it stops before it braking at most the ~6.1 m/s^2 the stop needs. Without the close stop the policy brakes
+    about 1 m/s^2 at first and the emergency brake then takes over at -9 m/s^2."""
+    from sumo_rlcf.model.registry import load_model
+    from sumo_rlcf.sumo import control
+
+    model = load_model("default")
+
+    def creep(close_stop: bool) -> tuple[float, float]:
+        if not close_stop:
+            monkeypatch.setattr(control, "close_stop_accel", lambda *a: np.full(np.shape(a[0]), np.inf))
+        v, a, left = 1.67, 0.0, 0.73
+        peak = 0.0
+        for _ in range(30):
+            obstacle = (np.array([0]), np.array([left]), np.array([0.0]))
+            v_next = float(control.next_speeds(model, np.array([v]), np.array([a]), np.array([np.nan]),
+                                               np.array([np.inf]), 0.1, obstacles=obstacle)[0])
+            a = (v_next - v) / 0.1
+            peak = max(peak, -a)
+            left -= 0.5 * (v + v_next) * 0.1
+            v = v_next
+        monkeypatch.undo()
+        return peak, left
+
+    peak, left = creep(True)
+    assert left > 0.0 and peak <= 1.67**2 / (2 * (0.73 - 0.5)) + 1e-6, (peak, left)
+    peak_without, _ = creep(False)
+    assert peak_without == pytest.approx(9.0), peak_without

@@ -30,7 +30,7 @@ import numpy as np
 from sumo_rlcf.core.reward import RewardParams
 from sumo_rlcf.model.policy import Model
 from sumo_rlcf.model.registry import load_model
-from sumo_rlcf.sumo.obstacles import min_over_constraints
+from sumo_rlcf.sumo.obstacles import close_stop_accel, min_over_constraints
 from sumo_rlcf.sumo.scenario import DEFAULT_VTYPE, POLICY_KEY, Scenario, ScenarioError, VType
 
 DEFAULT_POLICY = "default"
@@ -159,7 +159,8 @@ def next_speeds(
     ``style``: per-vehicle style arrays for a style-conditioned model.
     ``obstacles``: ``(rows, gap m, speed m/s)``, more leaders of vehicle ``rows[j]`` (stop lines, speed limits,
     stops, ``sumo_rlcf.sumo.obstacles``); each vehicle takes the minimum acceleration over all its leaders,
-    all evaluated in one batch.
+    all evaluated in one batch; a standing one met inside the standstill gap also through
+    :func:`~sumo_rlcf.sumo.obstacles.close_stop_accel` (with the emergency brake on).
     """
     v, a, vl, g = speed_mps, accel_mps2, leader_speed_mps, gap_m
     n = v.shape[0]
@@ -174,6 +175,12 @@ def next_speeds(
         acc = model.acceleration(v, a, vl, gap, style=style)
     else:
         acc = model.acceleration(v, a, vl, gap)
+    if rows.size and getattr(model, "emergency_brake", True):
+        # a standing obstacle met inside the standstill gap: braked for as hard as the stop needs, not at a_min
+        p = model.params
+        g_min = style["g_min"][n:] if style and "g_min" in style else p.g_min
+        b_comf = style["b_comf"][n:] if style and "b_comf" in style else p.b_comf
+        acc[n:] = np.minimum(acc[n:], close_stop_accel(g[n:], v[n:], vl[n:], g_min, b_comf, p.a_min))
     acc = min_over_constraints(n, acc[:n], rows, acc[n:])
     return np.maximum(speed_mps + acc * dt_s, 0.0)
 

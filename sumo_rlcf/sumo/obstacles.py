@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 
+from sumo_rlcf.core.safety import EMERGENCY_MARGIN_M, required_deceleration
+
 RED_STATES = frozenset("ru")
 """Signal states a vehicle must not pass (red, red-yellow)."""
 YELLOW_STATES = frozenset("yY")
@@ -103,6 +105,21 @@ def stop_leader(dist_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return (dist_m if dist_m > 0.0 else 0.0), 0.0
     d = np.asarray(dist_m, dtype=float)
     return np.maximum(d, 0.0), np.zeros_like(d)
+
+
+def close_stop_accel(gap_m: np.ndarray, speed_mps: np.ndarray, obstacle_speed_mps: np.ndarray, g_min_m, b_comf,
+                     a_min: float) -> np.ndarray:
+    """A standing obstacle nearer than g_min (where the policy stands behind one) that the vehicle, still moving,
+    can no longer stop for at ``b_comf``: the constant deceleration that stops it the emergency brake's margin short
+    of it (at most ``-a_min``), as SUMO's drivers brake as hard as a stop needs; ``+inf`` (no constraint)
+    elsewhere, m/s^2. A car creeping off its line and told to stop again meets its line that close; the policy,
+    trained with a jerk penalty, brakes about 1 m/s^2 at first, and the emergency brake then fired at ``a_min`` a
+    step later where about 6 m/s^2 sufficed."""
+    g = np.asarray(gap_m, dtype=float)
+    v = np.asarray(speed_mps, dtype=float)
+    need = required_deceleration(g, v, np.zeros_like(g), -a_min, EMERGENCY_MARGIN_M)
+    close = (np.asarray(obstacle_speed_mps) == 0.0) & (g < g_min_m) & (v > 0.0) & (need >= b_comf)
+    return np.where(close, -np.minimum(need, -a_min), np.inf)
 
 
 def min_over_constraints(n: int, base_accel: np.ndarray, rows: np.ndarray, extra_accel: np.ndarray) -> np.ndarray:
