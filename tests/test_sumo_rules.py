@@ -805,9 +805,9 @@ def test_a_vehicle_in_a_junction_keeps_a_standing_leader_sumo_drops(lane, leader
     """E, in a junction 1.7 m behind L, sees SUMO name M, 6.8 m ahead, the next step (as ``getLeader`` did in
     SUMO's example A10KW, just before E drove into L's back): L stays E's leader, 1.7 m less E's travel, while it
     stands; not once it moves or has left, nor outside a junction."""
-    driver = SimpleNamespace(lane=lane)
     speeds = {"M": 0.0} if leader_speed is None else {"L": leader_speed, "M": 0.0}
-    ctl = SimpleNamespace(_kept={}, dt=DT, look=SimpleNamespace(drivers={"E": driver}), sim=_KeepSim(speeds))
+    inside = {"E"} if lane.startswith(":") else set()  # the look-ahead's vehicles on internal lanes at their last scan
+    ctl = SimpleNamespace(_kept={}, dt=DT, _index={"E": 0}, look=SimpleNamespace(inside=inside), sim=_KeepSim(speeds))
     v = np.array([0.6])
     leaders, gap = ["L"], np.array([1.7])
     Controller._keep_standing_leaders(ctl, ["E"], leaders, gap, v)

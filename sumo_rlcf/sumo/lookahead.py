@@ -142,18 +142,22 @@ class Lookahead:
     _mirror_t: float = -1.0
     _mirror_cur: dict[str, list[tuple]] = field(default_factory=dict)
     _mirror_prev: dict[str, list[tuple]] = field(default_factory=dict)
+    inside: set[str] = field(default_factory=set)
+    """The vehicles on a junction's internal lane at their last scan."""
 
     def add(self, vid: str, driver: Driver) -> None:
         self.drivers[vid] = driver
 
     def remove(self, vid: str) -> None:
         self.drivers.pop(vid, None)
+        self.inside.discard(vid)
 
     def teleported(self, vid: str) -> None:
         """A teleport is no drive through a red light: forget where the vehicle was."""
         d = self.drivers.get(vid)
         if d is not None:
             d.edge, d.lane, d.first_state, d.next_check_s, d.to_end_m = "", "", "", -np.inf, -np.inf
+        self.inside.discard(vid)
 
     def unbind(self) -> None:
         """The controller's vehicle lists changed: drop the arrays built for the old ones."""
@@ -248,6 +252,10 @@ class Lookahead:
         else:
             d.junction_standing_s = 0.0
         d.edge, d.lane = edge, lane
+        if inside:
+            self.inside.add(vid)
+        else:
+            self.inside.discard(vid)
         d.must_change = False
         if not inside:
             d.origin = lane

@@ -470,10 +470,10 @@ class Controller:
         still in the junction on a path beside the vehicle's that SUMO's collision check counts as its way
         (SUMO's example A10KW: a car merging from an on-ramp drove into the back of one standing there)."""
         kept, self._kept = self._kept, {}
-        drivers = self.look.drivers
-        for i, vid in enumerate(ids):
-            d = drivers.get(vid)
-            if d is None or not d.lane.startswith(":"):
+        index = self._index
+        for vid in self.look.inside:
+            i = index.get(vid)
+            if i is None:
                 continue
             k = kept.get(vid)
             if k is not None and leaders[i] != k[0] and (est := k[1] - v[i] * self.dt) < gap[i]:
