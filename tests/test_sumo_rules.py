@@ -193,6 +193,21 @@ def test_light_turning_red_stops_the_car_before_the_line_at_comfortable_decelera
     _expect(facts, rules, ("front_behind_line_while_red", "stands_at_the_line"))
 
 
+def _count_calls(monkeypatch, name: str, vehicle_of) -> dict[str, int]:
+    """Calls of ``Lookahead.<name>`` per vehicle while ``monkeypatch`` holds (``vehicle_of`` takes the call's
+    arguments and names its vehicle), filled as the run goes."""
+    counts: dict[str, int] = {}
+    real = getattr(Lookahead, name)
+
+    def counted(self, *a):
+        vid = vehicle_of(self, *a)
+        counts[vid] = counts.get(vid, 0) + 1
+        return real(self, *a)
+
+    monkeypatch.setattr(Lookahead, name, counted)
+    return counts
+
+
 def test_a_queue_at_red_is_scanned_only_at_its_head_and_drives_as_if_all_were(tmp_path, monkeypatch):
     """Four RL cars queue at a red light, then the light turns green. While a car stands behind a standing leader
     short of the lane's end the look-ahead skips it (nothing it could find lies nearer than that leader), and takes
@@ -207,15 +222,8 @@ def test_a_queue_at_red_is_scanned_only_at_its_head_and_drives_as_if_all_were(tm
     cfg = _scenario(tmp_path, routes, 90.0)
 
     def drive(margin_m: float) -> tuple[Run, dict[str, int]]:
-        scans: dict[str, int] = {}
-        real = la.Lookahead._scan_one
-
-        def counted(self, t, vid, *a):
-            scans[vid] = scans.get(vid, 0) + 1
-            return real(self, t, vid, *a)
-
+        scans = _count_calls(monkeypatch, "_scan_one", lambda self, t, vid, *a: vid)
         monkeypatch.setattr(la, "QUEUE_MARGIN_M", margin_m)
-        monkeypatch.setattr(la.Lookahead, "_scan_one", counted)
         run = _simulate(cfg, 90.0, tmp_path / f"out_{margin_m}")
         monkeypatch.undo()
         return run, scans
@@ -304,15 +312,8 @@ def test_a_car_waiting_at_red_skips_its_crossing_scan_and_drives_as_if_it_did_no
     cfg = _scenario(tmp_path, routes, 40.0)
 
     def drive(skip: bool) -> tuple[Run, dict[str, int]]:
-        scans: dict[str, int] = {}
-        real = la.Lookahead._crossing_foes
-
-        def counted(self, d, *a):
-            vid = next(v for v, dd in self.drivers.items() if dd is d)
-            scans[vid] = scans.get(vid, 0) + 1
-            return real(self, d, *a)
-
-        monkeypatch.setattr(la.Lookahead, "_crossing_foes", counted)
+        scans = _count_calls(monkeypatch, "_crossing_foes", lambda self, d, *a: next(
+            v for v, dd in self.drivers.items() if dd is d))
         if not skip:
             monkeypatch.setattr(la.Lookahead, "_stops_at_line_anyway", staticmethod(lambda *a: False))
         run = _simulate(cfg, 40.0, tmp_path / f"out_{skip}")

@@ -81,8 +81,8 @@ class Driver:
     """Distance from its front to its lane's end at the last scan (``-inf``: inside a junction, or not known)."""
     chain_key: tuple = ()
     chain: tuple = ()
-    """The links along its route from a lane (:meth:`Lookahead._chain`), and the lane, route index and route they
-    were built for."""
+    """The links along its route from a lane (:meth:`Lookahead._chain`), and the lane and route index they were
+    built for (the route is fixed at departure)."""
 
     @property
     def attention_m(self) -> float:
@@ -420,7 +420,7 @@ class Lookahead:
             if not cur or cur.startswith(":"):
                 return []
             i += 1
-        key = (cur, i, d.route)
+        key = (cur, i)
         if d.chain_key != key:
             d.chain_key, d.chain = key, self._chain(d.route, cur, i)
         out: list[tuple] = []
