@@ -11,7 +11,7 @@ from sumo_rlcf.sumo.benchmark import benchmark
 @pytest.mark.slow
 def test_benchmark_small(tmp_path):
     res = benchmark(n=300, end_s=20.0, policy=str(save_linear_model(tmp_path / "m.safetensors")))
-    for run in ("idm", "idm_observed", "rl"):
+    for run in ("idm", "idm_observed", "rl", "calls"):
         assert res[run]["vehicles"] == 300 and res[run]["steps"] == 200
     assert res["rl"]["collisions"] == 0
     # the target is 2 (README); a loose bound here so that a busy CI machine does not fail it, while a

@@ -1,17 +1,21 @@
 """``python -m sumo_rlcf.sumo.benchmark``: wall time of 1000 RL-driven vehicles against SUMO's IDM alone.
 
 One scenario, 1000 vehicles on a 24 km one-lane ring (``networks/ring_1000``),
-run three times, each in a fresh process:
+run four times, each in a fresh process:
 
 * ``idm``: SUMO's IDM (the model's parameters) drives everyone; the loop only
   calls ``simulationStep`` - libsumo alone;
 * ``idm_observed``: the same, with the plugin observing every vehicle as in an
   ``--compare-idm`` run (speed, acceleration, leader each step, metrics);
-* ``rl``: the plugin drives everyone with the policy (``--trajectory-period 0``).
+* ``rl``: the plugin drives everyone with the policy (``--trajectory-period 0``);
+* ``calls``: SUMO's IDM drives, and each step the three per-vehicle libsumo calls
+  no controller can do without are made for every vehicle, through the
+  adapter: its speed, its leader, and a set speed (``-1``, handing the step
+  back to SUMO's model): the floor of any plugin that drives through libsumo.
 
 The target is ``rl`` at most 1.3x ``idm``. Prints a JSON line with the wall
 times, vehicle-steps per second and the ratios. ``--scenario X.sumocfg`` runs
-the same three variants on a scenario of one's own instead (e.g. the
+the same four variants on a scenario of one's own instead (e.g. the
 signalised grid ``scenarios/8_signal_grid/grid.sumocfg``: more than 1000
 vehicles through traffic lights and junctions), its vehicles selected as the
 scenario says.
@@ -27,10 +31,12 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
+
 from sumo_rlcf.sumo.adapter import Simulation, SumoError
 from sumo_rlcf.sumo.batch import single_threaded_blas
 from sumo_rlcf.sumo.generate import ring, sumocfg
-from sumo_rlcf.sumo.runner import RunOptions, prepare, run_config, simulate, sumo_args
+from sumo_rlcf.sumo.runner import LOOKAHEAD_M, RunOptions, prepare, run_config, simulate, sumo_args
 from sumo_rlcf.sumo.scenario import ScenarioError, load_scenario
 from sumo_rlcf.util import cli
 
@@ -59,8 +65,9 @@ def write_scenario(folder: Path, n: int = N_VEHICLES, policy: str = "default", e
     return folder / "ring.sumocfg"
 
 
-def _plain_sumo(cfg: str, end_s: float) -> dict:
-    """SUMO alone: step until the end, touching nothing."""
+def _plain_sumo(cfg: str, end_s: float, calls: bool = False) -> dict:
+    """SUMO alone: step until the end, touching nothing; ``calls``: each step also the adapter's speed, leader and
+    set-speed (``-1``: SUMO's model drives on) calls for every vehicle."""
 
     sc = load_scenario(cfg)
     opts = RunOptions(end_s=end_s)
@@ -73,6 +80,11 @@ def _plain_sumo(cfg: str, end_s: float) -> dict:
             for _ in range(steps):
                 sim.step()
                 seen.update(sim.departed())
+                if calls:
+                    ids = sim.running()
+                    sim.speeds_mps(ids)
+                    sim.leaders(ids, np.zeros(len(ids)), LOOKAHEAD_M)
+                    sim.set_speeds(ids, np.full(len(ids), -1.0))
                 if sim.expected_vehicles() == 0:
                     break
         wall = time.perf_counter() - t0
@@ -90,7 +102,7 @@ def _plugin(cfg: str, end_s: float, mode: str, policy: str | None) -> dict:
 
 def benchmark(n: int = N_VEHICLES, end_s: float | None = None, policy: str | None = None,
               scenario: Path | None = None) -> dict:
-    """Run the three variants, one fresh process each, one after the other. ``end_s``: simulated seconds
+    """Run the four variants, one fresh process each, one after the other. ``end_s``: simulated seconds
     (``None``: 60 on the ring, a scenario's own end time)."""
     ctx = multiprocessing.get_context("spawn")
     own_end = load_scenario(scenario).end_s if scenario is not None else RING_END_S  # a bad scenario fails here
@@ -107,6 +119,7 @@ def benchmark(n: int = N_VEHICLES, end_s: float | None = None, policy: str | Non
             "idm": (_plain_sumo, (cfg, end_s)),
             "idm_observed": (_plugin, (cfg, end_s, "idm", policy)),
             "rl": (_plugin, (cfg, end_s, "rl", policy)),
+            "calls": (_plain_sumo, (cfg, end_s, True)),
         }
         for name, (fn, args) in runs.items():
             with single_threaded_blas(), ProcessPoolExecutor(1, mp_context=ctx) as pool:
@@ -115,6 +128,7 @@ def benchmark(n: int = N_VEHICLES, end_s: float | None = None, policy: str | Non
             out[name] = r
     out["ratio_rl_to_idm"] = out["rl"]["wall_s"] / out["idm"]["wall_s"]
     out["ratio_rl_to_idm_observed"] = out["rl"]["wall_s"] / out["idm_observed"]["wall_s"]
+    out["ratio_calls_to_idm"] = out["calls"]["wall_s"] / out["idm"]["wall_s"]
     out["target_met"] = out["ratio_rl_to_idm"] <= (TARGET_SCENARIO if scenario is not None else TARGET_RING)
     return out
 
@@ -137,7 +151,8 @@ def main(argv: list[str] | None = None) -> int:
     target = TARGET_SCENARIO if args.scenario is not None else TARGET_RING
     print(
         f"RL / IDM wall time: {res['ratio_rl_to_idm']:.2f} (target <= {target}), "
-        f"RL / IDM observed: {res['ratio_rl_to_idm_observed']:.2f}"
+        f"RL / IDM observed: {res['ratio_rl_to_idm_observed']:.2f}, "
+        f"the per-vehicle calls alone / IDM: {res['ratio_calls_to_idm']:.2f}"
     )
     return 0
 
