@@ -181,6 +181,24 @@ def test_the_free_gate_waits_as_long_as_the_driver_needs_to_reach_its_v_des():
     assert evaluate_free_gate(hold, gentle, lim).passed
 
 
+def test_the_free_gate_fails_a_policy_that_settles_in_time_but_earns_a_fraction_of_the_idms_reward():
+    """A bang-bang driver (+-1 m/s^2 about v_des) is within 0.3 m/s of v_des after 25 s, but its jerk costs most of
+    the free reward: it scores under 0.9 of the IDM's free-road term on the same episodes, and only that check
+    fails it; a driver that climbs at a_max and holds v_des passes both."""
+    from sumo_rlcf.core.reward import RewardParams
+    from sumo_rlcf.eval.gate import FreeGateLimits, evaluate_free_gate
+
+    p = RewardParams()
+    bang = lambda v, a: np.where(v < p.v_des, 1.0, -1.0)
+    hold = lambda v, a: np.clip((p.v_des - v) / p.dt, p.a_min, p.a_max)
+    g = evaluate_free_gate(bang, p)
+    assert g.checks == {"settles_at_v_des": True, "scores_near_idm": False} and not g.passed
+    assert g.figures["score"] < 0.5 * g.figures["idm_score"]
+    assert evaluate_free_gate(bang, p, FreeGateLimits(idm_score_frac=0.0)).passed
+    h = evaluate_free_gate(hold, p)
+    assert h.passed and h.checks["scores_near_idm"] and h.figures["idm_score"] == g.figures["idm_score"]
+
+
 def test_the_full_gate_judges_a_model_by_its_own_drivers_limits(tmp_path, monkeypatch):
     """``python -m sumo_rlcf.check`` on a calibrated model (b_comf 2.65) applies the limits training and ``pack``
     applied to it (approach 2.5 x 2.65 / 2 m/s^2), not Table 3's; Table 3's driver keeps the defaults."""

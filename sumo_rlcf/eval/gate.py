@@ -36,7 +36,15 @@ from sumo_rlcf.core.episodes import EnvConfig, ou_episodes
 from sumo_rlcf.core.leader import FAST_PHASE_FROM_MPS, FAST_PHASE_FROM_S, smooth_leaders
 from sumo_rlcf.core.reward import RewardParams, free_reward
 from sumo_rlcf.core.rollout import AccelFn, follow, follow_speed_profile
-from sumo_rlcf.eval.experiments import LeaderSet, accel_variance, frequency_response, run_platoon, steady_following
+from sumo_rlcf.eval.experiments import (
+    LeaderSet,
+    accel_variance,
+    frequency_response,
+    idm_follower,
+    idm_like,
+    run_platoon,
+    steady_following,
+)
 from sumo_rlcf.eval.metrics import episode_return, external_leader_run, following_time_gap, time_gap_within
 from sumo_rlcf.eval.stress import emergency_family, evaluate_family
 
@@ -255,6 +263,9 @@ class FreeGateLimits:
     settle_s: float = 25.0
     v_des_tol_mps: float = 0.3
     n_episodes: int = 200
+    idm_score_frac: float = 0.9
+    """Check ``scores_near_idm``: the score at least this share of the IDM's free-road term's on the same episodes
+    (a policy can settle in time after a start that earns a tenth of the reward); 0 turns the check off."""
 
 
 def settle_time_s(params: RewardParams) -> float:
@@ -273,12 +284,31 @@ def evaluate_free_gate(
     accel_fn, params: RewardParams, limits: FreeGateLimits = FreeGateLimits(), seed: int = 12345
 ) -> GateResult:
     """Free driving from speeds in [0, 1.2 v_des] and accelerations in [a_min, a_max]: within ``v_des_tol``
-    of v_des after ``settle_s``.
+    of v_des after ``settle_s``, and (``idm_score_frac`` > 0) a score of at least that share of the IDM's.
 
     ``accel_fn(speed, accel) -> accel``. The score is the mean accumulated free reward
-    of episodes started as in training.
+    of episodes started as in training; ``idm_score`` the same of the IDM's free-road term with the driver's
+    parameters (v_des, a_max), cut to [a_min, a_max].
     """
 
+    ret, err, peak_jerk = _free_episodes(accel_fn, params, limits, seed)
+    figures = {
+        "score": float(ret.mean()),
+        "settled_speed_err": float(err.max()),
+        "peak_jerk": float(peak_jerk.max()),
+    }
+    checks = {"settles_at_v_des": figures["settled_speed_err"] <= limits.v_des_tol_mps}
+    if limits.idm_score_frac > 0:
+        idm = idm_follower(idm_like(params), params.a_min)
+        inf = np.inf
+        figures["idm_score"] = float(_free_episodes(lambda v, a: idm(v, a, v, inf), params, limits, seed)[0].mean())
+        checks["scores_near_idm"] = figures["score"] >= limits.idm_score_frac * figures["idm_score"]
+    return GateResult(all(checks.values()), checks, figures, asdict(limits))
+
+
+def _free_episodes(accel_fn, params: RewardParams, limits: FreeGateLimits, seed: int):
+    """The free gate's episodes driven by ``accel_fn``: each random start's return, and over every start the
+    speed error after ``settle_s`` and the peak jerk, arrays."""
     rng = np.random.default_rng(seed)
     n = limits.n_episodes
     v = np.concatenate([np.linspace(0.0, 1.2 * params.v_des, 13), rng.uniform(0.0, params.v_des, n)])
@@ -298,13 +328,7 @@ def evaluate_free_gate(
         peak_jerk = np.maximum(peak_jerk, np.abs(a - prev) / params.dt)
         if (k + 1) * params.dt >= limits.settle_s:
             err = np.maximum(err, np.abs(v - params.v_des))
-    figures = {
-        "score": float(ret[13:].mean()),
-        "settled_speed_err": float(err.max()),
-        "peak_jerk": float(peak_jerk.max()),
-    }
-    checks = {"settles_at_v_des": figures["settled_speed_err"] <= limits.v_des_tol_mps}
-    return GateResult(all(checks.values()), checks, figures, asdict(limits))
+    return ret[13:], err, peak_jerk
 
 
 def full_gate(model, data_dir=None, limits: GateLimits | None = None) -> GateResult:

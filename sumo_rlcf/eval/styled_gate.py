@@ -42,7 +42,8 @@ def styled_free_gate(pol: Policy, base: RewardParams):
         p = style_params(base, {"v_des": _clip_style(pol.style, "v_des", v_des, base),
                                 "a_max": _clip_style(pol.style, "a_max", a_max, base)})
         # from rest, reaching v_des takes v_des / a_max: settle after that plus 10 s (at most 45 s of the 50)
-        limits = FreeGateLimits(settle_s=settle_time_s(p), n_episodes=100)
+        # each style's settling is checked, its score only averaged (the style-conditioned gate's own rule)
+        limits = FreeGateLimits(settle_s=settle_time_s(p), n_episodes=100, idm_score_frac=0.0)
         g = evaluate_free_gate(lambda v, a, p=p: pol.drive(v, a, params=p), p, limits)
         tag = f"v{p.v_des:g}_a{p.a_max:g}"
         checks[f"settles_{tag}"] = g.passed
