@@ -26,6 +26,7 @@ numpy model, on a policy during training, or on anything else.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -299,11 +300,21 @@ def evaluate_free_gate(
     }
     checks = {"settles_at_v_des": figures["settled_speed_err"] <= limits.v_des_tol_mps}
     if limits.idm_score_frac > 0:
-        idm = idm_follower(idm_like(params), params.a_min)
-        inf = np.inf
-        figures["idm_score"] = float(_free_episodes(lambda v, a: idm(v, a, v, inf), params, limits, seed)[0].mean())
+        try:
+            figures["idm_score"] = _idm_free_score(params, limits.n_episodes, seed)
+        except TypeError:  # array-valued parameters: not hashable, computed without the cache
+            figures["idm_score"] = _idm_free_score.__wrapped__(params, limits.n_episodes, seed)
         checks["scores_near_idm"] = figures["score"] >= limits.idm_score_frac * figures["idm_score"]
     return GateResult(all(checks.values()), checks, figures, asdict(limits))
+
+
+@functools.lru_cache(maxsize=64)
+def _idm_free_score(params: RewardParams, n_episodes: int, seed: int) -> float:
+    """The free gate's score of the IDM free-road term with the driver's parameters, cut to [a_min, a_max]: the
+    reference of ``scores_near_idm``, the same at every evaluation of a training, so computed once per driver."""
+    idm = idm_follower(idm_like(params), params.a_min)
+    ret = _free_episodes(lambda v, a: idm(v, a, v, np.inf), params, FreeGateLimits(n_episodes=n_episodes), seed)[0]
+    return float(ret.mean())
 
 
 def _free_episodes(accel_fn, params: RewardParams, limits: FreeGateLimits, seed: int):
