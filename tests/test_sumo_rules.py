@@ -811,9 +811,9 @@ def test_a_vehicle_in_a_junction_keeps_a_standing_leader_sumo_drops(lane, leader
     ctl = SimpleNamespace(_kept={}, dt=DT, _index={"E": 0}, look=SimpleNamespace(inside=inside), sim=_KeepSim(speeds))
     v = np.array([0.6])
     leaders, gap = ["L"], np.array([1.7])
-    Controller._keep_standing_leaders(ctl, ["E"], leaders, gap, v)
+    Controller._keep_standing_leaders(ctl, leaders, gap, v)
     leaders, gap = ["M"], np.array([6.8])
-    Controller._keep_standing_leaders(ctl, ["E"], leaders, gap, v)
+    Controller._keep_standing_leaders(ctl, leaders, gap, v)
     if kept:
         assert leaders == ["L"] and gap[0] == pytest.approx(1.7 - 0.06)
     else:

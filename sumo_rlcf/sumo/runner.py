@@ -428,7 +428,7 @@ class Controller:
         self._prev_v = v
         leaders, gap = sim.leaders(ids, self._min_gaps, LOOKAHEAD_M)
         if self.mode == "rl":
-            self._keep_standing_leaders(ids, leaders, gap, v)
+            self._keep_standing_leaders(leaders, gap, v)
         vl = self._leader_speeds(leaders, v)
 
         set_ids: list[str] = []
@@ -464,11 +464,12 @@ class Controller:
             self.rec.samples.append((t, self._slots[s], v[s], a[s], gap[s]))
         self._last = (v, a, leaders, gap, vl, self._driven.copy())
 
-    def _keep_standing_leaders(self, ids: list[str], leaders: list[str], gap: np.ndarray, v: np.ndarray) -> None:
-        """A vehicle in a junction keeps last step's close leader (in place, in ``leaders`` and ``gap``) while
-        that one stands, if SUMO now names a farther one: ``getLeader`` can drop a standing leader whose back is
-        still in the junction on a path beside the vehicle's that SUMO's collision check counts as its way
-        (SUMO's example A10KW: a car merging from an on-ramp drove into the back of one standing there)."""
+    def _keep_standing_leaders(self, leaders: list[str], gap: np.ndarray, v: np.ndarray) -> None:
+        """A vehicle in a junction keeps last step's close leader (in place, in ``leaders`` and ``gap``, rows as
+        ``_index`` numbers the controller's vehicles) while that one stands, if SUMO now names a farther one:
+        ``getLeader`` can drop a standing leader whose back is still in the junction on a path beside the vehicle's
+        that SUMO's collision check counts as its way (SUMO's example A10KW: a car merging from an on-ramp drove
+        into the back of one standing there)."""
         kept, self._kept = self._kept, {}
         index = self._index
         for vid in self.look.inside:
