@@ -217,3 +217,41 @@ def test_the_full_gate_judges_a_model_by_its_own_drivers_limits(tmp_path, monkey
     assert seen[0] == gate_mod.GateLimits()
     assert seen[1].approach_decel_max == pytest.approx(2.5 * 2.65 / 2.0)
     assert seen[1].emergency_decel_max == pytest.approx(6.0 * 2.65 / 2.0)
+
+
+def test_a_model_that_stands_still_on_an_empty_road_fails_the_gate():
+    """The IDM passes ``v_des_without_leader``; the same IDM with a car-following term that brakes gently at rest
+    when it sees no leader (as a policy observing g_max there may) passes every other synthetic check, since the
+    section 5.1 leader is always within 200 m while it stands and moves off again, but holds a car at rest forever
+    on an empty road, and fails that check alone."""
+    g = evaluate_gate(idm, P, LIM, with_advisories=False)
+    assert g.checks["v_des_without_leader"] and g.figures["no_leader_speed_err"] < 0.3
+
+    def stalls(v, a, vl, gap):
+        acc = idm(v, a, vl, gap)
+        return np.where(~np.isfinite(gap) & (v < 0.5), np.minimum(acc, -0.03), acc)
+
+    s = evaluate_gate(stalls, P, LIM, with_advisories=False)
+    assert [k for k, ok in s.checks.items() if not ok] == ["v_des_without_leader"]
+    assert s.figures["no_leader_speed_err"] == pytest.approx(P.v_des)
+    # a follow policy gated alone (no free policy to arbitrate with) is not asked
+    assert "v_des_without_leader" not in evaluate_gate(stalls, P, LIM, check_free=False, with_advisories=False).checks
+
+
+def test_the_standing_phase_lasts_as_long_as_a_slow_driver_needs_to_close_up():
+    """Table 3's driver reaches the standing leader in 19.95 s at a_max and 2.5 m/s^2 and keeps the paper's 30 s; the
+    OpenACC platoon3 driver (a_max 1.04, approach limit 0.83 m/s^2) needs 29.3 s without any jerk limit, so the
+    leader stands 10 s longer than that (in whole seconds: 40 s), and every later phase comes as much later."""
+    from dataclasses import replace
+
+    from sumo_rlcf.eval.gate import approach_stand_s, driver_limits, external_phases, fastest_approach_s
+
+    assert fastest_approach_s(P, 2.5, 198.0) == pytest.approx(19.95)
+    assert approach_stand_s(P, driver_limits(P)) == 30.0 and external_phases(30.0)["emergency"] == (46.0, 52.0)
+    gentle = replace(P, v_des=26.3, a_max=1.04, b_comf=0.66, g_min=2.9)
+    stand = approach_stand_s(gentle, driver_limits(gentle))
+    assert stand == 40.0
+    late, paper = external_leader_profile(stand_s=stand), external_leader_profile()
+    assert late.size == paper.size + 100 and late[:400].max() == 0.0 and late[401] > 0.0
+    np.testing.assert_allclose(late[400:], paper[300:], atol=1e-9)
+    assert external_phases(stand) == {"approach": (0.0, 40.0), "emergency": (56.0, 62.0), "fast_leader": (125.0, 140.0)}

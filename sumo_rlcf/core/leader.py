@@ -120,18 +120,24 @@ FAST_PHASE_FROM_S, FAST_PHASE_FROM_MPS = 88.0, 8.0
 """Where the section 5.1 leader starts its last acceleration, to that faster speed: time and speed."""
 
 
-def external_leader_profile(dt_s: float = DT_S, v_des_mps: float = 15.0) -> np.ndarray:
+STAND_S = 30.0
+"""How long the section 5.1 leader stands 200 m ahead of the follower at rest, s."""
+
+
+def external_leader_profile(dt_s: float = DT_S, v_des_mps: float = 15.0, stand_s: float = STAND_S) -> np.ndarray:
     """The section 5.1 leader: standing 200 m ahead until 30 s, drives off to 12 m/s,
     brakes at -9 m/s^2 to a stop at 46 s, moves in waves, runs faster than the follower's v_des from 96 s: at the
-    paper's 20 m/s, or ``v_des + FAST_LEADER_MARGIN_MPS`` for a driver whose v_des is above 15 m/s."""
+    paper's 20 m/s, or ``v_des + FAST_LEADER_MARGIN_MPS`` for a driver whose v_des is above 15 m/s. ``stand_s``
+    above 30 s: it stands that long, every later phase as much later (a slow driver's approach)."""
     fast = max(20.0, float(v_des_mps) + FAST_LEADER_MARGIN_MPS)
+    late = max(float(stand_s), STAND_S) - STAND_S
     knots = [
         (0.0, 0.0), (30.0, 0.0), (36.0, 12.0), (46.0, 12.0), (46.0 + 12.0 / 9.0, 0.0), (52.0, 0.0),
         (56.0, 6.0), (60.0, 10.0), (64.0, 6.0), (68.0, 3.0), (72.0, 8.0), (76.0, 12.0), (80.0, 7.0),
         (84.0, 4.0), (FAST_PHASE_FROM_S, FAST_PHASE_FROM_MPS), (96.0, fast), (130.0, fast),
     ]
     t, v = zip(*knots)
-    return piecewise_linear(list(t), list(v), dt_s)
+    return piecewise_linear([0.0] + [x + late for x in t[1:]], list(v), dt_s)
 
 
 def smooth_leaders(dt_s: float = DT_S, seed: int = 0, n: int = 40, duration_s: float = 120.0) -> np.ndarray:

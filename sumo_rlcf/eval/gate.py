@@ -5,6 +5,9 @@
   the standing leader <= 2.5 m/s^2, standstill gap g_min +- 1 m, no collision
   through the emergency stop with peak deceleration <= 6 m/s^2, speed back to
   v_des +- 0.3 m/s when the leader is faster (20 m/s, or 5 m/s above a v_des above 15);
+  the leader stands 30 s, longer for a driver too slow to close up by then (``approach_stand_s``);
+* with a free policy: with no leader at all, from the free gate's starts, speed within v_des +- 0.3 m/s after
+  its settling time (the car-following policy sees g_max there and is in the minimum too);
 * the mean time gap ``(g - g_min) / v`` in the following regime (v > 5 m/s,
   leader slower than 0.9 v_des) within 20 % of T;
 * beyond these, reported as an *advisory* (not gating): from rest behind a
@@ -34,7 +37,7 @@ import numpy as np
 from sumo_rlcf.core.data import default_data_dir, measured_leaders
 from sumo_rlcf.core.dynamics import ballistic_step
 from sumo_rlcf.core.episodes import EnvConfig, ou_episodes
-from sumo_rlcf.core.leader import FAST_PHASE_FROM_MPS, FAST_PHASE_FROM_S, smooth_leaders
+from sumo_rlcf.core.leader import FAST_PHASE_FROM_MPS, FAST_PHASE_FROM_S, STAND_S, smooth_leaders
 from sumo_rlcf.core.reward import RewardParams, free_reward
 from sumo_rlcf.core.rollout import AccelFn, follow, follow_speed_profile
 from sumo_rlcf.eval.experiments import (
@@ -53,6 +56,35 @@ STANDSTILL_START_GAPS_M = (3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 50.0, 100.0)
 """Initial gaps of the standstill-start check: follower and leader at rest, m."""
 
 EXTERNAL_PHASES_S = {"approach": (0.0, 30.0), "emergency": (46.0, 52.0), "fast_leader": (115.0, 130.0)}
+"""The checked phases of the section 5.1 scenario with its leader standing 30 s; later by as much for a longer stand."""
+EXTERNAL_START_GAP_M = 200.0
+"""The follower's initial gap to the standing leader in the section 5.1 scenario (``external_leader_run``)."""
+APPROACH_SLACK_S = 10.0
+"""The section 5.1 leader stands this much longer than a driver's fastest comfortable approach, at least 30 s."""
+
+
+def fastest_approach_s(params: RewardParams, decel_max: float, distance_m: float) -> float:
+    """The shortest time from rest to a standstill ``distance_m`` on: at a_max, at most v_des, braking at
+    ``decel_max`` (no jerk limit)."""
+    a, b, v_top = float(params.a_max), float(decel_max), float(params.v_des)
+    v_peak = min(v_top, float(np.sqrt(2.0 * distance_m / (1.0 / a + 1.0 / b))))
+    ramps = v_peak * v_peak / 2.0 * (1.0 / a + 1.0 / b)
+    return v_peak / a + v_peak / b + (distance_m - ramps) / v_peak
+
+
+def approach_stand_s(params: RewardParams, limits: "GateLimits") -> float:
+    """How long the section 5.1 leader stands for a driver: 30 s (the paper's), or ``APPROACH_SLACK_S`` more than
+    its fastest approach to g_min at its a_max and the approach limit, in whole seconds, if that is longer (Table
+    3's driver: 19.95 s; the OpenACC platoon3 driver, a_max 1.04 and b_comf 0.66 m/s^2: 29.3 s, so 40 s)."""
+    fastest = fastest_approach_s(params, limits.approach_decel_max, EXTERNAL_START_GAP_M - float(params.g_min))
+    return max(STAND_S, float(np.ceil(fastest + APPROACH_SLACK_S)))
+
+
+def external_phases(stand_s: float) -> dict[str, tuple[float, float]]:
+    """``EXTERNAL_PHASES_S`` for a leader standing ``stand_s``: the approach until it drives off, the rest later by
+    as much."""
+    late = stand_s - STAND_S
+    return {k: (0.0, stand_s) if k == "approach" else (a + late, b + late) for k, (a, b) in EXTERNAL_PHASES_S.items()}
 
 
 @dataclass
@@ -166,11 +198,12 @@ def evaluate_gate(
     figures["score"] = figures["ou_mean_return"]
     checks["ou_no_collision"] = figures["ou_collisions"] == 0
 
-    t, lv, ext = external_leader_run(accel_fn, params.dt, params.v_des)
-    phase = {k: (t >= a) & (t < b) for k, (a, b) in EXTERNAL_PHASES_S.items()}
+    stand = approach_stand_s(params, limits)
+    t, lv, ext = external_leader_run(accel_fn, params.dt, params.v_des, stand)
+    phase = {k: (t >= a) & (t < b) for k, (a, b) in external_phases(stand).items()}
     acc, gap, v = ext.accel[0], ext.gap[0], ext.speed[0]
     figures["approach_peak_decel"] = float(-acc[phase["approach"]].min())
-    figures["standstill_gap_m"] = float(gap[np.searchsorted(t, 29.95)])
+    figures["standstill_gap_m"] = float(gap[np.searchsorted(t, stand - 0.05)])
     figures["emergency_peak_decel"] = float(-acc[phase["emergency"]].min())
     figures["external_min_gap_m"] = float(gap.min())
     figures["fast_leader_speed_err"] = float(np.abs(v[phase["fast_leader"]] - params.v_des).max())
@@ -179,6 +212,14 @@ def evaluate_gate(
     checks["emergency_stop"] = figures["external_min_gap_m"] > 0 and figures["emergency_peak_decel"] <= limits.emergency_decel_max
     if check_free:
         checks["v_des_when_leader_fast"] = figures["fast_leader_speed_err"] <= limits.v_des_tol_mps
+        # no leader at all: the car-following policy observes g_max and is in the minimum too; one that brakes
+        # there (it learnt nothing of standing far behind a leader) holds a car at rest on an empty road forever.
+        # The free gate's 13 starts from rest to 1.2 v_des and 50 of its random ones
+        free_lim = free_driver_limits(params, FreeGateLimits(v_des_tol_mps=limits.v_des_tol_mps, n_episodes=50,
+                                                             idm_score_frac=0.0))
+        _, err, _ = _free_episodes(lambda v, a: accel_fn(v, a, v, np.full(np.shape(v), np.inf)), params, free_lim, seed)
+        figures["no_leader_speed_err"] = float(err.max())
+        checks["v_des_without_leader"] = figures["no_leader_speed_err"] <= limits.v_des_tol_mps
 
     if not with_advisories:  # the time gap alone: the first follower of the chain below, which only it depends on
         lv_s = smooth_leaders(params.dt, seed + 1)
