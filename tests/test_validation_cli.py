@@ -273,11 +273,15 @@ def test_crossval_training_configs_cover_the_data_speed_range():
     assert cfgs["follow"].free_policy == "free.safetensors" and cfgs["follow"].total_steps == 2000
     assert cfgs["follow"].n_envs == 8 and not cfgs["follow"].algo.batched_critics and cfgs["follow"].leader.smooth_frac == 0.5
     fast = crossval_training.training_configs(cal, lv, 2000, 1000, "free.safetensors", fast=True, smooth_frac=1.0)
-    for kind, (n_envs, critic, gamma) in (("free", (8, [32, 32], 0.95)), ("follow", (12, [32, 32], 0.97))):
+    # the follow discount's horizon stretched by the driver's climb to v_des (25 s against Table 3's 7.5 s)
+    for kind, (n_envs, critic, gamma) in (("free", (8, [32, 32], 0.95)), ("follow", (12, [32, 32], 1 - 0.03 * 7.5 / 25))):
         c = fast[kind]
         assert (c.n_envs, c.updates_per_step, c.population, c.algo.batch_size, c.algo.fused_adam) == (n_envs, 1.0, 4, 256, True)
-        assert (c.algo.critic_hidden, c.algo.gamma) == (critic, gamma)
+        assert c.algo.critic_hidden == critic and c.algo.gamma == pytest.approx(gamma)
         assert c.reward.b_comf == 1.5 and c.total_steps == (1000 if kind == "free" else 2000)
+    assert cfgs["follow"].algo.gamma == pytest.approx(1 - 0.05 * 7.5 / 25)
+    assert crossval_training.follow_gamma(0.97, IDMParams()) == 0.97
+    assert crossval_training.follow_gamma(0.97, IDMParams(v_des=10.0, a_max=3.0)) == 0.97
     assert fast["follow"].leader.smooth_frac == 1.0 and fast["follow"].env.rest_start_frac == 0.2
     f = fast["follow"]
     assert (f.exploit_every, f.algo.critic_layer_norm, f.algo.actor_lr, f.algo.critic_lr) == (3, True, 0.002, 0.002)
