@@ -255,3 +255,23 @@ def test_the_standing_phase_lasts_as_long_as_a_slow_driver_needs_to_close_up():
     assert late.size == paper.size + 100 and late[:400].max() == 0.0 and late[401] > 0.0
     np.testing.assert_allclose(late[400:], paper[300:], atol=1e-9)
     assert external_phases(stand) == {"approach": (0.0, 40.0), "emergency": (56.0, 62.0), "fast_leader": (125.0, 140.0)}
+
+
+def test_a_check_infeasible_for_the_driver_does_not_rank_checkpoints():
+    """Of two checkpoints of a driver for whom the emergency stop is infeasible, each failing two checks, the one
+    that drives (failing the infeasible emergency stop and the approach) ranks above the one that never sets off
+    (passing the emergency stop by standing, failing the standstill gap and the empty road)."""
+    from sumo_rlcf.eval.gate import GateResult
+
+    names = ["ou_no_collision", "approach_comfortable", "standstill_gap", "emergency_stop", "v_des_without_leader"]
+    why = {"emergency_stop": "needs at least 2.22 m/s^2"}
+
+    def result(failing):
+        return GateResult(False, {k: k not in failing for k in names}, {"score": 0.0}, infeasible=why)
+
+    drives = result({"approach_comfortable", "emergency_stop"})
+    stands = result({"standstill_gap", "v_des_without_leader"})
+    assert sum(drives.checks.values()) == sum(stands.checks.values()) == 3
+    assert (drives.counted(), stands.counted()) == (3, 2) and drives.key() > stands.key()
+    # without an infeasible check every passed check counts
+    assert GateResult(False, dict(stands.checks), {}).counted() == 3

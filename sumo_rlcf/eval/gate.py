@@ -153,13 +153,19 @@ class GateResult:
     """Checks beyond the gate's, reported and preferred when choosing checkpoints."""
     infeasible: dict[str, str] = field(default_factory=dict)
     """Checks that no driver with these parameters can pass under these limits, each with the reason
-    (``infeasible_checks``); they still count as failed."""
+    (``infeasible_checks``); they still count as failed, and do not rank checkpoints (``counted``)."""
+
+    def counted(self) -> int:
+        """The checks passed that rank checkpoints: all but those infeasible for the driver, which a policy passes
+        only by not driving as the driver (one that never sets off passes the emergency stop)."""
+        return sum(v for k, v in self.checks.items() if k not in self.infeasible)
 
     def key(self) -> tuple:
-        """Ordering of checkpoints: passed, checks passed, safety advisories passed, other advisories passed, score."""
+        """Ordering of checkpoints: passed, checks passed (``counted``), safety advisories passed, other advisories
+        passed, score."""
         safety = sum(v for k, v in self.advisories.items() if k in SAFETY_ADVISORIES)
         other = sum(v for k, v in self.advisories.items() if k not in SAFETY_ADVISORIES)
-        return (self.passed, sum(self.checks.values()), safety, other, self.figures.get("score", 0.0))
+        return (self.passed, self.counted(), safety, other, self.figures.get("score", 0.0))
 
     def summary(self) -> str:
         marks = ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in self.checks.items())

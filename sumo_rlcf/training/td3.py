@@ -861,7 +861,8 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
             result.checkpoints.append((at, policy))
             last_gate = g.to_dict()
             wall = time.perf_counter() - t0
-            rec = {"step": at, "wall_s": wall, "passed": g.passed, **{f"check_{k}": v for k, v in g.checks.items()}, **g.figures}
+            rec = {"step": at, "wall_s": wall, "passed": g.passed, "checks_counted": g.counted(),
+                   **{f"check_{k}": v for k, v in g.checks.items()}, **g.figures}
             if "population_member" in policy.meta:
                 rec["member"] = policy.meta["population_member"]
             result.evals.append(rec)
@@ -884,13 +885,13 @@ def train(cfg: TrainConfig, gate_fn, progress: bool = True, log=print, backgroun
         return False
 
     def exploit(last: int) -> None:
-        """The member with the fewest gate checks passed over the ``exploit_every`` evaluations up to number
-        ``last`` takes over the weights of the one with the most, if that one passed at least one more check per
-        evaluation (not on the noise of checkpoints that fail alike)."""
+        """The member with the fewest gate checks passed (``GateResult.counted``) over the ``exploit_every``
+        evaluations up to number ``last`` takes over the weights of the one with the most, if that one passed at
+        least one more check per evaluation (not on the noise of checkpoints that fail alike)."""
         passed = np.zeros(cfg.population, dtype=int)
         for rec in result.evals:
             if last - cfg.exploit_every < eval_number[rec["step"]] <= last:
-                passed[rec["member"]] += sum(v for k, v in rec.items() if k.startswith("check_"))
+                passed[rec["member"]] += rec["checks_counted"]
         best, worst = int(np.argmax(passed)), int(np.argmin(passed))
         if passed[best] - passed[worst] >= cfg.exploit_every:
             agent.copy_member(best, worst)
