@@ -27,7 +27,7 @@ from sumo_rlcf.eval.crossval import (
     time_gap_band_sse,
 )
 from sumo_rlcf.eval.figures import external_leader
-from sumo_rlcf.eval.gate import GateLimits, driver_limits, evaluate_gate, string_gain
+from sumo_rlcf.eval.gate import GateLimits, approach_stand_s, driver_limits, evaluate_gate, string_gain
 from sumo_rlcf.eval.metrics import external_leader_run, time_gap_within
 from sumo_rlcf.eval.report import Report
 from sumo_rlcf.eval.stress import CLEAR_MARGIN_M, run_stress
@@ -118,7 +118,7 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, style_
     rep.heading("5.1 Response to an external leading vehicle speed profile (paper Fig. manipulatedLeader)")
     lim = driver_limits(p, GateLimits(n_episodes=30 if quick else 300))  # as training and pack judge this driver
     gate = evaluate_gate(rl, p, lim, check_free=True)
-    t, lv, ext = external_leader_run(rl, p.dt, p.v_des)
+    t, lv, ext = external_leader_run(rl, p.dt, p.v_des, approach_stand_s(p, lim))  # the gate's run
     external_leader(t, lv, ext.speed[0], ext.gap[0], ext.accel[0], p, fig("fig_5_1_external_leader.png"),
                     title=f"{model.name}: external leader (paper Fig. manipulatedLeader)")
     rep.figure(fig("fig_5_1_external_leader.png"), "Follower behind the section 5.1 leader profile: speed, gap with g_min + vT, acceleration, jerk.")
@@ -129,6 +129,7 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, style_
         ["peak deceleration in the -9 m/s^2 emergency stop (m/s^2)", f["emergency_peak_decel"], f"~ 5 (gate <= {lim.emergency_decel_max:.3g})"],
         ["minimum gap (m)", f["external_min_gap_m"], "> 0"],
         ["max |v - v_des| with the leader faster than v_des (m/s)", f["fast_leader_speed_err"], f"0 (gate <= {lim.v_des_tol_mps:g})"],
+        ["max |v - v_des| with no leader at all, once settled (m/s)", f["no_leader_speed_err"], f"0 (gate <= {lim.v_des_tol_mps:g})"],
         [f"collisions in {gate.limits['n_episodes']} training-like OU episodes", f["ou_collisions"], "0"],
     ])
     for k, name, detail in (
@@ -136,6 +137,7 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, style_
         ("standstill_gap", "standstill gap g_min +- 1 m", f"{f['standstill_gap_m']:.2f} m"),
         ("emergency_stop", f"emergency stop without collision, peak deceleration <= {lim.emergency_decel_max:.3g} m/s^2", f"min gap {f['external_min_gap_m']:.2f} m, peak deceleration {f['emergency_peak_decel']:.2f} m/s^2 (paper ~5)"),
         ("v_des_when_leader_fast", "v_des kept when the leader is faster", f"max |v - v_des| {f['fast_leader_speed_err']:.3f} m/s (<= {lim.v_des_tol_mps:g})"),
+        ("v_des_without_leader", "v_des reached with no leader at all", f"max |v - v_des| {f['no_leader_speed_err']:.3f} m/s (<= {lim.v_des_tol_mps:g})"),
     ):
         rep.check(f"5.1 {name}", gate.checks[k], detail, "Fig. manipulatedLeader")
     collisions["5.1 external leader"] = int(f["external_min_gap_m"] <= 0)
