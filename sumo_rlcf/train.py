@@ -8,7 +8,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from sumo_rlcf.training.config import COMMAND, LEGACY, SEED_MAX, load_config
+from sumo_rlcf.training.config import COMMAND, LEGACY, SEED_MAX, load_config, slow_driver_warning
 from sumo_rlcf.training.gates import run_training
 from sumo_rlcf.util import cli
 from sumo_rlcf.util.outputs import OutputDir
@@ -30,6 +30,9 @@ def main(argv: list[str] | None = None) -> int:
         cfg = load_config(args.config, seed=args.seed, total_steps=args.steps, free_policy=args.free_policy)
         if cfg.kind != args.kind:
             raise ValueError(f"{args.config} configures a {cfg.kind!r} policy, but {args.kind!r} was asked for")
+        warning = slow_driver_warning(cfg)
+        if warning:
+            print(f"warning: {args.config}: {warning}", file=sys.stderr, flush=True)
 
         with folder.writing() as tmp:
             res = run_training(cfg, tmp, progress=not args.no_progress)

@@ -229,3 +229,30 @@ def test_an_anchor_holds_the_actor_near_a_policy_where_its_style_weight_says(tmp
         TD3(replace(cfg, anchor_policy=ckpt, anchor_weight=1.0, algo=replace(cfg.algo, actor_hidden=[8])))
     with pytest.raises(ValueError, match="anchor_policy .* takes the style inputs"):
         TD3(replace(cfg, anchor_policy=ckpt, anchor_weight=1.0, style=StyleRanges(T=[0.6, 2.5])))
+
+
+def test_train_warns_when_a_slow_driver_keeps_a_short_discount(tmp_path, monkeypatch, capsys):
+    """A follow config for a driver 25 s from rest to its v_des, at the benchmark's gamma 0.97: the train command says
+    which gamma crossval would use (its follower may learn to stay at rest); Table 3's driver and a slow driver
+    with that gamma get no warning."""
+    from sumo_rlcf import train as train_cli
+    from sumo_rlcf.training.config import follow_gamma, slow_driver_warning
+
+    slow = {"kind": "follow", "algo": {"gamma": 0.97}, "reward": {"v_des": 26.3, "a_max": 1.04}}
+    want = follow_gamma(0.97, RewardParams(v_des=26.3, a_max=1.04))
+    assert want == pytest.approx(1 - 0.03 * 7.5 / (26.3 / 1.04))
+    assert f"gamma = {want:.4f}" in slow_driver_warning(config_from_dict(slow, "slow"))
+    assert slow_driver_warning(config_from_dict({"kind": "follow", "algo": {"gamma": 0.97}}, "table 3")) is None
+    assert slow_driver_warning(config_from_dict({**slow, "algo": {"gamma": want}}, "stretched")) is None
+    assert slow_driver_warning(config_from_dict({**slow, "kind": "free"}, "free")) is None
+
+    cfg = tmp_path / "slow.toml"
+    cfg.write_text('kind = "follow"\n[algo]\ngamma = 0.97\n[reward]\nv_des = 26.3\na_max = 1.04\n')
+
+    def stop(*args, **kwargs):
+        raise ValueError("stopped before training")
+
+    monkeypatch.setattr(train_cli, "run_training", stop)
+    assert train_cli.main(["follow", "--config", str(cfg), "--out", str(tmp_path / "out")]) != 0
+    err = capsys.readouterr().err
+    assert "warning:" in err and "25.3 s from rest to its v_des" in err and "stopped before training" in err

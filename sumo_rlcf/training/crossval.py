@@ -12,12 +12,11 @@ import numpy as np
 
 from sumo_rlcf import load_model
 from sumo_rlcf.core.data import load_any
-from sumo_rlcf.core.reward import RewardParams
 from sumo_rlcf.eval.calibration import calibrate_idm, check_fit_data
 from sumo_rlcf.eval.crossval import calibrated_values, compare_and_write
 from sumo_rlcf.model.policy import limit_blas_threads
 from sumo_rlcf.model.registry import load_free_policy
-from sumo_rlcf.training.config import TRAINING_DIR, TrainConfig, config_from_dict
+from sumo_rlcf.training.config import TRAINING_DIR, TrainConfig, config_from_dict, follow_gamma
 from sumo_rlcf.training.gates import run_training
 from sumo_rlcf.training.pack import pack
 from sumo_rlcf.util.outputs import Legacy, OutputDir
@@ -44,20 +43,6 @@ def fast_trainer_settings(kind: str) -> dict:
     return {**{k: src[k] for k in FAST_KEYS if k in src},
             "algo": {k: src["algo"][k] for k in FAST_ALGO_KEYS if k in src.get("algo", {})},
             "env": {k: src["env"][k] for k in FAST_ENV_KEYS if k in src.get("env", {})}}
-
-
-CLIMB_TABLE3_S = RewardParams().v_des / RewardParams().a_max
-"""Table 3's driver's climb from rest to v_des at a_max (7.5 s), the driver the trainer settings were tuned for."""
-
-
-def follow_gamma(gamma: float, params) -> float:
-    """The car-following discount for a driver: ``gamma``'s horizon ``1 / (1 - gamma)`` stretched in proportion to
-    the driver's climb from rest to v_des at a_max where that is longer than Table 3's 7.5 s. The follow reward is
-    flat far behind a standing leader until the car is fast enough for its gap term (above (g - 2 g_min) / T_lim),
-    which a slow driver reaches that much later: at 0.97 the platoon3 driver (26.3 m/s at 1.04 m/s^2, 25.3 s)
-    learnt to stay at rest there, holding a car still on an empty road."""
-    climb = float(params.v_des) / float(params.a_max)
-    return 1.0 - (1.0 - float(gamma)) * min(1.0, CLIMB_TABLE3_S / climb)
 
 
 def training_configs(cal_params, leader_speed: np.ndarray, steps_follow: int | None, steps_free: int | None, free_path: Path,
