@@ -16,8 +16,7 @@ from pathlib import Path
 
 from sumo_rlcf import load_model
 from sumo_rlcf.eval.figures import external_leader
-from sumo_rlcf.eval.gate import approach_stand_s, driver_limits, full_gate
-from sumo_rlcf.eval.metrics import external_leader_run
+from sumo_rlcf.eval.gate import driver_limits, full_gate, gate_external_run
 from sumo_rlcf.model.policy import limit_blas_threads
 from sumo_rlcf.util import cli
 from sumo_rlcf.util.outputs import Legacy, OutputDir
@@ -54,8 +53,7 @@ def main(argv: list[str] | None = None) -> int:
                 for name, model, result in results:
                     label = Path(name).stem
                     (tmp / f"gate_{label}.json").write_text(json.dumps(result.to_dict(), indent=1))
-                    stand = approach_stand_s(model.params, driver_limits(model.params))  # as the gate ran it
-                    t, lv, tr = external_leader_run(model.acceleration, model.params.dt, model.params.v_des, stand)
+                    t, lv, tr, _ = gate_external_run(model.acceleration, model.params, driver_limits(model.params))
                     external_leader(t, lv, tr.speed[0], tr.gap[0], tr.accel[0], model.params,
                                     tmp / f"external_leader_{label}.png", f"{label}: response to an external leader")
             print(f"wrote {args.out}")

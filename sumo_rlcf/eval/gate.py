@@ -49,7 +49,13 @@ from sumo_rlcf.eval.experiments import (
     run_platoon,
     steady_following,
 )
-from sumo_rlcf.eval.metrics import episode_return, external_leader_run, following_time_gap, time_gap_within
+from sumo_rlcf.eval.metrics import (
+    EXTERNAL_START_GAP_M,
+    episode_return,
+    external_leader_run,
+    following_time_gap,
+    time_gap_within,
+)
 from sumo_rlcf.eval.stress import emergency_family, evaluate_family
 
 STANDSTILL_START_GAPS_M = (3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 50.0, 100.0)
@@ -57,8 +63,6 @@ STANDSTILL_START_GAPS_M = (3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 50.0, 100.0)
 
 EXTERNAL_PHASES_S = {"approach": (0.0, 30.0), "emergency": (46.0, 52.0), "fast_leader": (115.0, 130.0)}
 """The checked phases of the section 5.1 scenario with its leader standing 30 s; later by as much for a longer stand."""
-EXTERNAL_START_GAP_M = 200.0
-"""The follower's initial gap to the standing leader in the section 5.1 scenario (``external_leader_run``)."""
 APPROACH_SLACK_S = 10.0
 """The section 5.1 leader stands this much longer than a driver's fastest comfortable approach, at least 30 s."""
 
@@ -78,6 +82,13 @@ def approach_stand_s(params: RewardParams, limits: "GateLimits") -> float:
     3's driver: 19.95 s; the OpenACC platoon3 driver, a_max 1.04 and b_comf 0.66 m/s^2: 29.3 s, so 40 s)."""
     fastest = fastest_approach_s(params, limits.approach_decel_max, EXTERNAL_START_GAP_M - float(params.g_min))
     return max(STAND_S, float(np.ceil(fastest + APPROACH_SLACK_S)))
+
+
+def gate_external_run(accel_fn: AccelFn, params: RewardParams, limits: "GateLimits"):
+    """The section 5.1 scenario as the gate runs it for a driver (its leader standing ``approach_stand_s``):
+    ``(time, leader_speed, follower trajectory, stand s)``."""
+    stand = approach_stand_s(params, limits)
+    return (*external_leader_run(accel_fn, params.dt, params.v_des, stand), stand)
 
 
 def external_phases(stand_s: float) -> dict[str, tuple[float, float]]:
@@ -204,8 +215,7 @@ def evaluate_gate(
     figures["score"] = figures["ou_mean_return"]
     checks["ou_no_collision"] = figures["ou_collisions"] == 0
 
-    stand = approach_stand_s(params, limits)
-    t, lv, ext = external_leader_run(accel_fn, params.dt, params.v_des, stand)
+    t, lv, ext, stand = gate_external_run(accel_fn, params, limits)
     phase = {k: (t >= a) & (t < b) for k, (a, b) in external_phases(stand).items()}
     acc, gap, v = ext.accel[0], ext.gap[0], ext.speed[0]
     figures["approach_peak_decel"] = float(-acc[phase["approach"]].min())
@@ -221,8 +231,7 @@ def evaluate_gate(
         # no leader at all: the car-following policy observes g_max and is in the minimum too; one that brakes
         # there (it learnt nothing of standing far behind a leader) holds a car at rest on an empty road forever.
         # The free gate's 13 starts from rest to 1.2 v_des and 50 of its random ones
-        free_lim = free_driver_limits(params, FreeGateLimits(v_des_tol_mps=limits.v_des_tol_mps, n_episodes=50,
-                                                             idm_score_frac=0.0))
+        free_lim = free_driver_limits(params, FreeGateLimits(n_episodes=50))
         _, err, _ = _free_episodes(lambda v, a: accel_fn(v, a, v, np.full(np.shape(v), np.inf)), params, free_lim, seed)
         figures["no_leader_speed_err"] = float(err.max())
         checks["v_des_without_leader"] = figures["no_leader_speed_err"] <= limits.v_des_tol_mps

@@ -56,11 +56,15 @@ def time_gap_within(time_gap_s: float, T: float, rel_tol: float) -> bool:
     return bool(np.isfinite(time_gap_s) and abs(time_gap_s - T) <= rel_tol * T)
 
 
+EXTERNAL_START_GAP_M = 200.0
+"""The follower's initial gap to the standing leader in the section 5.1 scenario, m."""
+
+
 def external_leader_run(accel_fn: AccelFn, dt_s: float = DT_S, v_des_mps: float = 15.0, stand_s: float = STAND_S
                         ) -> tuple[np.ndarray, np.ndarray, Trajectory]:
-    """The section 5.1 scenario: ``(time, leader_speed, follower trajectory)``, follower from rest 200 m back, the
+    """The section 5.1 scenario: ``(time, leader_speed, follower trajectory)``, follower from rest ``EXTERNAL_START_GAP_M`` back, the
     leader's last phase faster than the follower's ``v_des``, its standing phase ``stand_s`` long
     (``external_leader_profile``)."""
     lv = external_leader_profile(dt_s, v_des_mps, stand_s)[None, :]
-    tr = follow_speed_profile(accel_fn, lv, np.zeros(1), np.full(1, 200.0), 0.0, dt_s)
+    tr = follow_speed_profile(accel_fn, lv, np.zeros(1), np.full(1, EXTERNAL_START_GAP_M), 0.0, dt_s)
     return np.arange(lv.shape[1]) * dt_s, lv[0], tr

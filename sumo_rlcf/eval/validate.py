@@ -27,8 +27,8 @@ from sumo_rlcf.eval.crossval import (
     time_gap_band_sse,
 )
 from sumo_rlcf.eval.figures import external_leader
-from sumo_rlcf.eval.gate import GateLimits, approach_stand_s, driver_limits, evaluate_gate, string_gain
-from sumo_rlcf.eval.metrics import external_leader_run, time_gap_within
+from sumo_rlcf.eval.gate import GateLimits, driver_limits, evaluate_gate, gate_external_run, string_gain
+from sumo_rlcf.eval.metrics import time_gap_within
 from sumo_rlcf.eval.report import Report
 from sumo_rlcf.eval.stress import CLEAR_MARGIN_M, run_stress
 from sumo_rlcf.model.policy import limit_blas_threads
@@ -88,12 +88,11 @@ def run_validation(policy: str, data_dir: Path | None, out: Path, quick: bool = 
 
     with folder.writing() as stage:
         return _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, style_models, crossval_json, log,
-                    t_start, ex, fg, Report, evaluate_gate, GateLimits, external_leader_run, external_leader, follow,
-                    calibration_json)
+                    t_start, ex, fg, Report, evaluate_gate, GateLimits, external_leader, follow, calibration_json)
 
 
 def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, style_models, crossval_json, log, t_start,
-         ex, fg, Report, evaluate_gate, GateLimits, external_leader_run, external_leader, follow, calibration_json=None) -> dict:
+         ex, fg, Report, evaluate_gate, GateLimits, external_leader, follow, calibration_json=None) -> dict:
     rep = Report(f"Validation of model '{model.name}' against section 5 of the paper")
     fig = lambda name: stage / name
     summary: dict = {"model": model.name, "params": p.to_dict(), "idm_params": idm_p.to_dict(), "quick": quick}
@@ -118,7 +117,7 @@ def _run(model, p, idm_p, rl, idm, platoons, skipped, root, stage, quick, style_
     rep.heading("5.1 Response to an external leading vehicle speed profile (paper Fig. manipulatedLeader)")
     lim = driver_limits(p, GateLimits(n_episodes=30 if quick else 300))  # as training and pack judge this driver
     gate = evaluate_gate(rl, p, lim, check_free=True)
-    t, lv, ext = external_leader_run(rl, p.dt, p.v_des, approach_stand_s(p, lim))  # the gate's run
+    t, lv, ext, _ = gate_external_run(rl, p, lim)
     external_leader(t, lv, ext.speed[0], ext.gap[0], ext.accel[0], p, fig("fig_5_1_external_leader.png"),
                     title=f"{model.name}: external leader (paper Fig. manipulatedLeader)")
     rep.figure(fig("fig_5_1_external_leader.png"), "Follower behind the section 5.1 leader profile: speed, gap with g_min + vT, acceleration, jerk.")

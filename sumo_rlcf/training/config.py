@@ -264,14 +264,18 @@ CLIMB_TABLE3_S = RewardParams().v_des / RewardParams().a_max
 """Table 3's driver's climb from rest to v_des at a_max (7.5 s), the driver the trainer settings were tuned for."""
 
 
+def climb_s(params) -> float:
+    """A driver's climb from rest to its v_des at its a_max, s."""
+    return float(params.v_des) / float(params.a_max)
+
+
 def follow_gamma(gamma: float, params) -> float:
     """The car-following discount for a driver: ``gamma``'s horizon ``1 / (1 - gamma)`` stretched in proportion to
     the driver's climb from rest to v_des at a_max where that is longer than Table 3's 7.5 s. The follow reward is
     flat far behind a standing leader until the car is fast enough for its gap term (above (g - 2 g_min) / T_lim),
     which a slow driver reaches that much later: at 0.97 the platoon3 driver (26.3 m/s at 1.04 m/s^2, 25.3 s)
     learnt to stay at rest there, holding a car still on an empty road."""
-    climb = float(params.v_des) / float(params.a_max)
-    return 1.0 - (1.0 - float(gamma)) * min(1.0, CLIMB_TABLE3_S / climb)
+    return 1.0 - (1.0 - float(gamma)) * min(1.0, CLIMB_TABLE3_S / climb_s(params))
 
 
 BENCHMARK_GAMMA = 0.97
@@ -286,8 +290,7 @@ def slow_driver_warning(cfg: "TrainConfig") -> str | None:
     want = follow_gamma(BENCHMARK_GAMMA, cfg.reward)
     if cfg.algo.gamma >= want:
         return None
-    climb = float(cfg.reward.v_des) / float(cfg.reward.a_max)
-    return (f"this driver takes {climb:.1f} s from rest to its v_des at a_max (Table 3's: {CLIMB_TABLE3_S:g} s); "
+    return (f"this driver takes {climb_s(cfg.reward):.1f} s from rest to its v_des at a_max (Table 3's: {CLIMB_TABLE3_S:g} s); "
             f"with gamma {cfg.algo.gamma:g} its follower may learn to stay at rest far behind a standing leader, "
             f"and on an empty road (the gate's v_des_without_leader); [algo] gamma = {want:.4f} stretches the "
             f"discount as crossval does")
