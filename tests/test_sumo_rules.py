@@ -538,6 +538,61 @@ def test_minor_road_gap_acceptance_is_safe_for_any_foe_timing(rules, foe_pos_m, 
     _expect(facts, rules, ("major_not_made_to_brake", "no_collision"))
 
 
+@pytest.mark.parametrize("rules, foe", [(True, False), (True, True), (False, False)],
+                         ids=["rules-empty", "rules-major_foe", "no_rules-empty"])
+def test_stop_sign_halts_the_car_then_lets_it_go_once_the_major_road_is_clear(rules, foe, tmp_path, monkeypatch):
+    """Stop sign on the minor road (``priority_stop``): R (RL, 13.89 m/s, 100 m into the minor road) halts before
+    the line, lets F (SUMO's driver on the major road, if any) pass, then goes at once: SUMO's own driver in R's
+    place enters at 23.0 s either way. SUMO's ``isOpen`` falls back to false as soon as a car that halted moves (its
+    waiting time resets), so without the permission kept after the halt R stopped again and again and entered at
+    48.8 s."""
+    _cross(tmp_path, "priority_stop", major_priority=3)
+    routes = _rl() + _car() + '<route id="minor" edges="SJ JN"/><route id="major" edges="WJ JE"/>'
+    routes += '<vehicle id="R" type="rl" route="minor" depart="0" departPos="100" departSpeed="13.89"/>'
+    if foe:
+        routes += '<vehicle id="F" type="car" route="major" depart="0" departPos="20" departSpeed="13.89"/>'
+    run = _run(_scenario(tmp_path, routes, 60.0), 60.0, rules, monkeypatch)
+    r_enters = run.first_time("R", lambda lane: lane.startswith(":"))
+    facts = {
+        "halts_before_the_line": min(s for lane, s in zip(run.lanes("R"), run.col("R", "speed")) if lane == "SJ_0") < 0.1,
+        "goes_without_delay": r_enters < 25.0,
+        "no_collision": run.metrics["collisions"] == 0,
+    }
+    if foe:
+        facts["major_road_first"] = run.first_time("F", lambda lane: lane.startswith(":")) < r_enters
+    _expect(facts, rules, ("halts_before_the_line",))
+
+
+@RULES
+def test_all_way_stop_serves_every_approach_in_turn(rules, tmp_path, monkeypatch):
+    """All-way stop, three RL cars on each of the four approaches, the four heads arriving together: every car halts
+    before its line, then they go in SUMO's order (the longest wait first; this tie: by id), opposite straight
+    movements together. All twelve enter by 55 s (SUMO's own drivers: by 43.0 s), none collides or stands inside
+    the junction. Before, SUMO's ``isOpen`` (which compares the waits of cars that are all waiting) never let any
+    of them go, and approaching cars that were still to halt held the halted ones at their lines."""
+    _cross(tmp_path, "allway_stop")
+    routes = _rl() + "".join(f'<route id="{r[:2]}" edges="{r}"/>' for r in ("SJ JN", "EJ JW", "WJ JE", "NJ JS"))
+    routes += "".join(f'<vehicle id="{k}{i}" type="rl" route="{k}" depart="{i}" departPos="150" departSpeed="10"/>'
+                      for i in range(3) for k in ("SJ", "EJ", "WJ", "NJ"))
+    run = _run(_scenario(tmp_path, routes, 60.0), 60.0, rules, monkeypatch)
+    cars = sorted(run.rows)
+    assert len(cars) == 12
+
+    def halted(vid: str) -> bool:
+        return min(s for lane, s in zip(run.lanes(vid), run.col(vid, "speed")) if lane == vid[:2] + "_0") < 0.1
+
+    def stands_inside(vid: str) -> bool:
+        return any(lane.startswith(":") and s < 0.1 for lane, s in zip(run.lanes(vid), run.col(vid, "speed")))
+
+    facts = {
+        "every_car_halts": all(halted(v) for v in cars),
+        "all_enter_by_55_s": max(run.first_time(v, lambda lane: lane.startswith(":")) for v in cars) < 55.0,
+        "no_collision": run.metrics["collisions"] == 0,
+        "nobody_stands_inside": not any(stands_inside(v) for v in cars),
+    }
+    _expect(facts, rules, ("every_car_halts", "no_collision"))
+
+
 # -- speed limits ------------------------------------------------------------------------------------------------------
 @RULES
 def test_speed_limit_drop_is_met_by_the_zone_start_at_comfortable_deceleration(rules, tmp_path, monkeypatch):

@@ -442,6 +442,10 @@ class Simulation:
         """``vehicle.setLaneChangeMode``."""
         self._t.vehicle.setLaneChangeMode(veh, mode)
 
+    def waiting_time_s(self, veh: str) -> float:
+        """``vehicle.getWaitingTime``: how long the vehicle has stood (below 0.1 m/s) since it last moved, s."""
+        return self._t.vehicle.getWaitingTime(veh)
+
     def speed_factor(self, veh: str) -> float:
         """The vehicle's speed factor (``vehicle.getSpeedFactor``): it drives up to this times a lane's limit."""
         return self._t.vehicle.getSpeedFactor(veh)

@@ -79,6 +79,10 @@ class Driver:
     held)."""
     to_end_m: float = -np.inf
     """Distance from its front to its lane's end at the last scan (``-inf``: inside a junction, or not known)."""
+    stopped_for: str = ""
+    """The internal lane of the stop-sign or all-way-stop link SUMO let it go through after it halted ('' if none):
+    as in SUMO, that permission holds while it sets off, though its waiting time, and with it ``isOpen``, fall
+    back to 0 once it moves."""
     chain_key: tuple = ()
     chain: tuple = ()
     """The links along its route from a lane (:meth:`Lookahead._chain`), and the lane and route index they were
@@ -266,6 +270,7 @@ class Lookahead:
         d.to_end_m = -np.inf if inside else to_end
         attention = d.attention_m
         found = []  # (gap, speed) of this vehicle's obstacles
+        allway = False  # halted at an all-way stop's line, not yet let go
         d.first_state = ""
         links: list[tuple] = []
         near = to_end <= attention or inside
@@ -285,6 +290,16 @@ class Lookahead:
                     break
                 # yellow is decided anew each step: a vehicle slowed by a turn's or zone's limit may become able to stop
                 b_stop = max(d.b_comf, self.yellow_decel)
+                if k == 0 and state in ob.MUST_STOP_STATES and not inside:
+                    if via == d.stopped_for:
+                        is_open = True  # let go after its halt: setting off resets SUMO's waiting time, not the permission
+                    else:
+                        d.stopped_for = ""
+                        halted = v < STANDING_MPS and dist <= ob.STOP_ZONE_M
+                        if halted and state == "w":
+                            allway = is_open = True  # SUMO's all-way order, decided with the foes below
+                        elif halted and is_open:
+                            d.stopped_for = via
                 stops = ob.link_stops(state, is_open, dist, v, b_stop, visibility_m=ob.FOE_VISIBILITY_M + d.g_min_m)
                 if state in ob.YELLOW_STATES and not stops and k == 0:
                     stops = self._late_for_yellow(vid, dist, v, sim.lane_info(via)[1] * d.speed_factor if via else v)
@@ -313,14 +328,24 @@ class Lookahead:
             # SUMO's pair answer is the junction's static right of way; at a signal a green link (G) yields to no
             # approaching foe, only to one inside the conflict area, and a foe facing red will stop
             ego_priority = bool(links) and links[0][5] in ob.PASS_STATES
+            first = None if allway else True
             for foe, e_dist, f_dist, e_exit, f_exit, _el, f_lane, e_yield, _f_yield in ([] if inside or not self.foe_pairs else self._foes(t, vid, v, to_end)):
-                if f_dist > 0 and (not e_yield or ego_priority or self._faces_red(f_lane)):
+                if allway and f_dist > 0 and not self._faces_red(f_lane):
+                    first = self._allway_first(vid, foe, f_lane)
+                    if first is False:
+                        found.append(ob.stop_leader(to_end))
+                        break
+                    if first is True:
+                        continue
+                if f_dist > 0 and (not e_yield or ego_priority or self._faces_red(f_lane) or self._yet_to_halt(foe, f_lane)):
                     continue
                 f_speed = sim.speed_mps(foe) if f_dist > 0 else 0.0
                 stop_at = ob.conflict_stop(e_dist, e_exit, f_dist, f_exit, f_speed, e_yield, v, d.length_m, d.a_max, d.v_cap_mps)
                 if stop_at is not None:
                     # not yet in the junction: wait at the stop line, where a waiting vehicle blocks no other movement
                     found.append(ob.stop_leader(stop_at if inside else min(stop_at, to_end)))
+            if allway and first is not False:
+                d.stopped_for = links[0][4]  # no foe halted at its line goes first: this vehicle's turn
             if not inside and links and links[0][4]:
                 if links[0][4] != d.move_via or links[0][5] in ob.PASS_STATES:
                     d.move_yield_state = ""
@@ -388,6 +413,35 @@ class Lookahead:
         """Whether the link driving through internal lane ``via`` shows red or red-yellow now."""
         origin = self.sim.via_origin(via)
         return origin is not None and self._link_state(origin) in ob.RED_STATES
+
+    def _yet_to_halt(self, foe: str, via: str) -> bool:
+        """Whether a foe approaching a stop-sign or all-way-stop link (through internal lane ``via``) has not reached
+        its line's last ``STOP_ZONE_M`` yet: it will halt there before it enters (SUMO opens such a link only after a
+        halt), so it is no foe yet."""
+        origin = self.sim.via_origin(via)
+        if origin is None or self._link_state(origin) not in ob.MUST_STOP_STATES:
+            return False
+        lane = self.sim.lane(foe)
+        if lane.startswith(":"):
+            return False
+        return lane != origin[0] or self.sim.lane_info(lane)[0] - self.sim.lane_position_m(foe) > ob.STOP_ZONE_M
+
+    def _allway_first(self, vid: str, foe: str, via: str) -> bool | None:
+        """For a vehicle halted at an all-way stop's line, one approaching foe (through internal lane ``via``): ``True``
+        if the vehicle goes before it (the foe has yet to halt, or halted later: SUMO's order by waiting time),
+        ``False`` if the foe goes first (it halted earlier, or is setting off from its line), ``None`` if the foe is not
+        at an all-way stop (the other rules decide)."""
+        origin = self.sim.via_origin(via)
+        if origin is None or self._link_state(origin) != "w":
+            return None
+        if self._yet_to_halt(foe, via):
+            return True
+        sim = self.sim
+        if sim.lane(foe) != origin[0]:
+            return None
+        if sim.speed_mps(foe) >= STANDING_MPS:
+            return False
+        return not ob.allway_goes_first(sim.waiting_time_s(foe), foe, sim.waiting_time_s(vid), vid)
 
     def _late_for_yellow(self, vid: str, dist: float, v: float, v_turn: float) -> bool:
         """A vehicle that cannot stop comfortably for a yellow still stops (up to 4.5 m/s^2) if it would not reach

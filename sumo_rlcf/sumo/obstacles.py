@@ -30,6 +30,12 @@ YIELD_STATES = frozenset("gmsw=Zo")
 """Links where SUMO's right-of-way logic may make the vehicle wait (``isOpen`` says whether it may go now)."""
 PASS_STATES = frozenset("GMO")
 """Links with priority: no stop."""
+MUST_STOP_STATES = frozenset("sw")
+"""Stop sign and all-way stop: SUMO lets a vehicle go only once it has halted before the line (its waiting time
+above 0); one that has, stays let go as it sets off, until it enters the junction."""
+STOP_ZONE_M = 2.5
+"""A vehicle before a stop-sign or all-way-stop line and farther than this from it has not halted there yet: it
+enters only after it has (SUMO's drivers halt within a metre of the line, the RL ones within about two)."""
 DEAD_END = "-"
 FOE_VISIBILITY_M = 4.5
 """SUMO's default foe visibility: a driver on a minor road approaches as if it had to stop until it is this close
@@ -175,6 +181,13 @@ def approach_arrival_s(dist_m: float, speed_mps: float, starting: bool) -> float
     if speed_mps < 0.5:
         return None
     return max(dist_m, 0.0) / speed_mps
+
+
+def allway_goes_first(foe_wait_s: float, foe_id: str, wait_s: float, vid: str) -> bool:
+    """Whether a foe halted at its all-way-stop line goes before the vehicle halted at its own: SUMO's rule, the
+    longer wait first (``vehicle.getWaitingTime``); on equal waits the smaller id, where SUMO's own order would be the
+    order it happens to process the two in."""
+    return foe_wait_s > wait_s + 1e-6 or (abs(foe_wait_s - wait_s) <= 1e-6 and foe_id < vid)
 
 
 def conflict_stop(ego_dist_m: float, ego_exit_m: float, foe_dist_m: float, foe_exit_m: float, foe_speed_mps: float,
