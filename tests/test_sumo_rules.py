@@ -375,6 +375,31 @@ def test_a_vehicle_turning_off_is_a_leader_only_ahead_of_the_ego(ego_to_end_m, f
         assert got == [(pytest.approx(leader_gap_m), 3.0)]
 
 
+class _EntrySim:
+    """Lane ``in_0`` with one link, through ``:J_0_0``, whose state is ``state`` now."""
+
+    def __init__(self, state: str):
+        self.state = state
+
+    def via_origin(self, via):
+        return ("in_0", 0) if via == ":J_0_0" else None
+
+    def lane_links(self, lane):
+        return [("out_0", False, self.state not in "rRu", False, ":J_0_0", self.state, "s", 10.0)]
+
+
+@pytest.mark.parametrize("before, now, counted", [("r", "G", False), ("y", "r", True), ("r", "r", True), ("G", "G", False)],
+                         ids=["set_off_as_it_turned_green", "crossed_as_it_turned_red", "crossed_on_red", "green"])
+def test_a_red_light_entry_is_judged_by_the_state_in_the_step_of_entry(before, now, counted):
+    """SUMO switches a light at the start of a step: a car that enters its link in the step the light turns green
+    did not run the red it saw before that step (SUMO's own drivers, standing at their line, were counted so in a
+    generated grid); one that enters in the step it turns red did."""
+    look = Lookahead(_EntrySim(now), DT)
+    look._step_cache(1.0)
+    assert look._entered_on_red(":J_0_0", before) is counted
+    assert look._entered_on_red("out_0", before) is (before in "ru")  # no internal lane: the state seen before
+
+
 class _YellowSim:
     """Just what ``Lookahead._crossing_foes`` asks of SUMO for one left turn ``:J_L_0`` (8 m to its waiting point,
     then ``:J_L2_0``), entered from ``NJ_0``, crossing the oncoming straight-on lane ``:J_S_0``, entered from

@@ -232,7 +232,7 @@ class Lookahead:
             return
         edge = _edge(lane)
         if edge != d.edge:
-            if d.edge and not d.lane.startswith(":") and d.first_state in ob.RED_STATES:
+            if d.edge and not d.lane.startswith(":") and self._entered_on_red(lane, d.first_state):
                 self.red_light_violations += 1
                 if len(self.violation_events) < 1000:
                     self.violation_events.append({"time": round(t, 3), "vehicle": vid, "from_lane": d.lane, "to_lane": lane})
@@ -413,6 +413,16 @@ class Lookahead:
         """Whether the link driving through internal lane ``via`` shows red or red-yellow now."""
         origin = self.sim.via_origin(via)
         return origin is not None and self._link_state(origin) in ob.RED_STATES
+
+    def _entered_on_red(self, lane: str, state_before: str) -> bool:
+        """Whether a vehicle that has just left a lane for ``lane`` entered its link on red: the link's state now,
+        during the step in which it entered (SUMO switches a light at the start of a step, so a car that set off at
+        its line as the light turned green entered on green, and one that crossed as it turned red entered on red);
+        the state read before the step where the link is not known (no internal lane)."""
+        origin = self.sim.via_origin(lane) if lane.startswith(":") else None
+        if origin is None:
+            return state_before in ob.RED_STATES
+        return self._link_state(origin) in ob.RED_STATES
 
     def _yet_to_halt(self, foe: str, via: str) -> bool:
         """Whether a foe approaching a stop-sign or all-way-stop link (through internal lane ``via``) has not reached
