@@ -618,6 +618,32 @@ def test_all_way_stop_serves_every_approach_in_turn(rules, tmp_path, monkeypatch
     _expect(facts, rules, ("every_car_halts", "no_collision"))
 
 
+@RULES
+def test_zipper_merge_takes_turns_without_stopping(rules, tmp_path, monkeypatch):
+    """Two one-lane roads merge at a zipper node into one, RL cars on both at 700 veh/h each for 60 s: SUMO's
+    drivers do not stop at a zipper's line but follow whichever car reaches the merge first. Every car arrives by
+    150 s, none stands before the merge, nobody collides, and no car needs the emergency brake. Before, the heads of
+    both roads waited at their lines for SUMO's ``isOpen``, which each other's approach kept false."""
+    _net(tmp_path, '<node id="A" x="0" y="0"/><node id="B" x="0" y="-10"/><node id="Z" x="400" y="0" type="zipper"/>'
+         '<node id="C" x="900" y="0"/>',
+         '<edge id="a" from="A" to="Z" speed="13.89"/><edge id="b" from="B" to="Z" speed="13.89"/>'
+         '<edge id="c" from="Z" to="C" speed="13.89"/>')
+    routes = _rl() + '<route id="ra" edges="a c"/><route id="rb" edges="b c"/>'
+    routes += ''.join(f'<flow id="f{k}" type="rl" route="r{k}" begin="0" end="60" vehsPerHour="700" departSpeed="max"/>'
+                      for k in "ab")
+    run = _run(_scenario(tmp_path, routes, 150.0), 150.0, rules, monkeypatch)
+    cars = sorted(run.rows)
+    assert len(cars) >= 20
+    before = [s for v in cars for lane, s in zip(run.lanes(v), run.col(v, "speed")) if lane in ("a_0", "b_0")]
+    facts = {
+        "all_arrive": all(run.metrics["vehicles"][v]["arrival"] is not None for v in cars),
+        "none_stands_before_the_merge": min(before) > 1.0,
+        "no_collision": run.metrics["collisions"] == 0,
+        "no_emergency_brake": max(run.peak_decel(v) for v in cars) < 7.0,
+    }
+    _expect(facts, rules, ("no_collision", "no_emergency_brake"))
+
+
 # -- speed limits ------------------------------------------------------------------------------------------------------
 @RULES
 def test_speed_limit_drop_is_met_by_the_zone_start_at_comfortable_deceleration(rules, tmp_path, monkeypatch):

@@ -148,6 +148,8 @@ class Lookahead:
     _mirror_prev: dict[str, list[tuple]] = field(default_factory=dict)
     inside: set[str] = field(default_factory=set)
     """The vehicles on a junction's internal lane at their last scan."""
+    _zipper_order: dict[tuple[str, str], str] = field(default_factory=dict)
+    """For each pair of vehicles at a zipper merge (ids sorted), the one that goes first."""
 
     def add(self, vid: str, driver: Driver) -> None:
         self.drivers[vid] = driver
@@ -300,7 +302,8 @@ class Lookahead:
                             allway = is_open = True  # SUMO's all-way order, decided with the foes below
                         elif halted and is_open:
                             d.stopped_for = via
-                stops = ob.link_stops(state, is_open, dist, v, b_stop, visibility_m=ob.FOE_VISIBILITY_M + d.g_min_m)
+                stops = state != ob.ZIPPER and ob.link_stops(state, is_open, dist, v, b_stop,
+                                                             visibility_m=ob.FOE_VISIBILITY_M + d.g_min_m)
                 if state in ob.YELLOW_STATES and not stops and k == 0:
                     stops = self._late_for_yellow(vid, dist, v, sim.lane_info(via)[1] * d.speed_factor if via else v)
                 via_len = sim.lane_info(via)[0] if via else 0.0
@@ -329,7 +332,20 @@ class Lookahead:
             # approaching foe, only to one inside the conflict area, and a foe facing red will stop
             ego_priority = bool(links) and links[0][5] in ob.PASS_STATES
             first = None if allway else True
+            zipper = bool(links) and links[0][5] == ob.ZIPPER
             for foe, e_dist, f_dist, e_exit, f_exit, _el, f_lane, e_yield, _f_yield in ([] if inside or not self.foe_pairs else self._foes(t, vid, v, to_end)):
+                if zipper and self._zipper_partner(f_lane):
+                    # SUMO's zipper: no stop at the line, the vehicle follows the foe that reaches the merge first
+                    key = (vid, foe) if vid < foe else (foe, vid)
+                    first = self._zipper_order[key] = ob.zipper_first(e_dist, f_dist, vid, foe, self._zipper_order.get(key))
+                    if first == foe:
+                        v_f = sim.speed_mps(foe)
+                        zgap, zcap = ob.zipper_follow(e_dist, f_dist, sim.length_m(foe), v_f, v, d.g_min_m, d.T_s)
+                        if zgap is not None:
+                            found.append((zgap, v_f))
+                        d.limit_now_mps = min(d.limit_now_mps, zcap)
+                    first = None if allway else True
+                    continue
                 if allway and f_dist > 0 and not self._faces_red(f_lane):
                     first = self._allway_first(vid, foe, f_lane)
                     if first is False:
@@ -435,6 +451,11 @@ class Lookahead:
         if lane.startswith(":"):
             return False
         return lane != origin[0] or self.sim.lane_info(lane)[0] - self.sim.lane_position_m(foe) > ob.STOP_ZONE_M
+
+    def _zipper_partner(self, via: str) -> bool:
+        """Whether a foe's movement (through internal lane ``via``) is a zipper link too: the other side of the merge."""
+        origin = self.sim.via_origin(via)
+        return origin is not None and self._link_state(origin) == ob.ZIPPER
 
     def _allway_first(self, vid: str, foe: str, via: str) -> bool | None:
         """For a vehicle halted at an all-way stop's line, one approaching foe (through internal lane ``via``): ``True``

@@ -183,6 +183,43 @@ def approach_arrival_s(dist_m: float, speed_mps: float, starting: bool) -> float
     return max(dist_m, 0.0) / speed_mps
 
 
+ZIPPER = "Z"
+"""Zipper merge: SUMO's drivers never stop at its line; each follows the foe that reaches the merge first."""
+
+
+ZIPPER_SWAP_M = 3.0
+"""At a zipper merge the order of two vehicles changes only once the one behind is this much nearer the merge: no
+swapping back and forth while they drive side by side."""
+
+
+def zipper_first(ego_dist_m: float, foe_dist_m: float, vid: str, foe: str, first_before: str | None) -> str:
+    """Which of two vehicles at a zipper merge goes first (its id): the one whose front is nearer the merge (equal:
+    the smaller id), the order of the step before kept until the other is ``ZIPPER_SWAP_M`` nearer."""
+    if first_before == vid and foe_dist_m >= ego_dist_m - ZIPPER_SWAP_M:
+        return vid
+    if first_before == foe and ego_dist_m >= foe_dist_m - ZIPPER_SWAP_M:
+        return foe
+    if abs(ego_dist_m - foe_dist_m) <= 1e-6:
+        return min(vid, foe)
+    return vid if ego_dist_m < foe_dist_m else foe
+
+
+def zipper_follow(ego_dist_m: float, foe_dist_m: float, foe_length_m: float, foe_speed_mps: float,
+                  speed_mps: float, g_min_m: float, T_s: float) -> tuple[float | None, float]:
+    """How a vehicle follows a foe that merges first at a zipper: ``(gap m, speed cap m/s)``. The gap the two will
+    have on the merged lane is the vehicle's distance to the merge less the foe's and its length; once that is at
+    least ``g_min + T v / 2`` the foe is a leader at that gap. Before (side by side, or just behind), it is none:
+    the vehicle is capped at the speed that brings it to the merge only once the foe's back is that far past it
+    (``speed_cap`` slows it at b_comf at most), where a leader a few metres ahead at speed would take the emergency
+    brake to keep behind."""
+    gap = ego_dist_m - foe_dist_m - foe_length_m
+    want = g_min_m + 0.5 * T_s * speed_mps
+    if gap >= want:
+        return gap, np.inf
+    t_foe_past = (max(foe_dist_m, 0.0) + foe_length_m + want) / max(foe_speed_mps, 0.1)
+    return None, max(ego_dist_m, 0.0) / t_foe_past
+
+
 def allway_goes_first(foe_wait_s: float, foe_id: str, wait_s: float, vid: str) -> bool:
     """Whether a foe halted at its all-way-stop line goes before the vehicle halted at its own: SUMO's rule, the
     longer wait first (``vehicle.getWaitingTime``); on equal waits the smaller id, where SUMO's own order would be the
