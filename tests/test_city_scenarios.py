@@ -89,9 +89,9 @@ def test_grid_has_fixed_and_actuated_lights_turning_traffic_and_1000_vehicles():
     assert {"WN", "WS", "SE", "NW"} <= side  # destinations round a corner: routes that turn
 
 
-def test_unsignalised_has_priority_and_right_before_left_junctions():
+def test_unsignalised_has_priority_right_before_left_and_all_way_stop_junctions():
     kinds = [j.get("type") for j in _net("9_unsignalised").iter("junction") if not j.get("id").startswith(":")]
-    assert kinds.count("priority") >= 3 and kinds.count("right_before_left") == 6
+    assert kinds.count("priority") >= 3 and kinds.count("right_before_left") == 5 and kinds.count("allway_stop") == 1
     assert "traffic_light" not in kinds
 
 

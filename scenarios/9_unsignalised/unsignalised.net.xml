@@ -554,19 +554,19 @@
         <request index="10" response="000111000000" foes="000111100110" cont="0"/>
         <request index="11" response="000110111000" foes="000110111110" cont="0"/>
     </junction>
-    <junction id="Q12" type="right_before_left" x="250.00" y="400.00" incLanes="N1Q12_0 Q22Q12_0 Q11Q12_0 Q02Q12_0" intLanes=":Q12_0_0 :Q12_1_0 :Q12_2_0 :Q12_3_0 :Q12_4_0 :Q12_5_0 :Q12_6_0 :Q12_7_0 :Q12_8_0 :Q12_9_0 :Q12_10_0 :Q12_11_0" shape="246.80,407.20 253.20,407.20 253.64,404.98 254.20,404.20 254.98,403.64 255.98,403.31 257.20,403.20 257.20,396.80 254.98,396.36 254.20,395.80 253.64,395.02 253.31,394.02 253.20,392.80 246.80,392.80 246.36,395.02 245.80,395.80 245.02,396.36 244.02,396.69 242.80,396.80 242.80,403.20 245.02,403.64 245.80,404.20 246.36,404.98 246.69,405.98">
-        <request index="0"  response="000000000000" foes="000100010000" cont="0"/>
-        <request index="1"  response="111000000000" foes="111100110000" cont="0"/>
-        <request index="2"  response="110111000000" foes="110111110000" cont="0"/>
-        <request index="3"  response="000000000000" foes="100010000000" cont="0"/>
-        <request index="4"  response="000000000111" foes="100110000111" cont="0"/>
-        <request index="5"  response="011000000110" foes="111110000110" cont="0"/>
-        <request index="6"  response="000000000000" foes="010000000100" cont="0"/>
-        <request index="7"  response="000000111000" foes="110000111100" cont="0"/>
-        <request index="8"  response="000000110011" foes="110000110111" cont="0"/>
-        <request index="9"  response="000000000000" foes="000000100010" cont="0"/>
-        <request index="10" response="000111000000" foes="000111100110" cont="0"/>
-        <request index="11" response="000110111000" foes="000110111110" cont="0"/>
+    <junction id="Q12" type="allway_stop" x="250.00" y="400.00" incLanes="N1Q12_0 Q22Q12_0 Q11Q12_0 Q02Q12_0" intLanes=":Q12_0_0 :Q12_1_0 :Q12_2_0 :Q12_3_0 :Q12_4_0 :Q12_5_0 :Q12_6_0 :Q12_7_0 :Q12_8_0 :Q12_9_0 :Q12_10_0 :Q12_11_0" shape="246.80,407.20 253.20,407.20 253.64,404.98 254.20,404.20 254.98,403.64 255.98,403.31 257.20,403.20 257.20,396.80 254.98,396.36 254.20,395.80 253.64,395.02 253.31,394.02 253.20,392.80 246.80,392.80 246.36,395.02 245.80,395.80 245.02,396.36 244.02,396.69 242.80,396.80 242.80,403.20 245.02,403.64 245.80,404.20 246.36,404.98 246.69,405.98">
+        <request index="0"  response="000100010000" foes="000100010000" cont="0"/>
+        <request index="1"  response="111100110000" foes="111100110000" cont="0"/>
+        <request index="2"  response="110111110000" foes="110111110000" cont="0"/>
+        <request index="3"  response="100010000000" foes="100010000000" cont="0"/>
+        <request index="4"  response="100110000111" foes="100110000111" cont="0"/>
+        <request index="5"  response="011110000110" foes="111110000110" cont="0"/>
+        <request index="6"  response="010000000100" foes="010000000100" cont="0"/>
+        <request index="7"  response="110000111100" foes="110000111100" cont="0"/>
+        <request index="8"  response="110000110011" foes="110000110111" cont="0"/>
+        <request index="9"  response="000000100010" foes="000000100010" cont="0"/>
+        <request index="10" response="000111100110" foes="000111100110" cont="0"/>
+        <request index="11" response="000110111110" foes="000110111110" cont="0"/>
     </junction>
     <junction id="Q21" type="right_before_left" x="500.00" y="200.00" incLanes="Q22Q21_0 P2Q21_0 Q11Q21_0" intLanes=":Q21_0_0 :Q21_1_0 :Q21_2_0 :Q21_3_0 :Q21_4_0 :Q21_5_0" shape="496.80,207.20 503.20,207.20 503.20,192.80 496.80,192.80 496.36,195.02 495.80,195.80 495.02,196.36 494.02,196.69 492.80,196.80 492.80,203.20 495.02,203.64 495.80,204.20 496.36,204.98 496.69,205.98">
         <request index="0" response="000000" foes="001000" cont="0"/>
@@ -612,9 +612,9 @@
     <connection from="N0Q02" to="Q02W2" fromLane="0" toLane="0" via=":Q02_0_0" dir="r" state="M"/>
     <connection from="N0Q02" to="Q02Q01" fromLane="0" toLane="0" via=":Q02_1_0" dir="s" state="="/>
     <connection from="N0Q02" to="Q02Q12" fromLane="0" toLane="0" via=":Q02_2_0" dir="l" state="="/>
-    <connection from="N1Q12" to="Q12Q02" fromLane="0" toLane="0" via=":Q12_0_0" dir="r" state="M"/>
-    <connection from="N1Q12" to="Q12Q11" fromLane="0" toLane="0" via=":Q12_1_0" dir="s" state="="/>
-    <connection from="N1Q12" to="Q12Q22" fromLane="0" toLane="0" via=":Q12_2_0" dir="l" state="="/>
+    <connection from="N1Q12" to="Q12Q02" fromLane="0" toLane="0" via=":Q12_0_0" dir="r" state="w"/>
+    <connection from="N1Q12" to="Q12Q11" fromLane="0" toLane="0" via=":Q12_1_0" dir="s" state="w"/>
+    <connection from="N1Q12" to="Q12Q22" fromLane="0" toLane="0" via=":Q12_2_0" dir="l" state="w"/>
     <connection from="N2Q22" to="Q22Q12" fromLane="0" toLane="0" via=":Q22_0_0" dir="r" state="M"/>
     <connection from="N2Q22" to="Q22Q21" fromLane="0" toLane="0" via=":Q22_1_0" dir="s" state="="/>
     <connection from="N2Q22" to="Q22E2" fromLane="0" toLane="0" via=":Q22_2_0" dir="l" state="="/>
@@ -648,17 +648,17 @@
     <connection from="Q01Q11" to="Q11Q12" fromLane="0" toLane="0" via=":Q11_11_0" dir="l" state="="/>
     <connection from="Q02Q01" to="Q01P0" fromLane="0" toLane="0" via=":Q01_0_0" dir="s" state="M"/>
     <connection from="Q02Q01" to="Q01Q11" fromLane="0" toLane="0" via=":Q01_1_0" dir="l" state="="/>
-    <connection from="Q02Q12" to="Q12Q11" fromLane="0" toLane="0" via=":Q12_9_0" dir="r" state="M"/>
-    <connection from="Q02Q12" to="Q12Q22" fromLane="0" toLane="0" via=":Q12_10_0" dir="s" state="="/>
-    <connection from="Q02Q12" to="Q12N1" fromLane="0" toLane="0" via=":Q12_11_0" dir="l" state="="/>
+    <connection from="Q02Q12" to="Q12Q11" fromLane="0" toLane="0" via=":Q12_9_0" dir="r" state="w"/>
+    <connection from="Q02Q12" to="Q12Q22" fromLane="0" toLane="0" via=":Q12_10_0" dir="s" state="w"/>
+    <connection from="Q02Q12" to="Q12N1" fromLane="0" toLane="0" via=":Q12_11_0" dir="l" state="w"/>
     <connection from="Q11P1" to="P1P0" fromLane="0" toLane="0" via=":P1_0_0" dir="r" state="m"/>
     <connection from="Q11P1" to="P1S1" fromLane="0" toLane="0" via=":P1_1_0" dir="s" state="m"/>
     <connection from="Q11P1" to="P1P2" fromLane="0" toLane="0" via=":P1_2_0" dir="l" state="m"/>
     <connection from="Q11Q01" to="Q01Q02" fromLane="0" toLane="0" via=":Q01_2_0" dir="r" state="M"/>
     <connection from="Q11Q01" to="Q01P0" fromLane="0" toLane="0" via=":Q01_3_0" dir="l" state="="/>
-    <connection from="Q11Q12" to="Q12Q22" fromLane="0" toLane="0" via=":Q12_6_0" dir="r" state="M"/>
-    <connection from="Q11Q12" to="Q12N1" fromLane="0" toLane="0" via=":Q12_7_0" dir="s" state="="/>
-    <connection from="Q11Q12" to="Q12Q02" fromLane="0" toLane="0" via=":Q12_8_0" dir="l" state="="/>
+    <connection from="Q11Q12" to="Q12Q22" fromLane="0" toLane="0" via=":Q12_6_0" dir="r" state="w"/>
+    <connection from="Q11Q12" to="Q12N1" fromLane="0" toLane="0" via=":Q12_7_0" dir="s" state="w"/>
+    <connection from="Q11Q12" to="Q12Q02" fromLane="0" toLane="0" via=":Q12_8_0" dir="l" state="w"/>
     <connection from="Q11Q21" to="Q21P2" fromLane="0" toLane="0" via=":Q21_4_0" dir="r" state="M"/>
     <connection from="Q11Q21" to="Q21Q22" fromLane="0" toLane="0" via=":Q21_5_0" dir="l" state="="/>
     <connection from="Q12Q02" to="Q02N0" fromLane="0" toLane="0" via=":Q02_3_0" dir="r" state="M"/>
@@ -679,9 +679,9 @@
     <connection from="Q21Q22" to="Q22E2" fromLane="0" toLane="0" via=":Q22_6_0" dir="r" state="M"/>
     <connection from="Q21Q22" to="Q22N2" fromLane="0" toLane="0" via=":Q22_7_0" dir="s" state="="/>
     <connection from="Q21Q22" to="Q22Q12" fromLane="0" toLane="0" via=":Q22_8_0" dir="l" state="="/>
-    <connection from="Q22Q12" to="Q12N1" fromLane="0" toLane="0" via=":Q12_3_0" dir="r" state="M"/>
-    <connection from="Q22Q12" to="Q12Q02" fromLane="0" toLane="0" via=":Q12_4_0" dir="s" state="="/>
-    <connection from="Q22Q12" to="Q12Q11" fromLane="0" toLane="0" via=":Q12_5_0" dir="l" state="="/>
+    <connection from="Q22Q12" to="Q12N1" fromLane="0" toLane="0" via=":Q12_3_0" dir="r" state="w"/>
+    <connection from="Q22Q12" to="Q12Q02" fromLane="0" toLane="0" via=":Q12_4_0" dir="s" state="w"/>
+    <connection from="Q22Q12" to="Q12Q11" fromLane="0" toLane="0" via=":Q12_5_0" dir="l" state="w"/>
     <connection from="Q22Q21" to="Q21Q11" fromLane="0" toLane="0" via=":Q21_0_0" dir="r" state="M"/>
     <connection from="Q22Q21" to="Q21P2" fromLane="0" toLane="0" via=":Q21_1_0" dir="s" state="="/>
     <connection from="S0P0" to="P0P1" fromLane="0" toLane="0" via=":P0_6_0" dir="r" state="m"/>

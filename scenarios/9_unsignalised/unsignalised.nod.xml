@@ -12,7 +12,7 @@
     <node id="S1" x="250" y="-250" type="priority"/>
     <node id="N1" x="250" y="600" type="priority"/>
     <node id="Q11" x="250" y="200" type="right_before_left"/>
-    <node id="Q12" x="250" y="400" type="right_before_left"/>
+    <node id="Q12" x="250" y="400" type="allway_stop"/>
     <node id="P2" x="500" y="0" type="priority"/>
     <node id="S2" x="500" y="-250" type="priority"/>
     <node id="N2" x="500" y="600" type="priority"/>

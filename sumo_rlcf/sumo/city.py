@@ -8,8 +8,8 @@
                      one checkerboard colour, actuated on the other; ~1150 trips between the 16
                      fringe roads (turning traffic), 15 min
 ``9_unsignalised``   a major road (300 veh/h each way) with three priority junctions where the
-                     minor roads yield, and a 30 km/h residential quarter of six
-                     right-before-left junctions, 10 min
+                     minor roads yield, and a 30 km/h residential quarter of five
+                     right-before-left junctions and an all-way stop, 10 min
 ``10_arterial``      2.2 km two-lane arterial, 50 -> 30 -> 50 km/h, one signalised crossing,
                      a bus line with six bus stops (``stops.add.xml``) and passenger cars, 10 min
 ``11_motorway``      3.3 km of 3-lane 120 km/h motorway, two on-ramps with 250 m acceleration
@@ -213,12 +213,13 @@ def signal_grid(
 def unsignalised(end_s: float = 600.0, major_veh_h: float = 300.0, minor_scale: float = 1.0) -> dict[str, str]:
     """Scenario 9: a major road ``W``-``E`` (1 lane each way, 50 km/h, priority 3) through three priority junctions
     ``P0``-``P2``; minor roads (30 km/h, priority 1) cross it from the south fringe ``S0``-``S2`` into a residential
-    quarter of six right-before-left junctions (``Q01``-``Q21`` at y = 200 m, T-junctions at its sides, and
-    ``Q02``-``Q22`` at y = 400 m, with fringe roads ``W2``, ``E2``) and on to the north fringe ``N0``-``N2``.
+    quarter of right-before-left junctions (``Q01``-``Q21`` at y = 200 m, T-junctions at its sides, and
+    ``Q02``-``Q22`` at y = 400 m, with fringe roads ``W2``, ``E2``; ``Q12`` in its middle an all-way stop) and on to
+    the north fringe ``N0``-``N2``.
     300 veh/h each way on the major road; crossing and turning minor-road traffic must find gaps in both of its
     directions (SUMO's drivers wait 10-15 s on average there, up to ~3 minutes behind a left turner in a burst
     of major-road traffic: at 350 veh/h and more some waited past the 300 s time-to-teleport), and the
-    residential traffic yields to the right."""
+    residential traffic yields to the right, or halts and goes in turn at ``Q12``."""
     xs = [0.0, 250.0, 500.0]
     nodes = [_node("W", -300, 0), _node("E", 800, 0), _node("W2", -250, 400), _node("E2", 750, 400)]
     edges = []
@@ -226,7 +227,8 @@ def unsignalised(end_s: float = 600.0, major_veh_h: float = 300.0, minor_scale: 
         edges += [_edge(a, b, 1, v, prio), _edge(b, a, 1, v, prio)]
     for c, x in enumerate(xs):
         nodes += [_node(f"P{c}", x, 0), _node(f"S{c}", x, -250), _node(f"N{c}", x, 600)]
-        nodes += [_node(f"Q{c}1", x, 200, "right_before_left"), _node(f"Q{c}2", x, 400, "right_before_left")]
+        nodes += [_node(f"Q{c}1", x, 200, "right_before_left"),
+                  _node(f"Q{c}2", x, 400, "allway_stop" if c == 1 else "right_before_left")]
         chain = [f"S{c}", f"P{c}", f"Q{c}1", f"Q{c}2", f"N{c}"]
         for a, b in zip(chain, chain[1:]):
             edges += [_edge(a, b, 1, V30), _edge(b, a, 1, V30)]
