@@ -298,7 +298,7 @@ class Lookahead:
                     else:
                         d.stopped_for = ""
                         halted = v < STANDING_MPS and dist <= ob.STOP_ZONE_M
-                        if halted and state == "w":
+                        if halted and state == ob.ALLWAY_STOP:
                             allway = is_open = True  # SUMO's all-way order, decided with the foes below
                         elif halted and is_open:
                             d.stopped_for = via
@@ -331,36 +331,38 @@ class Lookahead:
             # SUMO's pair answer is the junction's static right of way; at a signal a green link (G) yields to no
             # approaching foe, only to one inside the conflict area, and a foe facing red will stop
             ego_priority = bool(links) and links[0][5] in ob.PASS_STATES
-            first = None if allway else True
             zipper = bool(links) and links[0][5] == ob.ZIPPER
+            waits_its_turn = False  # at an all-way stop, a foe halted at its own line goes first
             for foe, e_dist, f_dist, e_exit, f_exit, _el, f_lane, e_yield, _f_yield in ([] if inside or not self.foe_pairs else self._foes(t, vid, v, to_end)):
-                if zipper and self._zipper_partner(f_lane):
+                f_origin, f_state = self._foe_link(f_lane) if f_dist > 0 or zipper else (None, "")
+                if zipper and f_state == ob.ZIPPER:
                     # SUMO's zipper: no stop at the line, the vehicle follows the foe that reaches the merge first
                     key = (vid, foe) if vid < foe else (foe, vid)
-                    first = self._zipper_order[key] = ob.zipper_first(e_dist, f_dist, vid, foe, self._zipper_order.get(key))
-                    if first == foe:
+                    lead = self._zipper_order[key] = ob.zipper_first(e_dist, f_dist, vid, foe, self._zipper_order.get(key))
+                    if lead == foe:
                         v_f = sim.speed_mps(foe)
                         zgap, zcap = ob.zipper_follow(e_dist, f_dist, sim.length_m(foe), v_f, v, d.g_min_m, d.T_s)
                         if zgap is not None:
                             found.append((zgap, v_f))
                         d.limit_now_mps = min(d.limit_now_mps, zcap)
-                    first = None if allway else True
                     continue
-                if allway and f_dist > 0 and not self._faces_red(f_lane):
-                    first = self._allway_first(vid, foe, f_lane)
-                    if first is False:
+                if allway and f_dist > 0 and f_state == ob.ALLWAY_STOP:
+                    turn = self._allway_first(vid, foe, f_origin)
+                    if turn is False:
+                        waits_its_turn = True
                         found.append(ob.stop_leader(to_end))
                         break
-                    if first is True:
+                    if turn is True:
                         continue
-                if f_dist > 0 and (not e_yield or ego_priority or self._faces_red(f_lane) or self._yet_to_halt(foe, f_lane)):
+                if f_dist > 0 and (not e_yield or ego_priority or f_state in ob.RED_STATES
+                                   or (f_state in ob.MUST_STOP_STATES and self._yet_to_halt(foe, f_origin))):
                     continue
                 f_speed = sim.speed_mps(foe) if f_dist > 0 else 0.0
                 stop_at = ob.conflict_stop(e_dist, e_exit, f_dist, f_exit, f_speed, e_yield, v, d.length_m, d.a_max, d.v_cap_mps)
                 if stop_at is not None:
                     # not yet in the junction: wait at the stop line, where a waiting vehicle blocks no other movement
                     found.append(ob.stop_leader(stop_at if inside else min(stop_at, to_end)))
-            if allway and first is not False:
+            if allway and not waits_its_turn:
                 d.stopped_for = links[0][4]  # no foe halted at its line goes first: this vehicle's turn
             if not inside and links and links[0][4]:
                 if links[0][4] != d.move_via or links[0][5] in ob.PASS_STATES:
@@ -425,10 +427,11 @@ class Lookahead:
             links = self._links_cache[lane] = self.sim.lane_links(lane)
         return links
 
-    def _faces_red(self, via: str) -> bool:
-        """Whether the link driving through internal lane ``via`` shows red or red-yellow now."""
+    def _foe_link(self, via: str) -> tuple[tuple[str, int] | None, str]:
+        """The link driving through internal lane ``via`` (``via_origin``) and its state now (``''`` for an internal
+        lane entered from another one)."""
         origin = self.sim.via_origin(via)
-        return origin is not None and self._link_state(origin) in ob.RED_STATES
+        return origin, (self._link_state(origin) if origin is not None else "")
 
     def _entered_on_red(self, lane: str, state_before: str) -> bool:
         """Whether a vehicle that has just left a lane for ``lane`` entered its link on red: the link's state now,
@@ -440,32 +443,21 @@ class Lookahead:
             return state_before in ob.RED_STATES
         return self._link_state(origin) in ob.RED_STATES
 
-    def _yet_to_halt(self, foe: str, via: str) -> bool:
-        """Whether a foe approaching a stop-sign or all-way-stop link (through internal lane ``via``) has not reached
-        its line's last ``STOP_ZONE_M`` yet: it will halt there before it enters (SUMO opens such a link only after a
-        halt), so it is no foe yet."""
-        origin = self.sim.via_origin(via)
-        if origin is None or self._link_state(origin) not in ob.MUST_STOP_STATES:
-            return False
+    def _yet_to_halt(self, foe: str, origin: tuple[str, int]) -> bool:
+        """Whether a foe approaching a stop-sign or all-way-stop link (``origin``: its lane and link index) has not
+        reached its line's last ``STOP_ZONE_M`` yet: it will halt there before it enters (SUMO opens such a link only
+        after a halt), so it is no foe yet."""
         lane = self.sim.lane(foe)
         if lane.startswith(":"):
             return False
         return lane != origin[0] or self.sim.lane_info(lane)[0] - self.sim.lane_position_m(foe) > ob.STOP_ZONE_M
 
-    def _zipper_partner(self, via: str) -> bool:
-        """Whether a foe's movement (through internal lane ``via``) is a zipper link too: the other side of the merge."""
-        origin = self.sim.via_origin(via)
-        return origin is not None and self._link_state(origin) == ob.ZIPPER
-
-    def _allway_first(self, vid: str, foe: str, via: str) -> bool | None:
-        """For a vehicle halted at an all-way stop's line, one approaching foe (through internal lane ``via``): ``True``
-        if the vehicle goes before it (the foe has yet to halt, or halted later: SUMO's order by waiting time),
-        ``False`` if the foe goes first (it halted earlier, or is setting off from its line), ``None`` if the foe is not
-        at an all-way stop (the other rules decide)."""
-        origin = self.sim.via_origin(via)
-        if origin is None or self._link_state(origin) != "w":
-            return None
-        if self._yet_to_halt(foe, via):
+    def _allway_first(self, vid: str, foe: str, origin: tuple[str, int]) -> bool | None:
+        """For a vehicle halted at an all-way stop's line, one foe approaching an all-way-stop link (``origin``):
+        ``True`` if the vehicle goes before it (the foe has yet to halt, or halted later: SUMO's order by waiting
+        time), ``False`` if the foe goes first (it halted earlier, or is setting off from its line), ``None`` if the
+        foe is not on that link's lane (the other rules decide)."""
+        if self._yet_to_halt(foe, origin):
             return True
         sim = self.sim
         if sim.lane(foe) != origin[0]:

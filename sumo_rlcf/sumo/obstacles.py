@@ -30,7 +30,9 @@ YIELD_STATES = frozenset("gmsw=Zo")
 """Links where SUMO's right-of-way logic may make the vehicle wait (``isOpen`` says whether it may go now)."""
 PASS_STATES = frozenset("GMO")
 """Links with priority: no stop."""
-MUST_STOP_STATES = frozenset("sw")
+ALLWAY_STOP = "w"
+"""All-way stop: every vehicle halts, then they go in the order they halted."""
+MUST_STOP_STATES = frozenset("s" + ALLWAY_STOP)
 """Stop sign and all-way stop: SUMO lets a vehicle go only once it has halted before the line (its waiting time
 above 0); one that has, stays let go as it sets off, until it enters the junction."""
 STOP_ZONE_M = 2.5

@@ -260,13 +260,13 @@ LEGACY = Legacy("train_log.json", ("train_log.json", "policy.safetensors", "lear
 SEED_MAX = 2**32 - 1
 """Training seeds are numpy seeds."""
 
-CLIMB_TABLE3_S = RewardParams().v_des / RewardParams().a_max
-"""Table 3's driver's climb from rest to v_des at a_max (7.5 s), the driver the trainer settings were tuned for."""
-
-
 def climb_s(params) -> float:
     """A driver's climb from rest to its v_des at its a_max, s."""
     return float(params.v_des) / float(params.a_max)
+
+
+CLIMB_TABLE3_S = climb_s(RewardParams())
+"""Table 3's driver's climb from rest to v_des at a_max (7.5 s), the driver the trainer settings were tuned for."""
 
 
 def follow_gamma(gamma: float, params) -> float:
